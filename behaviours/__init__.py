@@ -1,1 +1,20 @@
+"""The hand-designed behaviours MB-1..MB-3 and the controllers that choose among them.
 
+Importing this package registers them by name with `desim.behaviour`.
+"""
+
+from __future__ import annotations
+
+from desim.behaviour import register_behaviour, register_controller
+
+from .controllers import BEHAVIOUR_NAMES, FixedController, RandomController
+from .mb1 import MB1
+from .mb2 import MB2
+from .mb3 import MB3
+
+__all__ = ["MB1", "MB2", "MB3", "FixedController", "RandomController", "BEHAVIOUR_NAMES"]
+
+for _name, _cls in (("mb1", MB1), ("mb2", MB2), ("mb3", MB3)):
+    register_behaviour(_name, _cls)
+    register_controller(_name, lambda ctx, _n=_name: FixedController(ctx, _n))
+register_controller("rand", RandomController)

@@ -1,1 +1,33 @@
+"""desim: discrete-event network co-simulation of relaying robot swarms.
 
+A scenario file describes the arena, walls, jammers, network nodes, traffic stages and the swarm;
+`run` simulates it with a controller (a fixed behaviour MB-1..MB-3, Rand(MB) or R-HGN) and returns
+fitness and traces.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .errors import DesimError
+
+__all__ = ["DesimError", "RunResult", "load_scenario", "read_run", "run", "sweep", "version",
+           "write_run"]
+
+# Public names resolved on first use: `python -m desim validate` need not import pandas,
+# scipy and networkx, which the runner and results modules pull in.
+_LAZY = {
+    "RunResult": "results", "read_run": "results", "write_run": "results",
+    "run": "runner", "version": "runner", "load_scenario": "scenario", "sweep": "sweep",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'desim' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f"desim.{module}"), name)
+    globals()[name] = value
+    return value

@@ -1,1 +1,17 @@
+"""Physics of the shared radio channel: propagation, walls, jammers, noise, reception, link graph.
 
+A pure library (arrays in, arrays out): it imports no SimPy, no scenario and nothing from desim.
+"""
+
+from radio.channel import BROADCAST, Channel, Reception, StepChannel
+from radio.jammers import Jammers
+from radio.linkgraph import link_graph, link_metrics
+from radio.noise import NOISE_STATE_EDGES_DBM, dbm_to_mw, mw_to_dbm, noise_dbm, noise_state
+from radio.propagation import Db, Dbm, LogDistance, Metres, Mw, Shadowing
+from radio.walls import Walls
+
+__all__ = [
+    "BROADCAST", "Channel", "Db", "Dbm", "Jammers", "LogDistance", "Metres", "Mw",
+    "NOISE_STATE_EDGES_DBM", "Reception", "Shadowing", "StepChannel", "Walls", "dbm_to_mw",
+    "link_graph", "link_metrics", "mw_to_dbm", "noise_dbm", "noise_state",
+]

@@ -1,0 +1,56 @@
+"""Controllers that never change behaviour: a fixed MB for the whole run, and Rand(MB)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from desim.behaviour import ControllerContext, Decision, behaviour_class
+from desim.sensing import Observation
+
+__all__ = ["FixedController", "RandomController", "BEHAVIOUR_NAMES"]
+
+#: Behaviour number → registered name.
+BEHAVIOUR_NAMES = {1: "mb1", 2: "mb2", 3: "mb3"}
+
+
+class FixedController:
+    """Every agent runs one behaviour for the whole run."""
+
+    def __init__(self, ctx: ControllerContext, behaviour: str, name: str | None = None) -> None:
+        self.name = name or behaviour
+        self.behaviour = behaviour_class(behaviour)(ctx.n_agents, ctx.rng, dt=ctx.dt)
+        self.n = ctx.n_agents
+        self.active = np.full(self.n, self.behaviour.number, np.int8)
+        self.selected = np.zeros(self.n, bool)
+        self.labels: list[str] = []
+        self._agents = np.arange(self.n)
+        self._none = np.full(self.n, -1, np.int16)
+        self._quiet = np.zeros(self.n, bool)
+
+    def decide(self, obs: Observation) -> Decision:
+        return self.behaviour.decide(obs, self._agents)
+
+    def broadcasting(self, step: int) -> np.ndarray:
+        return self._quiet
+
+    def belief(self, agent: int) -> Any:
+        return None
+
+    def receive_belief(self, agent: int, payload: Any) -> None:
+        pass
+
+    def end_step(self, obs: Observation) -> None:
+        pass
+
+    def prediction(self) -> np.ndarray:
+        return self._none
+
+
+class RandomController(FixedController):
+    """Rand(MB): one MB drawn for the whole swarm at the start (behaviour stream), kept."""
+
+    def __init__(self, ctx: ControllerContext) -> None:
+        choice = int(ctx.rng.integers(1, 4))
+        super().__init__(ctx, BEHAVIOUR_NAMES[choice], name="rand")

@@ -1,0 +1,118 @@
+"""MB-2: ferrying with wall circumvention — carry packets toward their destination, orbit walls."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from desim.behaviour import Decision
+from desim.sensing import Observation
+
+from .spacing import toward
+
+__all__ = ["MB2", "MB2Params"]
+
+
+class MB2Params:
+    """Calibrated constants of MB-2 (docs/calibration.md lists them with reasons).
+
+    keep_m: distance the orbit holds from the wall it circles (m). An opening narrower than
+        twice this cannot be passed: the repulsion from both jambs wins (paper: MB-2 "cannot
+        pass narrow openings").
+    radial_gain: how hard the orbit corrects toward ``keep_m`` (1/m, fraction of max speed).
+    release_cos: the orbit ends when the goal direction points away from the wall by more than
+        this (cosine of the angle between goal direction and the wall normal); a bug-algorithm
+        rule so an agent leaves a wall once the wall is no longer between it and its goal.
+    """
+
+    def __init__(self, keep_m: float = 1.5, radial_gain: float = 1.0,
+                 release_cos: float = -0.3) -> None:
+        self.keep_m = keep_m
+        self.radial_gain = radial_gain
+        self.release_cos = release_cos
+
+
+def _rot90(v: np.ndarray) -> np.ndarray:
+    return np.column_stack([-v[:, 1], v[:, 0]])
+
+
+class MB2:
+    """Ferrying with wall circumvention (paper §4.3, DESIGN §4.10).
+
+    A loaded agent heads for its head packet's destination and an empty one for the source,
+    without even spacing; an agent holds position while it can forward its packet (or, empty,
+    while the source or a loaded agent is in range), so a relay forms at radio range. When a wall
+    is within LIDAR range the motion is dominated by an orbit around it at ``keep_m``: the orbit
+    direction is chosen toward the goal when the wall is first seen or when a closer wall
+    appears, reversed when the agent cannot move without collision, and ended when the goal
+    comes into range or the wall no longer lies toward the goal.
+
+    Per-agent memory: orbit direction (+1 counter-clockwise, −1 clockwise, 0 not orbiting), the
+    distance of the wall being orbited, and the last position (to notice being blocked).
+    """
+
+    number = 2
+
+    def __init__(self, n_agents: int, rng: np.random.Generator, dt: float = 0.1,
+                 params: MB2Params | None = None) -> None:
+        self.dt = dt
+        self.p = params or MB2Params()
+        self.orbit = np.zeros(n_agents, np.int8)
+        self.orbit_dist = np.full(n_agents, np.inf)
+        self.last_pos = np.full((n_agents, 2), np.nan)
+        self.last_speed = np.zeros(n_agents)
+
+    def decide(self, obs: Observation, agents: np.ndarray) -> Decision:
+        p = self.p
+        A = obs.n_agents
+        pos = obs.positions[agents]
+        target, packet = obs.greedy_forward(agents)
+        loaded = obs.fill[agents] > 0
+        goal = np.where(loaded[:, None], obs.sink_pos[agents], obs.source_pos[agents])
+        goal_dev = np.where(loaded, obs.sink[agents], obs.source[agents])
+        goal_in_range = obs.nbr[agents, goal_dev]
+        loaded_nbr = (obs.nbr[agents, :A] & (obs.fill[:A] > 0)[None, :]).any(axis=1)
+        hold = np.where(loaded, target >= 0, goal_in_range | loaded_nbr)
+
+        v = toward(pos, goal, obs.max_speed, self.dt)
+        gvec = goal - pos
+        gdir = gvec / np.maximum(np.linalg.norm(gvec, axis=1, keepdims=True), 1e-12)
+
+        wd = obs.wall_dist[agents]
+        n = obs.wall_dir[agents]
+        seen = np.isfinite(wd)
+        orbit = self.orbit[agents].astype(np.int64)
+        odist = self.orbit_dist[agents]
+        # Blocked: it wanted to move last step but did not (the kernel stopped it at a wall).
+        moved = np.linalg.norm(pos - self.last_pos[agents], axis=1)
+        blocked = (self.last_speed[agents] > 0.2 * obs.max_speed) & (moved < 1e-6)
+        facing = np.sum(gdir * n, axis=1)
+        # Choose the orbit direction whose tangent points closer to the goal.
+        ccw = np.sign(np.sum(_rot90(n) * gdir, axis=1))
+        ccw = np.where(ccw == 0, 1, ccw).astype(np.int64)
+        start = seen & (orbit == 0) & (facing > p.release_cos)
+        closer = seen & (orbit != 0) & (wd < odist - p.keep_m)
+        orbit = np.where(start | closer, ccw, orbit)
+        orbit = np.where(blocked & (orbit != 0), -orbit, orbit)
+        release = ~seen | goal_in_range | (facing < p.release_cos)
+        orbit = np.where(release, 0, orbit)
+        odist = np.where(orbit != 0, np.where(start | closer, wd, np.minimum(odist, wd)), np.inf)
+
+        on = orbit != 0
+        if on.any():
+            t = _rot90(n[on]) * orbit[on, None]
+            radial = np.clip(p.radial_gain * (wd[on] - p.keep_m), -1.0, 1.0)
+            vo = t + radial[:, None] * n[on]
+            vo /= np.maximum(np.linalg.norm(vo, axis=1, keepdims=True), 1e-12)
+            v[on] = vo * obs.max_speed
+        # Plain repulsion from a wall seen but not orbited (it does not lie toward the goal).
+        side = seen & ~on
+        if side.any():
+            push = np.clip(p.radial_gain * (p.keep_m - wd[side]), 0.0, 1.0)
+            v[side] = v[side] - push[:, None] * n[side] * obs.max_speed
+        v = np.where(hold[:, None], 0.0, v)
+
+        self.orbit[agents] = orbit
+        self.orbit_dist[agents] = odist
+        self.last_pos[agents] = pos
+        self.last_speed[agents] = np.linalg.norm(v, axis=1)
+        return Decision(v, target, packet)

@@ -1,0 +1,79 @@
+"""MB-3: spacing relay with jammer avoidance and a 500-step avoidance memory."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from desim.behaviour import Decision
+from desim.sensing import Observation
+
+from .spacing import SpacingParams, spacing_velocity, wall_repulsion
+
+__all__ = ["MB3", "MB3Params"]
+
+
+class MB3Params:
+    """Calibrated constants of MB-3 (docs/calibration.md lists them with reasons).
+
+    detect_dbm: jamming is detected when the energy an agent heard last step that it could not
+        decode (jammers plus undecodable or overheard transmissions, above the floor) reaches
+        this. Collisions and busy channels also produce undecodable energy: those are MB-3's
+        false positives.
+    memory_steps: the agent avoids the noise source until this many steps pass with no
+        detection (paper: 500).
+    retreat: speed of the retreat away from the source while detecting, fraction of max speed.
+    """
+
+    def __init__(self, detect_dbm: float = -78.0, memory_steps: int = 500,
+                 retreat: float = 1.0) -> None:
+        self.detect_dbm = detect_dbm
+        self.memory_steps = memory_steps
+        self.retreat = retreat
+
+
+class MB3:
+    """Jammer avoidance (paper §4.3, DESIGN §4.10).
+
+    MB-1's spacing and forwarding, plus: on detection the agent records the direction of the noise
+    source (the strongest active jammer it senses, else the strongest transmission it could not
+    decode) and retreats from it at full speed; until ``memory_steps`` pass with no detection it
+    never moves toward that source (the velocity component toward it is removed).
+    """
+
+    number = 3
+
+    def __init__(self, n_agents: int, rng: np.random.Generator, dt: float = 0.1,
+                 params: MB3Params | None = None, spacing: SpacingParams | None = None) -> None:
+        self.dt = dt
+        self.p = params or MB3Params()
+        self.spacing = spacing or SpacingParams()
+        self.last_detect = np.full(n_agents, -10**9, np.int64)
+        self.avoid_dir = np.zeros((n_agents, 2))
+
+    def detecting(self, obs: Observation, agents: np.ndarray) -> np.ndarray:
+        """(k,) bool: the agent senses jamming this step (true or false positive)."""
+        return obs.extra["undecoded_dbm"][agents] >= self.p.detect_dbm
+
+    def decide(self, obs: Observation, agents: np.ndarray) -> Decision:
+        v = spacing_velocity(obs, agents, self.spacing, self.dt)
+        v = wall_repulsion(obs, agents, v, self.spacing)
+        det = self.detecting(obs, agents)
+        if det.any():
+            src = np.where(np.any(obs.jam_dir[agents] != 0, axis=1)[:, None],
+                           obs.jam_dir[agents], obs.extra["loud_dir"][agents])
+            a_det = agents[det]
+            self.last_detect[a_det] = obs.step
+            has_dir = np.any(src[det] != 0, axis=1)
+            self.avoid_dir[a_det[has_dir]] = src[det][has_dir]
+        avoiding = obs.step - self.last_detect[agents] < self.p.memory_steps
+        if avoiding.any():
+            u = self.avoid_dir[agents]
+            toward_src = np.sum(v * u, axis=1, keepdims=True)
+            v = np.where(avoiding[:, None], v - np.maximum(toward_src, 0.0) * u, v)
+            v = np.where(det[:, None], v - self.p.retreat * obs.max_speed * u, v)
+        target, packet = obs.greedy_forward(agents)
+        return Decision(v, target, packet)
+
+    def avoiding(self, step: int) -> np.ndarray:
+        """(A,) bool: agents still inside their avoidance memory at ``step``."""
+        return step - self.last_detect < self.p.memory_steps

@@ -1,0 +1,101 @@
+"""Virtual-force spacing shared by MB-1 and MB-3: a relay chain evenly spread from source to sink."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from desim.sensing import Observation
+
+__all__ = ["SpacingParams", "spacing_velocity", "wall_repulsion", "toward"]
+
+
+class SpacingParams:
+    """Calibrated constants of the spacing force (docs/calibration-constants.md gives reasons).
+
+    separation_m: agents closer than this push each other apart, so a chain never collapses
+        onto one point (m).
+    wall_gain: wall repulsion at the wall, as a fraction of max speed, falling linearly to 0 at
+        the LIDAR range.
+    """
+
+    def __init__(self, separation_m: float = 2.0, wall_gain: float = 0.8) -> None:
+        self.separation_m = separation_m
+        self.wall_gain = wall_gain
+
+
+def toward(pos: np.ndarray, target: np.ndarray, max_speed: float, dt: float) -> np.ndarray:
+    """(k, 2) velocity toward ``target`` at up to ``max_speed``, arriving without overshoot."""
+    vec = target - pos
+    d = np.linalg.norm(vec, axis=1, keepdims=True)
+    speed = np.minimum(max_speed, d / dt)
+    return np.where(d > 1e-9, vec / np.maximum(d, 1e-12) * speed, 0.0)
+
+
+def _ward_neighbours(obs: Observation, agents: np.ndarray, anchor: np.ndarray, anchor_dev: np.ndarray):
+    """Index of the closest neighbour that is closer to ``anchor`` than the agent, or -1.
+
+    Candidates are swarm neighbours plus the anchor device itself (the packet's origin or
+    destination node) when it is a neighbour; other network nodes do not relay.
+    """
+    A = obs.n_agents
+    pos = obs.positions
+    d_anchor_self = np.linalg.norm(pos[agents] - anchor, axis=1)
+    d_anchor_dev = np.linalg.norm(pos[None, :, :] - anchor[:, None, :], axis=2)   # (k, n)
+    cand = obs.nbr[agents].copy()
+    n = pos.shape[0]
+    cand[:, A:] &= np.arange(A, n)[None, :] == anchor_dev[:, None]
+    cand &= d_anchor_dev < d_anchor_self[:, None]
+    d = np.where(cand, obs.nbr_dist[agents], np.inf)
+    best = np.argmin(d, axis=1)
+    ok = np.isfinite(d[np.arange(len(agents)), best])
+    return np.where(ok, best, -1)
+
+
+def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams,
+                     dt: float) -> np.ndarray:
+    """MB-1's spacing force for ``agents`` ((k,) indices) → (k, 2) m/s.
+
+    Each agent moves to the midpoint of its source-ward and sink-ward neighbours; one that lacks
+    a sink-ward neighbour heads for the sink (the chain's front stretches toward it), one that
+    lacks a source-ward neighbour heads back for the source. Agents within ``separation_m`` of
+    each other are pushed apart. Cost O(k·n).
+    """
+    pos = obs.positions
+    me = pos[agents]
+    src_pos = obs.source_pos[agents]
+    snk_pos = obs.sink_pos[agents]
+    sw = _ward_neighbours(obs, agents, snk_pos, obs.sink[agents])
+    rw = _ward_neighbours(obs, agents, src_pos, obs.source[agents])
+    has_s, has_r = sw >= 0, rw >= 0
+    target = np.where(has_r[:, None], snk_pos, src_pos)       # lacks sink-ward → go to sink
+    both = has_s & has_r
+    target = np.where(both[:, None], 0.5 * (pos[np.maximum(sw, 0)] + pos[np.maximum(rw, 0)]),
+                      target)
+    v = toward(me, target, obs.max_speed, dt)
+    # Separation among swarm neighbours.
+    A = obs.n_agents
+    d = obs.nbr_dist[agents, :A]
+    close = d < params.separation_m
+    if close.any():
+        diff = me[:, None, :] - pos[None, :A, :]
+        with np.errstate(invalid="ignore"):
+            w = np.where(close, (1.0 - d / params.separation_m) / np.maximum(d, 1e-6), 0.0)
+        v = v + obs.max_speed * np.sum(diff * w[:, :, None], axis=1)
+    return v
+
+
+def wall_repulsion(obs: Observation, agents: np.ndarray, v: np.ndarray,
+                   params: SpacingParams) -> np.ndarray:
+    """Add repulsion from the closest wall in LIDAR range, never opposing the spacing velocity
+    ``v`` (its component against ``v`` is dropped), so walls bend the path but never stop it."""
+    wd = obs.wall_dist[agents]
+    near = np.isfinite(wd)
+    if not near.any():
+        return v
+    strength = np.where(near, params.wall_gain * obs.max_speed * (1.0 - wd / obs.lidar_range), 0.0)
+    rep = -obs.wall_dir[agents] * strength[:, None]
+    speed = np.linalg.norm(v, axis=1, keepdims=True)
+    u = np.where(speed > 1e-9, v / np.maximum(speed, 1e-12), 0.0)
+    along = np.sum(rep * u, axis=1, keepdims=True)
+    rep = rep - np.minimum(along, 0.0) * u
+    return v + rep

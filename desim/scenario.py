@@ -1,0 +1,876 @@
+"""Scenario files: schema, loading, validation with one-line errors, canonical form and hash."""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+import math
+import os
+import re
+import tempfile
+import types
+import typing
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import numpy as np
+import yaml
+from annotated_types import Ge, Gt, Le, Lt
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_serializer,
+    model_validator,
+)
+from pydantic.fields import FieldInfo
+from pydantic_core import PydanticCustomError
+from shapely import box, union_all
+from shapely.geometry import LineString, Polygon
+from shapely.geometry import Point as _ShapelyPoint
+from shapely.geometry.base import BaseGeometry
+
+from desim.errors import DesimError
+
+__all__ = [
+    "Arena",
+    "Db",
+    "Dbm",
+    "Jammer",
+    "Metres",
+    "Node",
+    "NodeId",
+    "NodeTraffic",
+    "Point",
+    "Radio",
+    "RhgnSettings",
+    "Scenario",
+    "ScenarioError",
+    "Stage",
+    "StartRegion",
+    "Swarm",
+    "TRAFFIC_SUM_TOLERANCE",
+    "Wall",
+    "dump_scenario",
+    "load_scenario",
+    "parse_scenario",
+    "read_mapping",
+    "scenario_hash",
+    "scenario_to_dict",
+]
+
+# Domain aliases for signatures: units live in the name.
+Metres = float
+Dbm = float
+Db = float
+NodeId = str
+Point = tuple[float, float]
+
+#: Outs (and ins) of a stage must sum to 100 within this many percentage points, so that
+#: 33/33/33 is accepted. The traffic model normalises by the actual sum.
+TRAFFIC_SUM_TOLERANCE = 1.0
+
+
+class ScenarioError(DesimError):
+    """A scenario (or study) file breaks a rule; the message is ``FILE: key.path: rule``.
+
+    Attributes: ``source`` (the file as the user named it), ``path`` (the key path such as
+    ``stages[0].traffic.sink.in``, or None for file-level problems) and ``rule``.
+    """
+
+    def __init__(self, source: str, path: str | None, rule: str) -> None:
+        self.source = source
+        self.path = " ".join(str(path).split()) if path else None
+        # One line, always: the command line prints the message as it is.
+        self.rule = " ".join(str(rule).split())
+        message = f"{source}: {self.path}: {self.rule}" if self.path else f"{source}: {self.rule}"
+        super().__init__(message)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Runs go to worker processes; the default pickling would call __init__(message).
+        return (type(self), (self.source, self.path, self.rule))
+
+
+# --------------------------------------------------------------------------------------------
+# Value display and scalar validators
+# --------------------------------------------------------------------------------------------
+
+
+def _num(x: float | int) -> str:
+    """A number as a user wrote it: 120 rather than 120.0."""
+    if isinstance(x, float) and math.isfinite(x) and x.is_integer() and abs(x) < 1e15:
+        return str(int(x))
+    return repr(x)
+
+
+def _show(v: Any, limit: int = 60) -> str:
+    """Short YAML-like rendering of an offending value for an error message."""
+    if v is None:
+        s = "null"
+    elif isinstance(v, bool):
+        s = "true" if v else "false"
+    elif isinstance(v, (int, float)):
+        s = _num(v)
+    elif isinstance(v, str):
+        s = repr(v)
+    elif isinstance(v, (list, tuple)):
+        s = "[" + ", ".join(_show(i, limit) for i in v) + "]"
+    elif isinstance(v, dict):
+        s = "{" + ", ".join(f"{_show(k, limit)}: {_show(i, limit)}" for k, i in v.items()) + "}"
+    else:
+        s = repr(v)
+    return s if len(s) <= limit else s[: limit - 3] + "..."
+
+
+# PyYAML implements YAML 1.1, which reads 5e4 (no dot) as a string; accept exactly that form.
+_SCIENTIFIC = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
+
+
+def _is_number(v: Any) -> bool:
+    return (isinstance(v, (int, float)) and not isinstance(v, bool)) or (
+        isinstance(v, str) and bool(_SCIENTIFIC.match(v))
+    )
+
+
+def _number(v: Any) -> Any:
+    """Before-validator for floats: numbers only (pydantic's lax mode would take true and '3')."""
+    if not _is_number(v):
+        raise PydanticCustomError("number_type", "must be a number, got {got}", {"got": _show(v)})
+    return float(v) if isinstance(v, str) else v
+
+
+def _integer(v: Any) -> Any:
+    """Before-validator for ints: integral numbers only (50000.0 and 5e4 are fine, true is not)."""
+    if _is_number(v):
+        f = float(v) if isinstance(v, str) else v
+        if isinstance(f, int) or (math.isfinite(f) and f.is_integer()):
+            return int(f)
+    raise PydanticCustomError("integer_type", "must be an integer, got {got}", {"got": _show(v)})
+
+
+def _ident(v: Any) -> Any:
+    """Before-validator for node/jammer ids: YAML reads `id: 1` as an int; ids are strings."""
+    if isinstance(v, int) and not isinstance(v, bool):
+        return str(v)
+    if not isinstance(v, str):
+        raise PydanticCustomError("ident", "must be an id (a string), got {got}", {"got": _show(v)})
+    return v
+
+
+def _label(v: Any) -> Any:
+    """Before-validator for labels: YAML reads `label: 1.1` as a float; labels are strings."""
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return str(v)
+    return v
+
+
+_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+
+
+def _name(v: Any) -> Any:
+    """Before-validator for names that become parts of result directory names."""
+    if not isinstance(v, str):
+        raise PydanticCustomError("name", "must be a string, got {got}", {"got": _show(v)})
+    if not _NAME_RE.match(v):
+        raise PydanticCustomError(
+            "name",
+            "must start with a letter or digit and contain only letters, digits, '.', '_' and '-'"
+            " (it names result directories), got {got}",
+            {"got": _show(v)},
+        )
+    return v
+
+
+def _point(v: Any) -> Any:
+    """Before-validator for points [x, y] in metres."""
+    if isinstance(v, (list, tuple)) and len(v) == 2 and all(_is_number(c) for c in v):
+        return tuple(float(c) for c in v)
+    raise PydanticCustomError("point", "must be a point [x, y] in metres, got {got}", {"got": _show(v)})
+
+
+def _corners(v: Any) -> Any:
+    """Before-validator for a rectangle [[x0, y0], [x1, y1]]."""
+    if isinstance(v, (list, tuple)) and len(v) == 2:
+        return tuple(v)
+    raise PydanticCustomError(
+        "corners", "must be two corners [[x0, y0], [x1, y1]] in metres, got {got}", {"got": _show(v)}
+    )
+
+
+_Num = Annotated[float, BeforeValidator(_number)]
+_Int = Annotated[int, BeforeValidator(_integer)]
+_Id = Annotated[str, BeforeValidator(_ident), Field(min_length=1)]
+_Name = Annotated[str, BeforeValidator(_name)]
+_Point = Annotated[tuple[float, float], BeforeValidator(_point)]
+_Rect = Annotated[tuple[_Point, _Point], BeforeValidator(_corners)]
+_Percent = Annotated[_Num, Field(ge=0, le=100)]
+
+
+class _Frozen(BaseModel):
+    """Base of every file model: unknown keys are errors, values are immutable and finite."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+def _form_error(rule: str) -> PydanticCustomError:
+    return PydanticCustomError("form", "{rule}", {"rule": rule})
+
+
+# --------------------------------------------------------------------------------------------
+# Models: one per mapping of the file format (docs/scenario-reference.md)
+# --------------------------------------------------------------------------------------------
+
+
+class Arena(_Frozen):
+    """The rectangle [0, width] × [0, height], metres, origin bottom-left."""
+
+    width: Annotated[_Num, Field(gt=0)] = 100.0
+    height: Annotated[_Num, Field(gt=0)] = 100.0
+
+    def contains(self, p: Point) -> bool:
+        """True if point p (metres) lies in the arena, boundary included."""
+        return 0.0 <= p[0] <= self.width and 0.0 <= p[1] <= self.height
+
+
+class Radio(_Frozen):
+    """Radio channel: propagation, shadowing, noise, reception and carrier-sense parameters."""
+
+    tx_power_dbm: _Num = 12.0
+    path_loss_exponent: Annotated[_Num, Field(gt=0)] = 2.5
+    reference_distance_m: Annotated[_Num, Field(gt=0)] = 1.0
+    reference_loss_db: Annotated[_Num, Field(ge=0)] = 40.05
+    shadowing_sigma_db: Annotated[_Num, Field(ge=0)] = 3.0
+    shadowing: Literal["per_transmission", "per_link"] = "per_transmission"
+    noise_floor_dbm: _Num = -100.0
+    sensitivity_dbm: _Num = -65.0
+    snir_threshold_db: _Num = 10.0
+    carrier_sense_dbm: _Num = -68.0
+    backoff_slots: Annotated[_Int, Field(ge=1)] = 16
+
+
+class StartRegion(_Frozen):
+    """Where agents start: a disc (``center`` + ``radius``) or a rectangle (``rect``), metres."""
+
+    center: _Point | None = None
+    radius: Annotated[_Num, Field(gt=0)] | None = None
+    rect: _Rect | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self) -> StartRegion:
+        if self.rect is not None:
+            if self.center is not None or self.radius is not None:
+                raise _form_error("give either center and radius, or rect, not both")
+            (x0, y0), (x1, y1) = self.rect
+            if not (x0 < x1 and y0 < y1):
+                raise _form_error(
+                    f"rect must be [[x0, y0], [x1, y1]] with x0 < x1 and y0 < y1, got {_show(self.rect)}"
+                )
+        elif self.center is None or self.radius is None:
+            raise _form_error("give center and radius (a disc), or rect (a rectangle)")
+        return self
+
+    @model_serializer(mode="wrap")
+    def _drop_unused_form(self, handler: Any) -> dict[str, Any]:
+        # Only the form in use is written, so a dumped file reads like a hand-written one.
+        return {k: v for k, v in handler(self).items() if v is not None}
+
+    @property
+    def kind(self) -> Literal["circle", "rect"]:
+        """``"circle"`` or ``"rect"``."""
+        return "rect" if self.rect is not None else "circle"
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) of the region, metres."""
+        if self.rect is not None:
+            (x0, y0), (x1, y1) = self.rect
+            return (x0, y0, x1, y1)
+        assert self.center is not None and self.radius is not None
+        (cx, cy), r = self.center, self.radius
+        return (cx - r, cy - r, cx + r, cy + r)
+
+    def geometry(self) -> BaseGeometry:
+        """The region as a shapely polygon (a disc is a 64-gon)."""
+        if self.rect is not None:
+            return box(*self.bounds)
+        assert self.center is not None and self.radius is not None
+        with np.errstate(all="ignore"):  # see Scenario.free_start_region
+            return _ShapelyPoint(self.center).buffer(self.radius, quad_segs=16)
+
+
+_DEFAULT_START = StartRegion(center=(15.0, 50.0), radius=5.0)
+
+
+class Swarm(_Frozen):
+    """The robot swarm: size, start region and per-agent limits."""
+
+    size: Annotated[_Int, Field(ge=1)] = 8
+    start: StartRegion = _DEFAULT_START
+    max_speed: Annotated[_Num, Field(gt=0)] = 0.22  # m/s
+    buffer: Annotated[_Int, Field(ge=1)] = 10  # packets
+    lidar_range: Annotated[_Num, Field(gt=0)] = 4.0  # m
+    collision_radius: Annotated[_Num, Field(ge=0)] = 0.2  # m
+
+
+class Node(_Frozen):
+    """A network node (packet origin/destination); mobile along its stage's waypoints."""
+
+    id: _Id
+    position: _Point
+
+
+class Wall(_Frozen):
+    """A wall: a segment (``start``, ``end``) or a ``polyline``; each crossing costs attenuation_db."""
+
+    start: _Point | None = None
+    end: _Point | None = None
+    polyline: Annotated[tuple[_Point, ...], Field(min_length=2)] | None = None
+    attenuation_db: Annotated[_Num, Field(ge=0)]
+
+    @model_validator(mode="after")
+    def _one_form(self) -> Wall:
+        if self.polyline is not None:
+            if self.start is not None or self.end is not None:
+                raise _form_error("give either start and end, or polyline, not both")
+        elif self.start is None or self.end is None:
+            raise _form_error("give start and end (a segment), or polyline (a list of points)")
+        return self
+
+    @model_serializer(mode="wrap")
+    def _drop_unused_form(self, handler: Any) -> dict[str, Any]:
+        return {k: v for k, v in handler(self).items() if v is not None}
+
+    @property
+    def points(self) -> tuple[Point, ...]:
+        """The wall's vertices in order (2 for a segment), metres."""
+        if self.polyline is not None:
+            return self.polyline
+        assert self.start is not None and self.end is not None
+        return (self.start, self.end)
+
+
+class Jammer(_Frozen):
+    """A continuous point-source jammer, active in the stages that list it."""
+
+    id: _Id
+    position: _Point
+    power_dbm: _Num
+
+
+class NodeTraffic(_Frozen):
+    """A node's share of a stage's packets: ``out`` as origin, ``in`` as destination, percent.
+
+    The YAML key ``in`` is a Python keyword: the attribute is ``in_``; construct with
+    ``NodeTraffic(**{"in": 50})`` or ``NodeTraffic.model_validate({"in": 50})``.
+    """
+
+    out: _Percent = 0.0
+    in_: Annotated[_Percent, Field(alias="in")] = 0.0
+
+
+class Stage(_Frozen):
+    """One stage: its packets, traffic percentages, active jammers and node waypoints."""
+
+    packets: Annotated[_Int, Field(ge=1)] = 1000
+    traffic: dict[_Id, NodeTraffic]
+    jammers_active: tuple[_Id, ...] = ()
+    waypoints: dict[_Id, Annotated[tuple[_Point, ...], Field(min_length=1)]] = {}
+
+
+class RhgnSettings(_Frozen):
+    """R-HGN controller settings (used only by the ``rhgn`` controller).
+
+    ``model`` is a model file path as written; the runner resolves a relative path against the
+    scenario file's directory.
+    """
+
+    model: Annotated[str, Field(min_length=1)] | None = None
+    mode: Literal["exact", "nearest"] = "exact"
+    initial_behaviour: Literal["mb1", "mb2", "mb3"] = "mb1"
+    share_every: Annotated[_Int, Field(ge=1)] = 10  # steps
+    select_every: Annotated[_Int, Field(ge=1)] = 500  # steps
+
+
+class Scenario(_Frozen):
+    """A validated scenario file. Build with ``load_scenario`` or ``parse_scenario``.
+
+    Models are frozen; the mappings inside (``Stage.traffic``, ``Stage.waypoints``) are plain
+    dicts and must be treated as read-only.
+    """
+
+    name: _Name
+    label: Annotated[Annotated[str, Field(min_length=1)] | None, BeforeValidator(_label)] = None
+    description: str = ""
+    seed: Annotated[_Int, Field(ge=0)] = 0
+    steps: Annotated[_Int, Field(ge=1)] = 50000
+    step_seconds: Annotated[_Num, Field(gt=0)] = 0.1
+    arena: Arena = Arena()
+    radio: Radio = Radio()
+    swarm: Swarm = Swarm()
+    nodes: Annotated[tuple[Node, ...], Field(min_length=2)]
+    walls: tuple[Wall, ...] = ()
+    jammers: tuple[Jammer, ...] = ()
+    node_speed: Annotated[_Num, Field(gt=0)] = 0.11  # m/s
+    stages: Annotated[tuple[Stage, ...], Field(min_length=1)]
+    controller: Annotated[str, Field(min_length=1)] = "mb1"
+    rhgn: RhgnSettings = RhgnSettings()
+
+    @model_validator(mode="after")
+    def _sane(self) -> Scenario:
+        problem = _first_problem(self)
+        if problem is not None:
+            path, rule = problem
+            raise PydanticCustomError("scenario_rule", "{path}: {rule}", {"path": path, "rule": rule})
+        return self
+
+    @property
+    def node_ids(self) -> tuple[NodeId, ...]:
+        """Node ids in file order."""
+        return tuple(n.id for n in self.nodes)
+
+    @property
+    def jammer_ids(self) -> tuple[str, ...]:
+        """Jammer ids in file order."""
+        return tuple(j.id for j in self.jammers)
+
+    @property
+    def total_packets(self) -> int:
+        """p: data packets of the run, the sum over stages."""
+        return sum(s.packets for s in self.stages)
+
+    def wall_segments(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every wall as straight segments, polylines expanded.
+
+        Returns ``segments``: (k, 2, 2) float64, metres, ``segments[i] = [[x0, y0], [x1, y1]]``;
+        and ``attenuation``: (k,) float64, dB per crossing. O(k); a fresh copy on every call.
+        """
+        segs: list[tuple[Point, Point]] = []
+        att: list[float] = []
+        for w in self.walls:
+            pts = w.points
+            for a, b in zip(pts[:-1], pts[1:]):
+                segs.append((a, b))
+                att.append(w.attenuation_db)
+        segments = np.array(segs, dtype=np.float64).reshape(len(segs), 2, 2)
+        return segments, np.array(att, dtype=np.float64)
+
+    def start_region(self) -> BaseGeometry:
+        """The swarm's start region as a shapely polygon, metres."""
+        return self.swarm.start.geometry()
+
+    def free_start_region(self) -> BaseGeometry:
+        """Where agents may start: the start region, at least the collision radius away from every
+        wall and from the arena's edge (shapely geometry, metres; possibly empty)."""
+        region = self.start_region()
+        r = self.swarm.collision_radius
+        if r <= 0:
+            return region
+        w, h = self.arena.width, self.arena.height
+        if w <= 2 * r or h <= 2 * r:
+            return Polygon()
+        # Absurd but finite inputs (1e308 m) overflow inside GEOS; the result is then meaningless
+        # but harmless, so the floating-point warning is not shown to the user.
+        with np.errstate(all="ignore"):
+            region = region.intersection(box(r, r, w - r, h - r))
+            if self.walls:
+                region = region.difference(union_all([LineString(x.points) for x in self.walls]).buffer(r))
+        return region
+
+
+# --------------------------------------------------------------------------------------------
+# Geometric and cross-reference rules (run once the schema holds)
+# --------------------------------------------------------------------------------------------
+
+
+_PLAIN_KEY = re.compile(r"^[^\s.\[\]'\"]+$")
+
+
+def _key_piece(key: Any) -> str:
+    """How a mapping key reads in a key path: ``.sink``, or ``['a b']`` when it is not plain."""
+    if isinstance(key, str) and _PLAIN_KEY.match(key) and key.isprintable():
+        return f".{key}"
+    if isinstance(key, int) and not isinstance(key, bool):
+        return f".{key}"
+    return f"[{_show(key)}]"
+
+
+def _pt(p: Point) -> str:
+    return f"[{_num(p[0])}, {_num(p[1])}]"
+
+
+def _ids(ids: typing.Iterable[str]) -> str:
+    return ", ".join(ids)
+
+
+def _first_problem(sc: Scenario) -> tuple[str, str] | None:
+    """The first broken cross-reference or geometric rule as (key path, rule), or None."""
+    a = sc.arena
+    where = f"(x 0..{_num(a.width)}, y 0..{_num(a.height)} m)"
+
+    seen: dict[str, int] = {}
+    for i, n in enumerate(sc.nodes):
+        if n.id in seen:
+            return f"nodes[{i}].id", f"duplicate node id {n.id!r} (also nodes[{seen[n.id]}])"
+        seen[n.id] = i
+        if not a.contains(n.position):
+            return f"nodes[{i}].position", f"{_pt(n.position)} is outside the arena {where}"
+
+    st = sc.swarm.start
+    x0, y0, x1, y1 = st.bounds
+    if not (a.contains((x0, y0)) and a.contains((x1, y1))):
+        shape = (
+            f"rect {_show(st.rect)}"
+            if st.kind == "rect"
+            else f"disc (center {_pt(st.center)}, radius {_num(st.radius)} m)"  # type: ignore[arg-type]
+        )
+        return "swarm.start", f"the start {shape} reaches outside the arena {where}"
+
+    for i, w in enumerate(sc.walls):
+        pts = w.points
+        for k in range(1, len(pts)):
+            if pts[k] == pts[k - 1]:
+                if w.polyline is None:
+                    return f"walls[{i}]", f"zero-length wall: start and end are both {_pt(pts[0])}"
+                return f"walls[{i}].polyline[{k}]", f"zero-length segment: {_pt(pts[k])} repeats polyline[{k - 1}]"
+
+    jseen: dict[str, int] = {}
+    for i, j in enumerate(sc.jammers):
+        if j.id in jseen:
+            return f"jammers[{i}].id", f"duplicate jammer id {j.id!r} (also jammers[{jseen[j.id]}])"
+        jseen[j.id] = i
+        if not a.contains(j.position):
+            return f"jammers[{i}].position", f"{_pt(j.position)} is outside the arena {where}"
+
+    free = sc.free_start_region()
+    if free.is_empty or not free.area > 1e-9:
+        return "swarm.start", (
+            f"no room to start: the start region lies entirely within collision_radius "
+            f"{_num(sc.swarm.collision_radius)} m of walls or the arena's edge"
+        )
+
+    node_set = set(seen)
+    for s, stage in enumerate(sc.stages):
+        base = f"stages[{s}]"
+        for nid in stage.traffic:
+            if nid not in node_set:
+                return f"{base}.traffic{_key_piece(nid)}", f"{nid!r} is not a node (nodes: {_ids(seen)})"
+        for key, attr in (("out", "out"), ("in", "in_")):
+            total = sum(getattr(t, attr) for t in stage.traffic.values())
+            if abs(total - 100.0) > TRAFFIC_SUM_TOLERANCE:
+                return f"{base}.traffic", (
+                    f"{key} percentages sum to {_num(round(total, 6))}; they must sum to 100 "
+                    f"(within {_num(TRAFFIC_SUM_TOLERANCE)})"
+                )
+        for nid, t in stage.traffic.items():
+            if t.out > 0 and not any(o != nid and u.in_ > 0 for o, u in stage.traffic.items()):
+                return f"{base}.traffic{_key_piece(nid)}", (
+                    f"{nid!r} sends packets (out {_num(t.out)}) but no other node receives any (in > 0)"
+                )
+        for k, jid in enumerate(stage.jammers_active):
+            if jid not in jseen:
+                known = f"jammers: {_ids(jseen)}" if jseen else "the scenario has no jammers"
+                return f"{base}.jammers_active[{k}]", f"{jid!r} is not a jammer ({known})"
+        for nid, pts in stage.waypoints.items():
+            if nid not in node_set:
+                return f"{base}.waypoints{_key_piece(nid)}", f"{nid!r} is not a node (nodes: {_ids(seen)})"
+            for k, p in enumerate(pts):
+                if not a.contains(p):
+                    return f"{base}.waypoints{_key_piece(nid)}[{k}]", f"{_pt(p)} is outside the arena {where}"
+    return None
+
+
+# --------------------------------------------------------------------------------------------
+# Pydantic errors -> one line
+# --------------------------------------------------------------------------------------------
+
+
+def _unwrap(ann: Any) -> tuple[Any, list[Any]]:
+    """Strip Annotated and Optional; return the bare type and the constraints met on the way."""
+    constraints: list[Any] = []
+    while True:
+        origin = typing.get_origin(ann)
+        if origin is Annotated:
+            args = typing.get_args(ann)
+            for m in args[1:]:
+                constraints.extend(m.metadata if isinstance(m, FieldInfo) else [m])
+            ann = args[0]
+        elif origin in (Union, types.UnionType):
+            rest = [t for t in typing.get_args(ann) if t is not type(None)]
+            if len(rest) != 1:
+                return ann, constraints
+            ann = rest[0]
+        else:
+            return ann, constraints
+
+
+def _is_model(ann: Any) -> bool:
+    return isinstance(ann, type) and issubclass(ann, BaseModel)
+
+
+def _model_keys(model: type[BaseModel]) -> list[str]:
+    """The file keys a model accepts (aliases where set)."""
+    return [f.alias or name for name, f in model.model_fields.items()]
+
+
+def _field_by_key(model: type[BaseModel], key: Any) -> FieldInfo | None:
+    for name, f in model.model_fields.items():
+        if (f.alias or name) == key:
+            return f
+    return None
+
+
+def _schema_child(ann: Any, token: str | int) -> tuple[Any, list[Any], str]:
+    """Step into the schema: the annotation under ``token``, its constraints and how the token
+    reads in a key path (``.key`` or ``[i]``). Unknown places give annotation None."""
+    bare, _ = _unwrap(ann)
+    if _is_model(bare):
+        f = _field_by_key(bare, token)
+        if f is None:
+            return None, [], _key_piece(token)
+        inner, cons = _unwrap(f.annotation)
+        return inner, list(f.metadata) + cons, _key_piece(token)
+    origin = typing.get_origin(bare)
+    args = typing.get_args(bare)
+    if origin is dict:
+        inner, cons = _unwrap(args[1])
+        return inner, cons, _key_piece(token)
+    if origin in (tuple, list) and isinstance(token, int):
+        if origin is tuple and not (len(args) == 2 and args[1] is Ellipsis):
+            elem = args[token] if 0 <= token < len(args) else None
+        else:
+            elem = args[0] if args else None
+        inner, cons = _unwrap(elem) if elem is not None else (None, [])
+        return inner, cons, f"[{token}]"
+    return None, [], f"[{token}]" if isinstance(token, int) else _key_piece(token)
+
+
+def _expected(ann: Any, constraints: list[Any]) -> str:
+    """'an integer >= 1', 'a number from 0 to 100', ... for a leaf of the schema."""
+    kind = "an integer" if ann is int else "a number"
+    lo = next((c for c in constraints if isinstance(c, (Ge, Gt))), None)
+    hi = next((c for c in constraints if isinstance(c, (Le, Lt))), None)
+    if isinstance(lo, Ge) and isinstance(hi, Le):
+        return f"{kind} from {_num(lo.ge)} to {_num(hi.le)}"
+    parts = [kind]
+    if isinstance(lo, Ge):
+        parts.append(f">= {_num(lo.ge)}")
+    elif isinstance(lo, Gt):
+        parts.append(f"> {_num(lo.gt)}")
+    if isinstance(hi, Le):
+        parts.append(f"<= {_num(hi.le)}")
+    elif isinstance(hi, Lt):
+        parts.append(f"< {_num(hi.lt)}")
+    return " ".join(parts)
+
+
+def _did_you_mean(word: Any, choices: list[str]) -> str | None:
+    close = difflib.get_close_matches(str(word), choices, n=1, cutoff=0.6)
+    return close[0] if close else None
+
+
+def _rule_for(err: dict[str, Any], ann: Any, constraints: list[Any], parent: Any) -> str:
+    """Short wording for one pydantic error (type -> rule), naming the offending value."""
+    t = err["type"]
+    ctx = err.get("ctx") or {}
+    got = _show(err.get("input"))
+    if t == "missing":
+        return "required key is missing"
+    if t in ("extra_forbidden", "invalid_key"):  # invalid_key: a non-string key such as 5
+        allowed = _model_keys(parent) if _is_model(parent) else []
+        guess = _did_you_mean(err["loc"][-1], allowed)
+        if guess:
+            return f"unknown key (did you mean {guess!r}?)"
+        return f"unknown key (allowed: {', '.join(allowed)})" if allowed else "unknown key"
+    if t in ("integer_type", "number_type"):
+        return f"must be {_expected(int if t == 'integer_type' else float, constraints)}, got {ctx.get('got', got)}"
+    if t in ("greater_than", "greater_than_equal"):
+        return f"must be {_expected(ann, constraints)}, got {got}"
+    if t == "less_than_equal":
+        return f"{got} is above {_num(ctx['le'])}"
+    if t == "less_than":
+        return f"{got} must be below {_num(ctx['lt'])}"
+    if t == "finite_number":
+        return f"must be a finite number, got {got}"
+    if t == "string_type":
+        return f"must be a string, got {got}"
+    if t == "string_too_short":
+        return "must not be empty"
+    if t == "literal_error":
+        rule = f"must be {ctx.get('expected', 'one of the allowed values')}, got {got}"
+        if typing.get_origin(ann) is Literal:
+            guess = _did_you_mean(err.get("input"), [str(a) for a in typing.get_args(ann)])
+            if guess:
+                rule += f" (did you mean {guess!r}?)"
+        return rule
+    if t in ("tuple_type", "list_type", "iterable_type"):
+        return f"must be a list, got {got}"
+    if t in ("dict_type", "model_type", "model_attributes_type", "mapping_type"):
+        return f"must be a mapping, got {got}"
+    if t == "too_short":
+        return f"must have at least {_entries(ctx.get('min_length'))}, got {ctx.get('actual_length')}"
+    if t == "too_long":
+        return f"must have at most {_entries(ctx.get('max_length'))}, got {ctx.get('actual_length')}"
+    if t in ("value_error", "assertion_error"):
+        return str(ctx.get("error", err["msg"]))
+    if t in ("point", "corners", "form", "ident", "name", "seeds", "grid_key", "unique"):
+        return err["msg"]  # our own PydanticCustomErrors, already worded
+    msg = err["msg"]
+    return f"{msg[:1].lower()}{msg[1:]}, got {got}"
+
+
+def _entries(n: Any) -> str:
+    return f"{n} entry" if n == 1 else f"{n} entries"
+
+
+def _located(err: dict[str, Any], root: type[BaseModel]) -> tuple[str | None, str]:
+    """(key path, rule) for one pydantic error, with the schema walked along its location."""
+    if err["type"] == "scenario_rule":
+        return err["ctx"]["path"], err["ctx"]["rule"]
+    loc = list(err["loc"])
+    is_key = bool(loc) and loc[-1] == "[key]"
+    if is_key:
+        loc = loc[:-1]
+    ann: Any = root
+    parent: Any = None
+    constraints: list[Any] = []
+    path = ""
+    for tok in loc:
+        parent = ann
+        ann, constraints, piece = _schema_child(ann, tok)
+        path += piece
+    if is_key:
+        ann, constraints = str, []
+    rule = _rule_for(err, ann, constraints, parent)
+    # grid_key errors already speak of the key itself.
+    prefix = is_key and err["type"] != "grid_key"
+    return (path.lstrip(".") or None), (f"key {rule}" if prefix else rule)
+
+
+def _first_error(exc: ValidationError) -> dict[str, Any]:
+    errors = exc.errors(include_url=False)
+    # An unknown key is the likeliest cause of the other errors (a misspelt required key also
+    # shows up as "missing"), so it is the one to report.
+    return next((e for e in errors if e["type"] in ("extra_forbidden", "invalid_key")), errors[0])
+
+
+def _from_validation_error(exc: ValidationError, source: str, root: type[BaseModel]) -> ScenarioError:
+    path, rule = _located(_first_error(exc), root)
+    return ScenarioError(source, path, rule)
+
+
+# --------------------------------------------------------------------------------------------
+# Files
+# --------------------------------------------------------------------------------------------
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """yaml.SafeLoader (same safety as yaml.safe_load) that rejects duplicate keys, which
+    PyYAML would otherwise silently resolve to the last one."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node, deep=True)
+            try:
+                duplicate = key in seen
+            except TypeError:  # unhashable key: the base class reports it
+                continue
+            if duplicate:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping", node.start_mark, f"duplicate key {_show(key)}", key_node.start_mark
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+def read_mapping(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read a YAML file whose top level must be a mapping (a scenario or a study).
+
+    Raises ScenarioError with one line for a missing/unreadable file, a YAML syntax error
+    (``FILE: line N: YAML syntax error: ...``), an empty file or a top level that is not a mapping.
+    """
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(source, None, "file not found") from None
+    except IsADirectoryError:
+        raise ScenarioError(source, None, "is a directory, not a file") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(source, None, "cannot read file: not UTF-8 text") from None
+    except OSError as exc:
+        raise ScenarioError(source, None, f"cannot read file: {exc.strerror or exc}") from None
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f"line {mark.line + 1}: " if mark is not None else ""
+        raise ScenarioError(source, None, f"{where}YAML syntax error: {exc.problem or exc.context}") from None
+    except yaml.YAMLError as exc:
+        raise ScenarioError(source, None, f"YAML syntax error: {exc}") from None
+    if data is None:
+        raise ScenarioError(source, None, "file is empty (expected a mapping of keys)")
+    if not isinstance(data, dict):
+        raise ScenarioError(source, None, f"top level must be a mapping of keys, got {_type_word(data)}")
+    return data
+
+
+def _type_word(v: Any) -> str:
+    if isinstance(v, (list, tuple)):
+        return "a list"
+    if isinstance(v, str):
+        return f"the string {_show(v)}"
+    return _show(v)
+
+
+def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
+    """Validate plain data (as read from YAML) into a Scenario.
+
+    ``source`` names the file in error messages. Raises ScenarioError (one line) on the first
+    schema, cross-reference or geometric problem.
+    """
+    if not isinstance(data, dict):
+        raise ScenarioError(source, None, f"top level must be a mapping of keys, got {_type_word(data)}")
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise _from_validation_error(exc, source, Scenario) from None
+
+
+def load_scenario(path: str | os.PathLike[str]) -> Scenario:
+    """Read and validate a scenario YAML file; errors are one-line ScenarioErrors naming the file."""
+    return parse_scenario(read_mapping(path), source=str(path))
+
+
+def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
+    """Plain data (lists, dicts, str, float, int, None) with every default filled in.
+
+    YAML- and JSON-dumpable; ``parse_scenario(scenario_to_dict(sc)) == sc``.
+    """
+    return sc.model_dump(mode="json", by_alias=True)
+
+
+def scenario_hash(sc: Scenario) -> str:
+    """sha256 hex digest of the canonical JSON (sorted keys, no whitespace) of the scenario."""
+    canonical = json.dumps(scenario_to_dict(sc), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(canonical.encode("utf-8")).hexdigest()
+
+
+def dump_scenario(sc: Scenario, path: str | os.PathLike[str]) -> None:
+    """Write the scenario, defaults filled, as YAML; atomically (temporary file, then rename)."""
+    text = yaml.safe_dump(scenario_to_dict(sc), sort_keys=False, default_flow_style=None, allow_unicode=True)
+    target = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise

@@ -1,0 +1,183 @@
+"""What each agent senses at the start of a step: neighbours, walls, jamming, packets."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Observation", "Sensing"]
+
+
+@dataclass
+class Observation:
+    """One step's sensing for every agent (DESIGN §4.8). A = agents, n = devices (agents, then nodes).
+
+    Neighbours are the devices whose beacon the agent could decode without interference
+    (mean link budget, no shadowing); their positions are exact (ToF + triangulation).
+    """
+
+    step: int
+    n_agents: int
+    buffer: int
+    max_speed: float                 # m/s
+    lidar_range: float               # m
+    positions: np.ndarray            # (n, 2) m, true positions of all devices
+    nbr: np.ndarray                  # (A, n) bool, agent a decoded device j's beacon
+    nbr_dist: np.ndarray             # (A, n) m, inf where not a neighbour
+    nbr_rx: np.ndarray               # (A, n) dBm, -inf where not a neighbour
+    fill: np.ndarray                 # (n,) packets held by every device
+    wall_dist: np.ndarray            # (A,) m to the closest wall point within LIDAR range, inf if none
+    wall_dir: np.ndarray             # (A, 2) unit vector toward it, (0, 0) if none
+    jam_dbm: np.ndarray              # (A,) dBm, summed power of the active jammers
+    jam_dir: np.ndarray              # (A, 2) unit vector toward the strongest active jammer, or 0
+    noise_dbm: np.ndarray            # (A,) dBm, floor + jammers + transmissions heard last step
+    head: np.ndarray                 # (A,) packet at the head of the buffer, -1 if empty
+    sink: np.ndarray                 # (A,) device index of the handled packet's destination
+    source: np.ndarray               # (A,) device index of the handled packet's origin
+    sink_pos: np.ndarray             # (A, 2) assumed position of the sink
+    source_pos: np.ndarray           # (A, 2) assumed position of the source
+    packet_dest: np.ndarray          # (P,) destination device of every packet so far
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def agent_pos(self) -> np.ndarray:
+        return self.positions[: self.n_agents]
+
+    def next_hops(self, agents: np.ndarray, packets: np.ndarray) -> np.ndarray:
+        """(k,) greedy next hop of packet ``packets[i]`` held by ``agents[i]``, or -1.
+
+        The neighbour closest to the packet's destination that is closer to it than the agent
+        itself and has room; network nodes are hops only for packets addressed to them.
+        Entries with packet -1 get -1. Cost O(k·n).
+        """
+        k = len(agents)
+        out = np.full(k, -1, np.int64)
+        has = packets >= 0
+        if not has.any():
+            return out
+        a = agents[has]
+        dest = self.packet_dest[packets[has]]
+        A = self.n_agents
+        dpos = self.sink_pos_for(a, dest)
+        d_dev = np.linalg.norm(self.positions[None, :, :] - dpos[:, None, :], axis=2)
+        d_self = np.linalg.norm(self.positions[a] - dpos, axis=1)
+        ok = self.nbr[a].copy()
+        # Room for this packet: a free slot and under the per-destination reservation.
+        by_dest = self.extra["by_dest"]
+        ok[:, :A] &= (self.fill[:A] < self.buffer)[None, :] & \
+            (by_dest[:A, dest - A].T < self.extra["per_dest"])
+        node_cols = np.arange(A, self.positions.shape[0])
+        ok[:, A:] &= node_cols[None, :] == dest[:, None]
+        d_dev = np.where(ok & (d_dev < d_self[:, None]), d_dev, np.inf)
+        best = np.argmin(d_dev, axis=1)
+        found = np.isfinite(d_dev[np.arange(len(a)), best])
+        out[np.flatnonzero(has)] = np.where(found, best, -1)
+        return out
+
+    def greedy_forward(self, agents: np.ndarray, depth: int = 10) -> tuple[np.ndarray, np.ndarray]:
+        """(target (k,), packet (k,)): each agent forwards its head packet to its greedy next hop;
+        when the head has none, the first of its first ``depth`` packets bound for another
+        destination is tried (so an acknowledgement is not stuck behind data that cannot move).
+        -1 where nothing can go. The next hop depends only on the destination, so at most two
+        `next_hops` evaluations are made whatever the buffer holds."""
+        k = len(agents)
+        heads = self.head[agents]
+        target = self.next_hops(agents, heads)
+        packet = np.where(target >= 0, heads, -1)
+        stuck = np.flatnonzero((target < 0) & (heads >= 0))
+        if len(stuck):
+            queues = self.extra["queues"]
+            dests = self.packet_dest
+            alt = np.full(len(stuck), -1, np.int64)
+            for i, a_i in enumerate(stuck):
+                q = queues[agents[a_i]]
+                d0 = dests[q[0]]
+                for j, pk in enumerate(q):
+                    if j >= depth:
+                        break
+                    if dests[pk] != d0:
+                        alt[i] = pk
+                        break
+            has = alt >= 0
+            if has.any():
+                hop = self.next_hops(agents[stuck[has]], alt[has])
+                sel = stuck[has]
+                target[sel] = hop
+                packet[sel] = np.where(hop >= 0, alt[has], -1)
+        return target, packet
+
+    def sink_pos_for(self, agents: np.ndarray, dest: np.ndarray) -> np.ndarray:
+        """(k, 2) position agent ``agents[i]`` assumes for device ``dest[i]``."""
+        known = self.extra["known_pos"]              # (A, N, 2) assumed node positions
+        pos = self.positions[dest].copy()
+        is_node = dest >= self.n_agents
+        if is_node.any():
+            ai = agents[is_node]
+            di = dest[is_node]
+            seen = self.nbr[ai, di]
+            assumed = known[ai, di - self.n_agents]
+            pos[is_node] = np.where(seen[:, None], self.positions[di], assumed)
+        return pos
+
+
+class Sensing:
+    """Per-agent sensing memory that persists between steps (assumed node positions, last
+    handled packet) and the construction of each step's `Observation`."""
+
+    def __init__(self, n_agents: int, node_positions: np.ndarray, default_pair: tuple[int, int]):
+        self.n_agents = n_agents
+        n_nodes = len(node_positions)
+        # Agents start knowing where the network nodes were at deployment; a node they hear
+        # updates its entry (mobile nodes are otherwise assumed where last heard).
+        self.known_pos = np.repeat(node_positions[None, :, :], n_agents, axis=0).astype(float)
+        self.sink = np.full(n_agents, n_agents + default_pair[1], np.int64)
+        self.source = np.full(n_agents, n_agents + default_pair[0], np.int64)
+        self.n_nodes = n_nodes
+
+    def set_default_pair(self, pair: tuple[int, int]) -> None:
+        """New stage: agents that hold nothing assume the stage's main origin → destination."""
+        self.sink[:] = self.n_agents + pair[1]
+        self.source[:] = self.n_agents + pair[0]
+
+    def observe(self, step, positions, links, fill, heads, packet_origin, packet_dest,
+                walls_sense, jam_sense, noise_dbm, buffer, max_speed, lidar_range,
+                queues, by_dest, per_dest) -> Observation:
+        """Build the step's observation.
+
+        links: (src, dst, rx_dbm) directed beacon links of the channel.
+        """
+        A = self.n_agents
+        n = positions.shape[0]
+        src, dst, rx = links
+        mine = dst < A
+        src, dst, rx = src[mine], dst[mine], rx[mine]
+        nbr = np.zeros((A, n), bool)
+        nbr[dst, src] = True
+        nbr_rx = np.full((A, n), -np.inf)
+        nbr_rx[dst, src] = rx
+        nbr_dist = np.full((A, n), np.inf)
+        nbr_dist[dst, src] = np.linalg.norm(positions[src] - positions[dst], axis=1)
+        node_seen = nbr[:, A:]
+        if node_seen.any():
+            ai, ni = np.nonzero(node_seen)
+            self.known_pos[ai, ni] = positions[A + ni]
+        has = heads >= 0
+        if has.any():
+            hp = heads[has]
+            self.sink[has] = packet_dest[hp]
+            self.source[has] = packet_origin[hp]
+        obs = Observation(
+            step=step, n_agents=A, buffer=buffer, max_speed=max_speed, lidar_range=lidar_range,
+            positions=positions, nbr=nbr, nbr_dist=nbr_dist, nbr_rx=nbr_rx, fill=fill,
+            wall_dist=walls_sense[0], wall_dir=walls_sense[1],
+            jam_dbm=jam_sense[0], jam_dir=jam_sense[1], noise_dbm=noise_dbm,
+            head=heads, sink=self.sink.copy(), source=self.source.copy(),
+            sink_pos=np.zeros((A, 2)), source_pos=np.zeros((A, 2)),
+            packet_dest=packet_dest, extra={"known_pos": self.known_pos, "queues": queues,
+                                         "by_dest": by_dest, "per_dest": per_dest},
+        )
+        agents = np.arange(A)
+        obs.sink_pos = obs.sink_pos_for(agents, obs.sink)
+        obs.source_pos = obs.sink_pos_for(agents, obs.source)
+        return obs

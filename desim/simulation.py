@@ -1,0 +1,477 @@
+"""The simulation kernel: one run of one scenario, scheduled step by step on a SimPy environment."""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+import numpy as np
+import simpy
+
+import radio
+
+from .behaviour import NO_TX, ControllerContext, make_controller
+from .errors import DesimError
+from .linkstats import LinkStats
+from .seeds import Streams
+from .sensing import Observation, Sensing
+from .traffic import Traffic
+from .trace import Trace
+
+__all__ = ["Simulation"]
+
+# Phase offsets inside a step (SimPy's clock counts steps). Contention mini-slots fall in
+# [_CONTEND, _RECEIVE); the remaining phases follow in DESIGN §3 order.
+_CONTEND = 0.05
+_RECEIVE = 0.60
+_MOVE = 0.70
+_PERIODIC = 0.90
+
+
+def _primary_pair(out_pct: np.ndarray, in_pct: np.ndarray) -> tuple[int, int]:
+    """The stage's main origin → destination (highest out %, highest in % among the others;
+    first in file order on ties). Agents holding no packet assume it; traces report its
+    connectivity."""
+    o = int(np.argmax(out_pct))
+    w = in_pct.astype(float).copy()
+    w[o] = -1.0
+    return o, int(np.argmax(w))
+
+
+class Simulation:
+    """Everything of one run: world state as numpy arrays over devices, the radio channel, the
+    traffic, the controller and the SimPy environment that orders their work.
+
+    Devices are indexed agents ``0..A−1`` then network nodes ``A..A+N−1``.
+
+    Parameters
+    ----------
+    scenario: a validated `desim.scenario.Scenario`.
+    controller: controller name (``mb1``, ``mb2``, ``mb3``, ``rand``, ``rhgn``).
+    seed: run seed, combined with the scenario's own seed into the run's root SeedSequence.
+    steps: override of the scenario's T.
+    early_stop: end at the first step at which every packet is delivered and acknowledged
+        (the benchmark turns it off to time full-length runs).
+    debug: check packet conservation every step.
+    observers: callables ``f(sim, obs)`` called after sensing each step (pattern recording).
+    """
+
+    def __init__(
+        self,
+        scenario: Any,
+        controller: str = "mb1",
+        seed: int = 0,
+        *,
+        steps: int | None = None,
+        early_stop: bool = True,
+        debug: bool = False,
+        trace_every: int = 1,
+        observers: list[Callable[["Simulation", Observation], None]] | None = None,
+        scenario_dir: str | None = None,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> None:
+        sc = scenario
+        self.scenario = sc
+        self.controller_name = controller
+        self.seed = int(seed)
+        self.T = int(steps if steps is not None else sc.steps)
+        if self.T <= 0:
+            raise DesimError(f"steps: {self.T} must be >= 1")
+        self.dt = float(sc.step_seconds)
+        self.early_stop = early_stop
+        self.debug = debug
+        self.observers = list(observers or [])
+        self.progress = progress
+        self.streams = Streams(sc.seed, self.seed)
+
+        sw = sc.swarm
+        self.A = A = int(sw.size)
+        self.node_ids = [nd.id for nd in sc.nodes]
+        self.N = N = len(self.node_ids)
+        self.n = A + N
+        self.max_speed = float(sw.max_speed)
+        self.radius = float(sw.collision_radius)
+        self.buffer = int(sw.buffer)
+        self.lidar_range = float(sw.lidar_range)
+        self.arena = (float(sc.arena.width), float(sc.arena.height))
+
+        # -- radio ------------------------------------------------------------------------------
+        r = sc.radio
+        self.path_loss = radio.LogDistance(
+            exponent=r.path_loss_exponent,
+            reference_distance_m=r.reference_distance_m,
+            reference_loss_db=r.reference_loss_db,
+        )
+        segs, att = sc.wall_segments()
+        self.walls = radio.Walls(segs, att)
+        self.jammer_ids = [j.id for j in sc.jammers]
+        jpos = np.array([j.position for j in sc.jammers], float).reshape(-1, 2)
+        jpow = np.array([j.power_dbm for j in sc.jammers], float)
+        self.jammers = radio.Jammers(jpos, jpow, self.path_loss, self.walls)
+        self.shadowing = radio.Shadowing(r.shadowing_sigma_db, r.shadowing)
+        self.channel = radio.Channel(
+            self.path_loss, self.walls, self.jammers,
+            tx_power_dbm=r.tx_power_dbm, noise_floor_dbm=r.noise_floor_dbm,
+            sensitivity_dbm=r.sensitivity_dbm, snir_threshold_db=r.snir_threshold_db,
+            carrier_sense_dbm=r.carrier_sense_dbm, shadowing=self.shadowing,
+        )
+        self.sensitivity = float(r.sensitivity_dbm)
+        self.noise_floor = float(r.noise_floor_dbm)
+        self.backoff_base = int(r.backoff_slots)
+        self.cw = np.full(self.n, self.backoff_base, np.int64)
+        self._slot_dt = (_RECEIVE - _CONTEND) / (4 * self.backoff_base + 1)
+
+        # -- world ------------------------------------------------------------------------------
+        self.positions = np.zeros((self.n, 2))
+        self.positions[A:] = np.array([nd.position for nd in sc.nodes], float)
+        self.positions[:A] = self._place_agents(self.streams.placement)
+        self.active_jammers = np.zeros(len(self.jammer_ids), bool)
+        self.noise_dbm = np.full(A, self.noise_floor)
+        self.undecoded_dbm = np.full(A, -np.inf)
+        self.loud_dir = np.zeros((A, 2))
+        self.velocity = np.zeros((A, 2))
+
+        # -- traffic ----------------------------------------------------------------------------
+        self.traffic = Traffic(A, N, self.buffer)
+        self.total_packets = int(sum(st.packets for st in sc.stages))
+        self.stage = -1
+        self._stage_pcts: list[tuple[np.ndarray, np.ndarray]] = []
+        for st in sc.stages:
+            out = np.array([self._pct(st, nid, "out") for nid in self.node_ids], float)
+            inn = np.array([self._pct(st, nid, "in") for nid in self.node_ids], float)
+            self._stage_pcts.append((out, inn))
+        self.sensing = Sensing(A, self.positions[A:], _primary_pair(*self._stage_pcts[0]))
+        self._waypoints: dict[int, list[np.ndarray]] = {}
+
+        # -- controller -------------------------------------------------------------------------
+        labels = list(getattr(sc, "_labels", []) or [])
+        options = {}
+        if getattr(sc, "rhgn", None) is not None:
+            options = sc.rhgn.model_dump() if hasattr(sc.rhgn, "model_dump") else dict(sc.rhgn)
+        ctx = ControllerContext(n_agents=A, rng=self.streams.behaviour, options=options,
+                                labels=labels, scenario_dir=scenario_dir, dt=self.dt)
+        self.controller = make_controller(controller, ctx)
+
+        # -- outputs ----------------------------------------------------------------------------
+        self.trace = Trace(self.T, A, trace_every)
+        self.links = LinkStats(self.sensitivity)
+        self.end_step: int | None = None
+        self.completed_step: int | None = None   # T_s of a run that delivered everything
+        self.transmissions = 0
+        self.last_obs: Observation | None = None
+
+        # -- kernel -----------------------------------------------------------------------------
+        self.env = simpy.Environment()
+        self._finished = self.env.event()
+        self._stage_done = self.env.event()
+        self.env.process(self._stages())
+        self.env.process(self._steps())
+        self.env.process(self._node_motion())
+
+    # ------------------------------------------------------------------------------------------
+    @staticmethod
+    def _pct(stage: Any, node_id: str, key: str) -> float:
+        tr = stage.traffic.get(node_id) if hasattr(stage.traffic, "get") else None
+        if tr is None:
+            return 0.0
+        return float(getattr(tr, "in_" if key == "in" else key))
+
+    def _place_agents(self, rng: np.random.Generator) -> np.ndarray:
+        """Uniform in the start region, clear of walls by the collision radius (rejection)."""
+        start = self.scenario.swarm.start
+        out = np.zeros((self.A, 2))
+        filled = 0
+        for _ in range(1000):
+            k = max(4 * (self.A - filled), 16)
+            if getattr(start, "rect", None) is not None:
+                (x0, y0), (x1, y1) = start.rect
+                pts = np.column_stack([rng.uniform(min(x0, x1), max(x0, x1), k),
+                                       rng.uniform(min(y0, y1), max(y0, y1), k)])
+            else:
+                c = np.asarray(start.center, float)
+                rad = float(start.radius) * np.sqrt(rng.random(k))
+                ang = rng.uniform(0, 2 * np.pi, k)
+                pts = c + np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
+            w, h = self.arena
+            inside = ((pts[:, 0] >= self.radius) & (pts[:, 0] <= w - self.radius)
+                      & (pts[:, 1] >= self.radius) & (pts[:, 1] <= h - self.radius))
+            dist, _ = self.walls.distance_to_nearest(pts)
+            good = pts[inside & (dist > self.radius)]
+            take = min(len(good), self.A - filled)
+            out[filled:filled + take] = good[:take]
+            filled += take
+            if filled == self.A:
+                return out
+        raise DesimError("swarm.start: no room for the agents clear of walls in the start region")
+
+    # -- periodic processes ---------------------------------------------------------------------
+    def _begin_stage(self, index: int) -> None:
+        sc = self.scenario
+        st = sc.stages[index]
+        self.stage = index
+        out, inn = self._stage_pcts[index]
+        self.traffic.start_stage(index, int(st.packets), out, inn, self.streams.traffic)
+        active = set(st.jammers_active)
+        self.active_jammers = np.array([j in active for j in self.jammer_ids], bool)
+        self.shadowing.reset()
+        self.sensing.set_default_pair(_primary_pair(out, inn))
+        self._pair = tuple(self.A + i for i in _primary_pair(out, inn))
+        self._waypoints = {}
+        for nid, pts in (st.waypoints or {}).items():
+            self._waypoints[self.A + self.node_ids.index(nid)] = [np.asarray(p, float) for p in pts]
+
+    def _stages(self):
+        """Stage changes and jammer schedules: each stage starts when the previous one's data
+        and acknowledgements are all home; after the last, the run is finished."""
+        for index in range(len(self.scenario.stages)):
+            self._begin_stage(index)
+            yield self._stage_done
+            self._stage_done = self.env.event()
+        if self.early_stop and not self._finished.triggered:
+            self._finished.succeed()
+
+    def _node_motion(self):
+        """Mobile nodes follow their stage's waypoints in straight lines at node_speed."""
+        step_len = float(self.scenario.node_speed) * self.dt
+        yield self.env.timeout(_MOVE + 0.05)
+        while True:
+            for dev, pts in self._waypoints.items():
+                budget = step_len
+                pos = self.positions[dev]
+                while pts and budget > 0:
+                    vec = pts[0] - pos
+                    d = float(np.hypot(*vec))
+                    if d <= budget:
+                        pos = pts.pop(0).copy()
+                        budget -= d
+                    else:
+                        pos = pos + vec * (budget / d)
+                        budget = 0.0
+                self.positions[dev] = pos
+            yield self.env.timeout(1)
+
+    def _steps(self):
+        """The step loop: sense, decide, contend, receive, move, periodic work (DESIGN §3)."""
+        env = self.env
+        for k in range(self.T):
+            obs = self._sense(k)
+            intents = self._decide(obs)
+            yield from self._contend(k, intents)
+            yield env.timeout(k + _RECEIVE - env.now)
+            self._receive(intents)
+            yield env.timeout(k + _MOVE - env.now)
+            self._move()
+            yield env.timeout(k + _PERIODIC - env.now)
+            self._periodic(k, obs)
+            # Let the stage process react to a finished stage within this step (next stage's
+            # packets exist from step k+1; a finished run ends at T_s = k+1).
+            yield env.timeout(0)
+            if self._finished.triggered:
+                self.end_step = k + 1
+                return
+            if self.progress is not None and (k + 1) % 500 == 0:
+                self.progress(k + 1, self.T)
+            yield env.timeout(k + 1 - env.now)
+        self.end_step = self.T
+        if not self._finished.triggered:
+            self._finished.succeed()
+
+    # -- phases ---------------------------------------------------------------------------------
+    def _sense(self, step: int) -> Observation:
+        A = self.A
+        self.channel.update(self.positions)
+        links = self.channel.beacon_links(self.active_jammers)
+        pos = self.positions[:A]
+        wd, wdir = self.walls.distance_to_nearest(pos)
+        far = wd > self.lidar_range
+        wd = np.where(far, np.inf, wd)
+        wdir = np.where(far[:, None], 0.0, wdir)
+        if len(self.jammer_ids) and self.active_jammers.any():
+            jmw = self.jammers.total_mw_at(pos, self.active_jammers)
+            with np.errstate(divide="ignore"):
+                jdbm = 10.0 * np.log10(jmw)
+            idx, _ = self.jammers.strongest(pos, self.active_jammers)
+            vec = self.jammers.positions[np.maximum(idx, 0)] - pos
+            norm = np.linalg.norm(vec, axis=1, keepdims=True)
+            jdir = np.where((idx[:, None] >= 0) & (norm > 0), vec / np.maximum(norm, 1e-12), 0.0)
+        else:
+            jdbm = np.full(A, -np.inf)
+            jdir = np.zeros((A, 2))
+        heads = np.array([self.traffic.head(a) for a in range(A)], np.int64)
+        obs = self.sensing.observe(
+            step, self.positions, links, self.traffic.fill, heads,
+            self.traffic.origins, self.traffic.dests, (wd, wdir), (jdbm, jdir),
+            self.noise_dbm, self.buffer, self.max_speed, self.lidar_range,
+            self.traffic.queues, self.traffic.by_dest, self.traffic.per_dest,
+        )
+        obs.extra["stage"] = self.stage
+        obs.extra["undecoded_dbm"] = self.undecoded_dbm
+        obs.extra["loud_dir"] = self.loud_dir
+        for f in self.observers:
+            f(self, obs)
+        self.last_obs = obs
+        return obs
+
+    def _decide(self, obs: Observation) -> list[tuple[int, int, int]]:
+        """Intents as (sender, target, packet); target radio.BROADCAST with packet −1 for a
+        belief broadcast."""
+        A = self.A
+        dec = self.controller.decide(obs)
+        self.velocity = dec.velocity
+        intents: list[tuple[int, int, int]] = []
+        bcast = self.controller.broadcasting(obs.step)
+        for a in range(A):
+            if bcast[a]:
+                intents.append((a, radio.BROADCAST, -1))
+            elif dec.target[a] != NO_TX and dec.packet[a] >= 0:
+                intents.append((a, int(dec.target[a]), int(dec.packet[a])))
+        intents.extend(self._node_intents(obs))
+        return intents
+
+    def _node_intents(self, obs: Observation) -> list[tuple[int, int, int]]:
+        """Each node with waiting packets hands its head packet to the agent in range with room
+        that is closest to the packet's destination (or straight to the destination node)."""
+        A = self.A
+        out = []
+        dests = self.traffic.dests
+        for dev in range(A, self.n):
+            pkt = self.traffic.head(dev)
+            if pkt < 0:
+                continue
+            dst = int(dests[pkt])
+            if np.isfinite(self.channel.mean_rx_dbm[dev, dst]) and \
+                    self.channel.mean_rx_dbm[dev, dst] >= self.sensitivity:
+                out.append((dev, dst, pkt))
+                continue
+            col = dst - A
+            cand = obs.nbr[:, dev] & (self.traffic.fill[:A] < self.buffer) & \
+                (self.traffic.by_dest[:A, col] < self.traffic.per_dest)
+            if not cand.any():
+                continue
+            idx = np.flatnonzero(cand)
+            d = np.linalg.norm(self.positions[idx] - self.positions[dst], axis=1)
+            out.append((dev, int(idx[np.argmin(d)]), pkt))
+        return out
+
+    def _contend(self, step: int, intents: list[tuple[int, int, int]]):
+        """CSMA in mini-slots: each sender waits its backoff slot (a SimPy timeout at a fractional
+        time), senses, and transmits if the channel is clear, else defers to the next step."""
+        self._step_channel = ch = self.channel.begin_step(self.streams.radio, self.active_jammers)
+        self._started: list[tuple[int, int, int]] = []
+        if not intents:
+            return
+        rng = self.streams.mac
+        senders = np.array([i[0] for i in intents])
+        slots = rng.integers(0, self.cw[senders])
+        env = self.env
+        for s in np.unique(slots):
+            yield env.timeout(step + _CONTEND + s * self._slot_dt - env.now)
+            group = [intents[i] for i in np.flatnonzero(slots == s)]
+            # Same-slot senders sense before any of them starts: they collide, as in CSMA.
+            clear = [ch.clear_to_send(g[0]) for g in group]
+            for g, ok in zip(group, clear):
+                if ok:
+                    ch.start(g[0], g[1])
+                    self._started.append(g)
+                    self.cw[g[0]] = self.backoff_base
+                else:
+                    self.cw[g[0]] = min(self.cw[g[0]] * 2, 4 * self.backoff_base)
+
+    def _receive(self, intents) -> None:
+        ch = self._step_channel
+        started = self._started
+        self.transmissions = len(started)
+        A = self.A
+        rec = ch.resolve()
+        for k, (snd, tgt, pkt) in enumerate(started):
+            if tgt == radio.BROADCAST:
+                payload = self.controller.belief(snd)
+                for r in rec.decoded_by(k):
+                    if r < A:
+                        self.controller.receive_belief(int(r), payload)
+            elif rec.taken[tgt] == k and self.traffic.has_room(tgt, pkt):
+                self.traffic.transfer(pkt, snd, tgt)
+        self._hearing(rec)
+
+    def _hearing(self, rec) -> None:
+        """What each agent heard this step, sensed at the next: total noise (floor + jammers +
+        other transmissions, DESIGN §4.3) and the part of it above the floor that it could not
+        decode (jammers, collisions, overheard weaker packets) with the direction of the
+        strongest undecoded transmission — MB-3's jamming detector and its false positives."""
+        A = self.A
+        base_mw = 10.0 ** (self.channel.noise_dbm(self.active_jammers)[:A] / 10.0)
+        m = len(rec.senders)
+        if m == 0:
+            total = base_mw
+            undecoded = base_mw - 10.0 ** (self.noise_floor / 10.0)
+            loud = np.zeros((A, 2))
+        else:
+            rx_mw = 10.0 ** (rec.rx_dbm[:, :A] / 10.0)
+            own = rec.senders < A
+            rx_mw[np.flatnonzero(own), rec.senders[own]] = 0.0   # a sender does not hear itself
+            total = base_mw + rx_mw.sum(axis=0)
+            cap = rec.captured[:A]
+            got = cap >= 0
+            decoded_mw = np.zeros(A)
+            decoded_mw[got] = rx_mw[cap[got], np.flatnonzero(got)]
+            undecoded = total - decoded_mw - 10.0 ** (self.noise_floor / 10.0)
+            masked = rx_mw.copy()
+            masked[cap[got], np.flatnonzero(got)] = 0.0
+            best = masked.argmax(axis=0)
+            heard = masked[best, np.arange(A)] > 0
+            vec = self.positions[rec.senders[best]] - self.positions[:A]
+            norm = np.linalg.norm(vec, axis=1, keepdims=True)
+            loud = np.where(heard[:, None] & (norm > 0), vec / np.maximum(norm, 1e-12), 0.0)
+        with np.errstate(divide="ignore"):
+            self.noise_dbm = 10.0 * np.log10(total)
+            self.undecoded_dbm = 10.0 * np.log10(np.maximum(undecoded, 0.0))
+        self.loud_dir = loud
+
+    def _move(self) -> None:
+        A = self.A
+        v = np.asarray(self.velocity, float)
+        speed = np.linalg.norm(v, axis=1)
+        over = speed > self.max_speed
+        if over.any():
+            v[over] *= (self.max_speed / speed[over])[:, None]
+        pos = self.positions[:A]
+        new = pos + v * self.dt
+        w, h = self.arena
+        r = self.radius
+        new[:, 0] = np.clip(new[:, 0], r, w - r)
+        new[:, 1] = np.clip(new[:, 1], r, h - r)
+        moving = np.any(new != pos, axis=1)
+        if moving.any() and len(self.walls.lines):
+            idx = np.flatnonzero(moving)
+            ok = self.walls.motion_clear(pos[idx], new[idx], r)
+            blocked = idx[~ok]
+            if len(blocked):
+                # Slide along the wall: drop the velocity component toward the closest wall.
+                _, nrm = self.walls.distance_to_nearest(pos[blocked])
+                vb = v[blocked]
+                into = np.sum(vb * nrm, axis=1, keepdims=True)
+                vt = vb - np.maximum(into, 0.0) * nrm
+                alt = pos[blocked] + vt * self.dt
+                ok2 = self.walls.motion_clear(pos[blocked], alt, r)
+                new[blocked] = np.where(ok2[:, None], alt, pos[blocked])
+        self.positions[:A] = new
+
+    def _periodic(self, step: int, obs: Observation) -> None:
+        self.controller.end_step(obs)
+        self.trace.record(step, self.stage, self.controller, self.positions[: self.A])
+        self.links.record(step, self.stage, self.channel.mean_rx_dbm, self._pair,
+                          self.traffic.delivered_data, self.transmissions)
+        if self.debug:
+            self.traffic.check_conservation(step)
+        if self.traffic.stage_done and not self._stage_done.triggered:
+            if self.stage == len(self.scenario.stages) - 1 and self.completed_step is None:
+                self.completed_step = step + 1
+            self._stage_done.succeed()
+
+    # -- running --------------------------------------------------------------------------------
+    def run(self) -> "Simulation":
+        """Run to completion or T. Cost per step O(A·n) plus the radio's per-link work."""
+        t0 = time.perf_counter()
+        self.env.run(until=self._finished)
+        self.wall_seconds = time.perf_counter() - t0
+        return self

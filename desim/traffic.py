@@ -1,0 +1,189 @@
+"""Packets, buffers and stage traffic: who holds which packet, and conservation."""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from .errors import DesimError
+
+__all__ = ["ACK", "DATA", "Traffic", "draw_pairs"]
+
+DATA = 0
+ACK = 1
+
+
+def draw_pairs(
+    rng: np.random.Generator, count: int, out_pct: np.ndarray, in_pct: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Draw ``count`` (origin, destination) node-index pairs.
+
+    Origins follow the ``out`` percentages; each destination follows the ``in`` percentages
+    renormalised over the nodes other than its origin (a packet never targets its own origin).
+    Both arrays are over the network nodes, in scenario order.
+    """
+    out_p = np.asarray(out_pct, dtype=float)
+    in_p = np.asarray(in_pct, dtype=float)
+    origins = rng.choice(len(out_p), size=count, p=out_p / out_p.sum())
+    dests = np.empty(count, dtype=np.int64)
+    # One vectorised draw per origin value: the renormalised in-distribution depends only on it.
+    uniform = rng.random(count)
+    for o in np.unique(origins):
+        weights = in_p.copy()
+        weights[o] = 0.0
+        total = weights.sum()
+        if total <= 0:
+            raise DesimError(f"traffic: node {o} sends packets but no other node receives any")
+        cdf = np.cumsum(weights / total)
+        sel = origins == o
+        dests[sel] = np.minimum(np.searchsorted(cdf, uniform[sel], side="right"), len(cdf) - 1)
+    return origins.astype(np.int64), dests
+
+
+class Traffic:
+    """The packet table and every device's queue.
+
+    Devices are indexed as in the simulation: agents ``0..A−1``, then network nodes. Agents hold
+    at most ``buffer`` packets; nodes hold any number (their outgoing packets wait there).
+    A packet is always in exactly one queue until it is delivered, so
+    ``created = delivered + in agent buffers + waiting at nodes`` holds at every step.
+    """
+
+    def __init__(self, n_agents: int, n_nodes: int, buffer: int) -> None:
+        self.n_agents = n_agents
+        self.n_nodes = n_nodes
+        self.buffer = buffer
+        n = n_agents + n_nodes
+        self.queues: list[deque[int]] = [deque() for _ in range(n)]
+        #: (n,) int: packets held by each device, kept in step with ``queues``.
+        self.fill = np.zeros(n, dtype=np.int64)
+        #: (n, N) int: packets held by each device per destination node.
+        self.by_dest = np.zeros((n, n_nodes), dtype=np.int64)
+        #: Most packets an agent holds for one destination: one slot stays free for the others.
+        self.per_dest = max(1, buffer - 1)
+        # Packet table as growable numpy arrays: sensing reads origins/destinations of every
+        # buffer head each step, and slicing an array is cheaper than converting a list.
+        self.count = 0
+        self._kind = np.zeros(64, np.int8)
+        self._origin = np.zeros(64, np.int64)
+        self._dest = np.zeros(64, np.int64)
+        self.created_data = 0
+        self.created_acks = 0
+        self.delivered_data = 0
+        self.delivered_acks = 0
+        self.stage_data_left = 0
+        self.stage_acks_left = 0
+        self.stage = -1
+
+    # -- packet table ---------------------------------------------------------------------------
+    @property
+    def origins(self) -> np.ndarray:
+        """(P,) origin device of every packet created so far (a view)."""
+        return self._origin[: self.count]
+
+    @property
+    def dests(self) -> np.ndarray:
+        """(P,) destination device of every packet created so far (a view)."""
+        return self._dest[: self.count]
+
+    def kind(self, pkt: int) -> int:
+        return int(self._kind[pkt])
+
+    def _new(self, kind: int, origin: int, dest: int) -> int:
+        pkt = self.count
+        if pkt == len(self._kind):
+            # Amortised doubling keeps creation O(1).
+            for name in ("_kind", "_origin", "_dest"):
+                arr = getattr(self, name)
+                setattr(self, name, np.concatenate([arr, np.zeros_like(arr)]))
+        self._kind[pkt] = kind
+        self._origin[pkt] = origin
+        self._dest[pkt] = dest
+        self.count += 1
+        self.queues[origin].append(pkt)
+        self.fill[origin] += 1
+        self.by_dest[origin, dest - self.n_agents] += 1
+        return pkt
+
+    # -- stages ---------------------------------------------------------------------------------
+    def start_stage(
+        self, stage: int, packets: int, out_pct: np.ndarray, in_pct: np.ndarray,
+        rng: np.random.Generator,
+    ) -> None:
+        """Create the stage's data packets at their origin nodes."""
+        self.stage = stage
+        origins, dests = draw_pairs(rng, packets, out_pct, in_pct)
+        base = self.n_agents
+        for o, d in zip(origins.tolist(), dests.tolist()):
+            self._new(DATA, base + o, base + d)
+        self.created_data += packets
+        self.stage_data_left = packets
+        self.stage_acks_left = packets
+
+    @property
+    def stage_done(self) -> bool:
+        """Every data packet of the stage delivered and every acknowledgement back at its origin."""
+        return self.stage_data_left == 0 and self.stage_acks_left == 0
+
+    # -- queues ---------------------------------------------------------------------------------
+    def has_room(self, device: int, pkt: int) -> bool:
+        """Whether ``device`` can take ``pkt``: nodes always can; an agent needs a free slot and
+        fewer than ``buffer − 1`` packets already bound for that packet's destination.
+
+        The reservation keeps traffic in one direction from filling a relay completely: two full
+        neighbours each waiting for the other (data one way, acknowledgements the other) would
+        otherwise deadlock the chain for good.
+        """
+        if device >= self.n_agents:
+            return True
+        return bool(self.fill[device] < self.buffer
+                    and self.by_dest[device, self._dest[pkt] - self.n_agents] < self.per_dest)
+
+    def head(self, device: int) -> int:
+        """The packet at the head of ``device``'s queue, or −1."""
+        q = self.queues[device]
+        return q[0] if q else -1
+
+    def transfer(self, pkt: int, src: int, dst: int) -> bool:
+        """Move ``pkt`` from ``src`` to ``dst`` (a decoded, acknowledged transmission).
+
+        Returns True when ``dst`` is the packet's destination; a delivered data packet makes its
+        destination emit an acknowledgement addressed to the packet's origin.
+        """
+        self.queues[src].remove(pkt)
+        self.fill[src] -= 1
+        col = self._dest[pkt] - self.n_agents
+        self.by_dest[src, col] -= 1
+        if dst != self._dest[pkt]:
+            self.queues[dst].append(pkt)
+            self.fill[dst] += 1
+            self.by_dest[dst, col] += 1
+            return False
+        if self._kind[pkt] == DATA:
+            self.delivered_data += 1
+            self.stage_data_left -= 1
+            self._new(ACK, dst, self._origin[pkt])
+            self.created_acks += 1
+        else:
+            self.delivered_acks += 1
+            self.stage_acks_left -= 1
+        return True
+
+    # -- invariant ------------------------------------------------------------------------------
+    def check_conservation(self, step: int) -> None:
+        """Raise if a packet was lost or duplicated (the debug-mode invariant)."""
+        held = [p for q in self.queues for p in q]
+        in_agents = int(self.fill[: self.n_agents].sum())
+        at_nodes = int(self.fill[self.n_agents:].sum())
+        live = self.created_data + self.created_acks - self.delivered_data - self.delivered_acks
+        if len(held) != len(set(held)):
+            raise AssertionError(f"step {step}: a packet is held twice")
+        if in_agents + at_nodes != live or len(held) != live:
+            raise AssertionError(
+                f"step {step}: conservation broken: created {self.created_data}+{self.created_acks}"
+                f" delivered {self.delivered_data}+{self.delivered_acks},"
+                f" held {in_agents} in buffers + {at_nodes} at nodes"
+            )
+        if any(self.fill[a] > self.buffer for a in range(self.n_agents)):
+            raise AssertionError(f"step {step}: an agent buffer is over capacity")

@@ -1,0 +1,503 @@
+"""The shared radio channel: mean link budget, beacon links, carrier sense and SNIR reception."""
+
+from __future__ import annotations
+
+import math
+import operator
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from radio.jammers import Jammers
+from radio.propagation import Db, Dbm, LogDistance, Metres, Shadowing, _finite
+from radio.walls import Walls
+
+__all__ = ["BROADCAST", "Channel", "StepChannel", "Reception"]
+
+BROADCAST = -1  # target of a transmission addressed to every device
+
+
+class Channel:
+    """The link budget of n devices (indexed 0..n−1) for one run; positions change per step.
+
+    Two ranges keep a step's cost proportional to the links in range, not to n²:
+
+    - ``link_range_m``: beyond it even the mean received power without walls is below
+      `sensitivity_dbm`, so the (n, n) mean budget (beacons, link graph) is kept only for pairs
+      within it, found with a cKDTree. Exact for every use of the mean budget: walls only add loss.
+    - ``interference_range_m``: beyond it a transmission arrives below
+      ``noise_floor_dbm − cutoff_margin_db``; a transmission's received-power row (shadowing
+      included) is computed for the receivers within it and is -inf beyond.
+
+    For n <= `dense_max_n` a dense (n, n) budget is kept instead (fewer numpy calls per step); the
+    results are the same. In both forms :meth:`update` recomputes only pairs with a moved end.
+    All power arguments in dBm/dB; shadowing is required (``Shadowing(0)`` for none).
+    """
+
+    def __init__(self, path_loss: LogDistance, walls: Walls | None, jammers: Jammers | None, *,
+                 tx_power_dbm: Dbm = 12.0, noise_floor_dbm: Dbm = -100.0,
+                 sensitivity_dbm: Dbm = -65.0, snir_threshold_db: Db = 10.0,
+                 carrier_sense_dbm: Dbm = -68.0, shadowing: Shadowing,
+                 cutoff_margin_db: Db = 10.0, dense_max_n: int = 64) -> None:
+        if not isinstance(path_loss, LogDistance):
+            raise ValueError(f"path_loss: {path_loss!r} must be a LogDistance")
+        if walls is not None and not isinstance(walls, Walls):
+            raise ValueError(f"walls: {walls!r} must be a Walls or None")
+        if jammers is not None and not isinstance(jammers, Jammers):
+            raise ValueError(f"jammers: {jammers!r} must be a Jammers or None")
+        if not isinstance(shadowing, Shadowing):
+            raise ValueError(f"shadowing: {shadowing!r} must be a Shadowing (sigma 0 for none)")
+        self.path_loss = path_loss
+        self.walls = walls if walls is not None and len(walls) else None
+        self.jammers = jammers if jammers is not None else Jammers(np.zeros((0, 2)), [], path_loss)
+        self.shadowing = shadowing
+        self.tx_power_dbm = _finite("tx_power_dbm", tx_power_dbm)
+        self.noise_floor_dbm = _finite("noise_floor_dbm", noise_floor_dbm)
+        self.sensitivity_dbm = _finite("sensitivity_dbm", sensitivity_dbm)
+        self.snir_threshold_db = _finite("snir_threshold_db", snir_threshold_db)
+        self.carrier_sense_dbm = _finite("carrier_sense_dbm", carrier_sense_dbm)
+        self.cutoff_margin_db = _finite("cutoff_margin_db", cutoff_margin_db)
+        if self.cutoff_margin_db < 0:
+            raise ValueError(f"cutoff_margin_db: {cutoff_margin_db} must be >= 0 dB")
+        if int(dense_max_n) < 0:
+            raise ValueError(f"dense_max_n: {dense_max_n} must be >= 0")
+        self.dense_max_n = int(dense_max_n)
+        self.floor_mw = 10.0 ** (self.noise_floor_dbm / 10.0)
+        self.link_range_m: Metres = path_loss.distance_for_loss(
+            self.tx_power_dbm - self.sensitivity_dbm)
+        self.interference_range_m: Metres = path_loss.distance_for_loss(
+            self.tx_power_dbm - self.noise_floor_dbm + self.cutoff_margin_db)
+        jw = self.jammers.walls if self.jammers.walls is not None and len(self.jammers.walls) else None
+        # Jammers sharing the devices' models ride along as extra columns of the dense block.
+        self._fold = bool(len(self.jammers)) and jw is self.walls and \
+            self.jammers.path_loss.same_as(path_loss)
+        self._jam_delta = self.jammers.power_dbm - self.tx_power_dbm
+        self._n = -1
+        self._pos: np.ndarray | None = None
+        self._gen = 0  # bumped whenever positions change; a StepChannel is valid for one value
+        self._recomputed = 0
+        self._noise: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._dense_rx: np.ndarray | None = None
+        self._offdiag: dict[int, np.ndarray] = {}  # m -> (1 − I_m), the others-only sum operator
+
+    # --- positions and the mean budget ----------------------------------------------------
+
+    @property
+    def n(self) -> int:
+        """Number of devices (0 before the first update)."""
+        return max(self._n, 0)
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(n, 2) metres as of the last update (a copy)."""
+        self._need_positions()
+        return self._pos.copy()
+
+    @property
+    def recomputed_pairs(self) -> int:
+        """How many device pairs the last update recomputed (pairs with a moved end point)."""
+        return self._recomputed
+
+    def _need_positions(self) -> None:
+        if self._pos is None:
+            raise RuntimeError("Channel: call update(positions) before querying the channel")
+
+    def update(self, positions) -> None:
+        """Take new device positions, (n, 2) metres; recompute pairs with a moved end point only.
+
+        Cost: O(q·n·k) dense, or a cKDTree rebuild plus O(pairs in link range touching a moved
+        device · k) sparse, for q moved devices and k walls; nothing when nothing moved.
+        """
+        p = np.asarray(positions, dtype=float)
+        if p.ndim != 2 or p.shape[1] != 2:
+            raise ValueError(f"positions: shape {p.shape} must be (n, 2) metres")
+        # One reduction instead of isfinite().all(): NaN and inf survive a sum.
+        if not math.isfinite(p.sum()) and not np.isfinite(p).all():
+            raise ValueError("positions: every coordinate must be finite")
+        n = p.shape[0]
+        first = n != self._n
+        if first:
+            moved = np.ones(n, dtype=bool)
+            idx = np.arange(n)
+        else:
+            moved = (p != self._pos).any(axis=1)
+            idx = np.flatnonzero(moved)
+            if idx.size == 0:
+                self._recomputed = 0
+                return
+        self._n = n
+        self._gen += 1
+        self._noise.clear()
+        self._dense_rx = None
+        self._dense = n <= self.dense_max_n
+        if self._dense:
+            self._update_dense(p, idx, first)
+        else:
+            self._update_sparse(p, moved, first)
+
+    def _update_dense(self, p: np.ndarray, idx: np.ndarray, first: bool) -> None:
+        """Recompute rows/columns `idx` of the dense (n, n) budget and of the jammer powers."""
+        n, q = p.shape[0], idx.size
+        if first:
+            jp = self.jammers.positions if self._fold else np.zeros((0, 2))
+            # Devices then folded jammers: one (q, n + j) block serves both.
+            self._P = np.concatenate([p, jp])
+            self._pos = self._P[:n]
+            self._budget = np.full((n, n), -np.inf)
+            self._dist = np.zeros((n, n))
+            self._S = self.walls._sides(self._P) if self.walls is not None else None
+            self._jam_mw = np.zeros((n, len(self.jammers)))
+        else:
+            self._pos[...] = p  # n is small here: one copy beats gather + scatter
+        P = self._P
+        a = P[idx]
+        u = P[None] - a[:, None]  # (q, n + j, 2), shared by distances and wall orientations
+        d = np.hypot(u[..., 0], u[..., 1])
+        v = self.tx_power_dbm - self.path_loss._loss(d)
+        if self.walls is not None:
+            # Sides of unmoved points stay valid across steps; the moved ones are refreshed inside.
+            v -= self.walls._rows(a, u, P, self._S, idx)
+        dv = v[:, :n]
+        if d.max() > self.interference_range_m:
+            np.putmask(dv, d[:, :n] > self.interference_range_m, -np.inf)
+        b = self._budget
+        b[idx] = dv
+        b[:, idx] = dv.T
+        b.flat[::n + 1] = -np.inf  # a device does not receive itself (one strided write)
+        dd = d[:, :n]
+        self._dist[idx] = dd  # kept for mean_rx_dbm's link-range cut (read every step by the core)
+        self._dist[:, idx] = dd.T
+        self._recomputed = q * (n - q) + q * (q - 1) // 2
+        if self._fold:
+            self._jam_mw[idx] = 10.0 ** ((v[:, n:] + self._jam_delta) / 10.0)
+        elif len(self.jammers):
+            self._jam_mw[idx] = 10.0 ** (self.jammers._mean_dbm(a) / 10.0)
+
+    def _update_sparse(self, p: np.ndarray, moved: np.ndarray, first: bool) -> None:
+        """Rebuild the pair list within link range; reuse budgets of pairs with both ends still."""
+        n = p.shape[0]
+        self._pos = p.copy()
+        self._tree = cKDTree(p)
+        pairs = self._tree.query_pairs(self.link_range_m, output_type="ndarray")
+        i, j = pairs[:, 0].astype(np.intp), pairs[:, 1].astype(np.intp)
+        key = i * n + j
+        order = np.argsort(key)  # sorted keys: old values are found by binary search
+        i, j, key = i[order], j[order], key[order]
+        calc = moved[i] | moved[j]
+        d = np.empty(key.size)
+        v = np.empty(key.size)
+        if not first and self._pkey.size:
+            keep = np.flatnonzero(~calc)
+            at = np.minimum(np.searchsorted(self._pkey, key[keep]), self._pkey.size - 1)
+            found = self._pkey[at] == key[keep]
+            d[keep[found]] = self._pd[at[found]]
+            v[keep[found]] = self._pv[at[found]]
+            calc[keep[~found]] = True
+        else:
+            calc[:] = True
+        c = np.flatnonzero(calc)
+        a, b = p[i[c]], p[j[c]]
+        d[c] = np.hypot(a[:, 0] - b[:, 0], a[:, 1] - b[:, 1])
+        v[c] = self.tx_power_dbm - self.path_loss._loss(d[c])
+        if self.walls is not None:
+            v[c] -= self.walls._loss_pairs(a, b)
+        self._pi, self._pj, self._pkey, self._pd, self._pv = i, j, key, d, v
+        self._recomputed = int(c.size)
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        # When the whole swarm is within interference range, rows skip the tree query.
+        self._all_in_range = float(np.hypot(*(hi - lo))) <= self.interference_range_m
+        if first:
+            self._jam_mw = np.zeros((n, len(self.jammers)))
+        if len(self.jammers):
+            mv = np.flatnonzero(moved)  # jammers do not move: only moved devices' rows change
+            self._jam_mw[mv] = 10.0 ** (self.jammers._mean_dbm(p[mv]) / 10.0)
+
+    def mean_rx_pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Sparse mean budget: (i (e,), j (e,), dbm (e,)) for pairs i < j within link range,
+        sorted by (i, j); mean received power without shadowing, walls included."""
+        self._need_positions()
+        if self._dense:
+            i, j = np.nonzero(np.triu(self._dist <= self.link_range_m, 1))
+            return i, j, self._budget[i, j]
+        return self._pi.copy(), self._pj.copy(), self._pv.copy()
+
+    @property
+    def mean_rx_dbm(self) -> np.ndarray:
+        """(n, n) mean received power in dBm (walls, no shadowing); -inf on the diagonal and for
+        pairs beyond ``link_range_m``. Read-only; built at most once per update (cached because
+        the core reads it several times a step)."""
+        self._need_positions()
+        if self._dense_rx is None:
+            n = self.n
+            if self._dense:
+                m = np.where(self._dist <= self.link_range_m, self._budget, -np.inf)
+            else:
+                m = np.full((n, n), -np.inf)
+                m[self._pi, self._pj] = self._pv
+                m[self._pj, self._pi] = self._pv
+            m.setflags(write=False)
+            self._dense_rx = m
+        return self._dense_rx
+
+    # --- jammers and noise ----------------------------------------------------------------
+
+    def _active(self, active_jammers) -> np.ndarray:
+        j = len(self.jammers)
+        if active_jammers is None:
+            return np.zeros(j, dtype=bool)
+        a = np.asarray(active_jammers, dtype=bool).reshape(-1)
+        if a.shape != (j,):
+            raise ValueError(f"active_jammers: {a.size} flags must be one per jammer ({j})")
+        return a
+
+    def _noise_mw_dbm(self, active_jammers) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(floor + active jammers) at every device in mW and dBm, and the beacon decode level
+        max(sensitivity, noise + threshold) in dBm; all (n,), cached per active set."""
+        self._need_positions()
+        a = self._active(active_jammers)
+        key = a.tobytes()
+        hit = self._noise.get(key)
+        if hit is None:
+            # Cached per update: beacons, the step and the caller's noise states share one sum.
+            mw = self.floor_mw + self._jam_mw @ a
+            dbm = 10.0 * np.log10(mw)
+            hit = (mw, dbm, np.maximum(self.sensitivity_dbm, dbm + self.snir_threshold_db))
+            self._noise[key] = hit
+        return hit
+
+    def jammer_dbm(self, active_jammers) -> np.ndarray:
+        """(n,) summed power of the active jammers at each device in dBm (-inf when none)."""
+        self._need_positions()
+        a = self._active(active_jammers)
+        with np.errstate(divide="ignore"):
+            return 10.0 * np.log10(self._jam_mw @ a.astype(float))
+
+    def noise_dbm(self, active_jammers) -> np.ndarray:
+        """(n,) thermal floor + active jammers at each device in dBm (no transmissions)."""
+        return self._noise_mw_dbm(active_jammers)[1].copy()
+
+    # --- per step --------------------------------------------------------------------------
+
+    def beacon_links(self, active_jammers) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Directed pairs (src, dst, rx_dbm) where dst could decode src's beacon alone.
+
+        Condition: ``mean_rx >= sensitivity`` and ``mean_rx − noise_dbm(dst) >= snir_threshold``
+        with noise = floor + active jammers (no shadowing, no other transmissions), evaluated as
+        ``mean_rx >= max(sensitivity, noise + threshold)``. Sorted by (src, dst). O(pairs in range).
+        """
+        need = self._noise_mw_dbm(active_jammers)[2]
+        if self._dense:
+            src, dst = np.nonzero(self._budget >= need)
+            return src, dst, self._budget[src, dst]
+        i, j, v = self._pi, self._pj, self._pv
+        fwd = v >= need[j]
+        rev = v >= need[i]
+        src = np.concatenate([i[fwd], j[rev]])
+        dst = np.concatenate([j[fwd], i[rev]])
+        rx = np.concatenate([v[fwd], v[rev]])
+        order = np.argsort(src * self.n + dst)
+        return src[order], dst[order], rx[order]
+
+    def begin_step(self, rng: np.random.Generator, active_jammers) -> StepChannel:
+        """Open one simulation step's channel: carrier sense, transmissions, then resolve().
+
+        `rng` is the run's radio stream; shadowing for each transmission is drawn from it once.
+        """
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"rng: {rng!r} must be a numpy.random.Generator")
+        return StepChannel(self, rng, self._noise_mw_dbm(active_jammers)[0])
+
+    def _tx_row(self, rng: np.random.Generator, s: int) -> np.ndarray:
+        """(n,) received power in dBm of a transmission by s, shadowing drawn now; -inf at s and
+        beyond interference range. O(n) dense; O(receivers in range · k) sparse."""
+        n = self._n
+        shadow = self.shadowing.sample_row(rng, s, n)
+        if self._dense:
+            return self._budget[s] - shadow
+        p = self._pos
+        if self._all_in_range:
+            idx = np.arange(n)
+        else:
+            idx = np.asarray(self._tree.query_ball_point(p[s], self.interference_range_m),
+                             dtype=np.intp)
+        b = p[idx]
+        v = self.tx_power_dbm - self.path_loss._loss(np.hypot(b[:, 0] - p[s, 0], b[:, 1] - p[s, 1]))
+        if self.walls is not None:
+            v -= self.walls._loss_block(p[s:s + 1], b)[0]
+        row = np.full(n, -np.inf)
+        row[idx] = v - shadow[idx]
+        row[s] = -np.inf
+        return row
+
+    def _others(self, m: int) -> np.ndarray:
+        """(m, m) matrix 1 − I: (1 − I) @ mw sums the other transmissions exactly (no cancellation
+        of a total minus the own term); cached per m."""
+        op = self._offdiag.get(m)
+        if op is None:
+            op = self._offdiag[m] = 1.0 - np.eye(m)
+        return op
+
+
+class StepChannel:
+    """One step's channel: transmissions start one by one (CSMA), then :meth:`resolve`.
+
+    Valid until the channel's positions next change (then every method raises RuntimeError).
+    """
+
+    __slots__ = ("_ch", "_gen", "_rng", "_base", "_n", "_senders", "_targets", "_rows",
+                 "_reception")
+
+    def __init__(self, channel: Channel, rng: np.random.Generator, base_mw: np.ndarray) -> None:
+        self._ch = channel
+        self._gen = channel._gen
+        self._rng = rng
+        self._base = base_mw  # (n,) floor + active jammers, mW (shared cache: never written)
+        self._n = base_mw.shape[0]
+        self._senders: list[int] = []
+        self._targets: list[int] = []
+        self._rows: list[np.ndarray] = []
+        self._reception: Reception | None = None
+
+    def _check(self, name: str, device) -> int:
+        if self._gen != self._ch._gen:
+            raise RuntimeError("StepChannel: positions changed since begin_step(); open a new step")
+        try:
+            d = operator.index(device)
+        except TypeError:
+            raise ValueError(f"{name}: {device!r} must be a device index in [0, {self._n})") from None
+        if not 0 <= d < self._n:
+            raise ValueError(f"{name}: {device!r} must be a device index in [0, {self._n})")
+        return d
+
+    @property
+    def senders(self) -> list[int]:
+        """Devices that started a transmission so far this step, in order."""
+        return list(self._senders)
+
+    def sensed_dbm(self, device: int) -> Dbm:
+        """Power sensed at `device` in dBm: floor + active jammers + every transmission started so
+        far this step (with its shadowing), summed in mW. O(transmissions started)."""
+        d = self._check("device", device)
+        # Scalar math: a handful of transmissions, cheaper than building arrays per call.
+        total = self._base.item(d)
+        for row in self._rows:
+            total += 10.0 ** (row.item(d) / 10.0)
+        return 10.0 * math.log10(total)
+
+    def sensed_all_dbm(self) -> np.ndarray:
+        """(n,) sensed power at every device in dBm, as :meth:`sensed_dbm`. O(m·n)."""
+        if self._gen != self._ch._gen:
+            raise RuntimeError("StepChannel: positions changed since begin_step(); open a new step")
+        total = self._base.copy()
+        for row in self._rows:
+            total += 10.0 ** (row / 10.0)
+        return 10.0 * np.log10(total)
+
+    def clear_to_send(self, device: int) -> bool:
+        """Whether `device` senses the channel free: ``sensed_dbm(device) < carrier_sense_dbm``."""
+        return self.sensed_dbm(device) < self._ch.carrier_sense_dbm
+
+    def start(self, sender: int, target: int) -> None:
+        """Start a transmission by `sender` to `target` (a device, or BROADCAST).
+
+        Draws its shadowing row once (used for later carrier sense and for reception). A device
+        sends at most one packet per step; it cannot address itself. O(n) (sparse: O(in range·k)).
+        """
+        s = self._check("sender", sender)
+        if self._reception is not None:
+            raise RuntimeError("StepChannel: start() after resolve(); open a new step")
+        if s in self._senders:
+            raise ValueError(f"sender: device {s} already transmits this step (one packet per step)")
+        if target == BROADCAST:
+            t = BROADCAST
+        else:
+            t = self._check("target", target)
+            if t == s:
+                raise ValueError(f"target: {t} must differ from the sender (or be BROADCAST = -1)")
+        self._rows.append(self._ch._tx_row(self._rng, s))
+        self._senders.append(s)
+        self._targets.append(t)
+
+    def resolve(self) -> Reception:
+        """Resolve this step's transmissions by SNIR (DESIGN §4.5); repeated calls return the same.
+
+        Cost O(m²·n) for m transmissions (the exact others-only interference sum is an (m, m)
+        by (m, n) product), all n receivers.
+        """
+        if self._gen != self._ch._gen:
+            raise RuntimeError("StepChannel: positions changed since begin_step(); open a new step")
+        if self._reception is None:
+            ch = self._ch
+            m = len(self._rows)
+            self._reception = Reception(
+                np.array(self._senders, dtype=np.intp), np.array(self._targets, dtype=np.intp),
+                np.array(self._rows) if m else np.empty((0, self._n)), self._base,
+                ch._others(m) if m > 1 else None, ch.sensitivity_dbm, ch.snir_threshold_db)
+        return self._reception
+
+
+class Reception:
+    """The outcome of one step's transmissions.
+
+    Attributes (m transmissions, n devices):
+      senders, targets: (m,) int (targets: a device or BROADCAST)
+      rx_dbm: (m, n) received power of transmission k at device j, shadowing included
+      snir_db: (m, n) SNIR of k at j; interference = every other transmission of the step +
+               active jammers + floor, summed in mW (-inf where k does not reach j)
+      captured: (n,) int, the transmission j locked onto (strongest decodable; ties to the lower
+                k), -1 if none; j may capture a unicast addressed to another device (overhearing)
+      taken: (n,) int, the transmission j took as its own: captured if broadcast or addressed to
+             j, else -1 (an overheard unicast is not taken). Buffer room is the caller's check.
+      success: (m,) bool, unicast: its target took it; broadcast: at least one device took it.
+
+    Decodable at j: j does not transmit this step (half duplex), rx >= sensitivity and
+    SNIR >= threshold.
+    """
+
+    __slots__ = ("senders", "targets", "rx_dbm", "snir_db", "captured", "taken", "_success")
+
+    def __init__(self, senders: np.ndarray, targets: np.ndarray, rx_dbm: np.ndarray,
+                 base_mw: np.ndarray, others: np.ndarray | None, sensitivity_dbm: Dbm,
+                 snir_threshold_db: Db) -> None:
+        m, n = rx_dbm.shape
+        self.senders, self.targets, self.rx_dbm = senders, targets, rx_dbm
+        self._success = None
+        if m == 0:
+            self.snir_db = np.empty((0, n))
+            self.captured = np.full(n, -1, dtype=np.intp)
+            self.taken = self.captured.copy()
+            return
+        interference = base_mw if others is None else base_mw + others @ (10.0 ** (rx_dbm / 10.0))
+        # rx − 10·log10(I) is 10·log10(P / I) without a log of 0 where k does not reach j.
+        self.snir_db = rx_dbm - 10.0 * np.log10(interference)
+        ok = (rx_dbm >= sensitivity_dbm) & (self.snir_db >= snir_threshold_db)
+        ok[:, senders] = False  # half duplex: a transmitting device receives nothing
+        if m == 1:
+            captured = np.where(ok[0], 0, -1)
+        else:
+            best = np.where(ok, rx_dbm, -np.inf).argmax(axis=0)
+            captured = np.where(ok.any(axis=0), best, -1)
+        # Index −1 (nothing captured) reads the sentinel −2, which matches no device.
+        tgt = np.append(targets, -2)[captured]
+        self.captured = captured
+        self.taken = np.where((tgt == BROADCAST) | (tgt == np.arange(n)), captured, -1)
+
+    @property
+    def success(self) -> np.ndarray:
+        """(m,) bool: unicast — its target took it; broadcast — at least one device took it."""
+        if self._success is None:
+            taken = self.taken.tolist()
+            self._success = np.array(
+                [taken[t] == k if t != BROADCAST else k in taken
+                 for k, t in enumerate(self.targets.tolist())], dtype=bool)
+        return self._success
+
+    def decoded_by(self, k: int) -> np.ndarray:
+        """Devices that took transmission k: (r,) int; for a unicast its target or nothing."""
+        m = self.senders.shape[0]
+        if not 0 <= int(k) < m:
+            raise ValueError(f"k: {k} must be a transmission index in [0, {m})")
+        t = int(self.targets[k])
+        if t == BROADCAST:
+            return np.flatnonzero(self.taken == k)
+        return np.array([t] if self.taken[t] == k else [], dtype=np.intp)

@@ -1,0 +1,300 @@
+"""Wall segments: radio attenuation of straight links, distance and collision queries."""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, MultiLineString
+
+from radio.propagation import Db, Metres
+
+__all__ = ["Walls"]
+
+_CHUNK = 1 << 20  # max (links × walls) elements per vectorised pass: bounds temporaries to ~8 MB
+_ROT = np.array([1.0, -1.0])  # (x, y)[::-1] * _ROT = (y, −x), the rotation used by _rows
+
+
+def _points(name: str, value, allow_empty: bool = True) -> np.ndarray:
+    """`value` as a finite (n, 2) float64 array, or ValueError naming it."""
+    p = np.asarray(value, dtype=float)
+    if p.ndim == 1 and p.size == 0 and allow_empty:
+        p = p.reshape(0, 2)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ValueError(f"{name}: shape {p.shape} must be (n, 2) metres")
+    if not np.isfinite(p).all():
+        raise ValueError(f"{name}: every coordinate must be finite")
+    return p
+
+
+def _segment_point_sq(px, py, cx, cy, wx, wy, ww):
+    """Squared distance from points (px, py) to segments c + t·w, t in [0, 1]; broadcasts.
+
+    Also returns the nearest point (qx, qy). `ww` = |w|²; zero-length segments are points.
+    """
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = ((px - cx) * wx + (py - cy) * wy) / ww
+    t = np.clip(np.nan_to_num(t, nan=0.0, posinf=0.0, neginf=0.0), 0.0, 1.0)
+    qx = cx + t * wx
+    qy = cy + t * wy
+    return (qx - px) ** 2 + (qy - py) ** 2, qx, qy
+
+
+class Walls:
+    """Straight wall segments, each with its own attenuation in dB.
+
+    A link (straight segment between two points) loses the sum of the attenuations of every
+    wall it crosses. "Crosses" means the closed link segment and the closed wall segment share at
+    least one point — exactly shapely's ``intersects``: a link that merely touches a wall's end
+    point, or ends on a wall, counts that wall once; a link collinear with and overlapping a wall
+    counts it once; a parallel link that does not touch it loses nothing. Each wall counts at most
+    once per link, so a link through the shared corner of two segments of a polyline counts both.
+
+    The test is a vectorised orientation (cross-product sign) test; it is exact for coordinates
+    whose products are exact in float64 (e.g. multiples of 1/1024 m below 10⁵ m) and agrees with
+    shapely (robust predicates) except for links within ~1e-12 m of a wall end.
+
+    segments: (k, 2, 2) float64 metres, ``segments[w] = [[x0, y0], [x1, y1]]``; k may be 0.
+    attenuation_db: (k,) float64 dB, each finite and >= 0.
+    """
+
+    __slots__ = ("_seg", "_att", "_cx", "_cy", "_ex", "_ey", "_wx", "_wy", "_ww", "_ends_rot", "_nwx", "_geometry")
+
+    def __init__(self, segments, attenuation_db) -> None:
+        seg = np.asarray(segments, dtype=float)
+        if seg.size == 0:
+            seg = seg.reshape(0, 2, 2)
+        if seg.ndim != 3 or seg.shape[1:] != (2, 2):
+            raise ValueError(f"segments: shape {seg.shape} must be (k, 2, 2) metres")
+        if not np.isfinite(seg).all():
+            raise ValueError("segments: every coordinate must be finite")
+        att = np.asarray(attenuation_db, dtype=float).reshape(-1)
+        if att.shape != (seg.shape[0],):
+            raise ValueError(f"attenuation_db: {att.size} values must be one per wall "
+                             f"({seg.shape[0]} segments)")
+        bad = np.flatnonzero(~np.isfinite(att) | (att < 0))
+        if bad.size:
+            raise ValueError(f"attenuation_db[{bad[0]}]: {att[bad[0]]} must be finite and >= 0 dB")
+        self._seg = seg
+        self._seg.setflags(write=False)
+        self._att = att
+        self._att.setflags(write=False)
+        # Coordinates split once into flat arrays: every query broadcasts against these.
+        self._cx, self._cy = seg[:, 0, 0].copy(), seg[:, 0, 1].copy()
+        self._ex, self._ey = seg[:, 1, 0].copy(), seg[:, 1, 1].copy()
+        self._wx, self._wy = self._ex - self._cx, self._ey - self._cy
+        self._ww = self._wx ** 2 + self._wy ** 2
+        ends = np.concatenate([seg[:, 0], seg[:, 1]])  # (2k, 2): starts, then ends
+        self._ends_rot = np.stack([ends[:, 1], -ends[:, 0]])  # (2, 2k): (y, −x) per wall end
+        self._nwx = -self._wx
+        self._geometry = None
+
+    def __len__(self) -> int:
+        return self._seg.shape[0]
+
+    def __repr__(self) -> str:
+        return f"Walls({len(self)} segments)"
+
+    @property
+    def segments(self) -> np.ndarray:
+        """(k, 2, 2) float64 metres, read-only."""
+        return self._seg
+
+    @property
+    def attenuation_db(self) -> np.ndarray:
+        """(k,) float64 dB, read-only."""
+        return self._att
+
+    @property
+    def lines(self) -> list[LineString]:
+        """One shapely LineString per wall, in order."""
+        return [LineString(s) for s in self._seg]
+
+    @property
+    def geometry(self) -> MultiLineString:
+        """All walls as one shapely MultiLineString (empty when k = 0); built once, cached."""
+        if self._geometry is None:
+            self._geometry = MultiLineString([s.tolist() for s in self._seg])
+        return self._geometry
+
+    # --- radio -----------------------------------------------------------------------------
+
+    def _sides(self, p: np.ndarray) -> np.ndarray:
+        """Orientation of each point against each wall's directed line: (n, k), w × (p − c)."""
+        return (self._wx * (p[:, 1:2] - self._cy)) - (self._wy * (p[:, 0:1] - self._cx))
+
+    def _crossed(self, ax, ay, bx, by, sa, sb) -> np.ndarray:
+        """Closed-segment intersection of links a→b with every wall: bool (..., k).
+
+        ax..by: broadcastable link end coordinates with a trailing axis of 1; sa, sb: their
+        `_sides`, broadcastable to (..., k). Standard four-orientation test; the collinear case
+        (all four orientations 0) falls back to bounding-box overlap.
+        """
+        rx, ry = bx - ax, by - ay
+        o1 = rx * (self._cy - ay) - ry * (self._cx - ax)
+        o2 = rx * (self._ey - ay) - ry * (self._ex - ax)
+        p12 = o1 * o2
+        hit = (p12 <= 0) & (sa * sb <= 0)
+        # Collinear pairs are rare; the gate keeps the common path to the product test above.
+        if (p12 == 0).any():
+            col = (o1 == 0) & (o2 == 0) & (sa == 0) & (sb == 0)
+            if col.any():
+                lo_x = np.maximum(np.minimum(ax, bx), np.minimum(self._cx, self._ex))
+                hi_x = np.minimum(np.maximum(ax, bx), np.maximum(self._cx, self._ex))
+                lo_y = np.maximum(np.minimum(ay, by), np.minimum(self._cy, self._ey))
+                hi_y = np.minimum(np.maximum(ay, by), np.maximum(self._cy, self._ey))
+                hit = hit & (~col | ((lo_x <= hi_x) & (lo_y <= hi_y)))
+        return hit
+
+    def _rows(self, a: np.ndarray, u: np.ndarray, b: np.ndarray, sb: np.ndarray,
+              a_in_b: np.ndarray | None = None) -> np.ndarray:
+        """Wall loss (q, p) of links a[i]→b[j] (validated points); the dense per-step kernel.
+
+        u = b[None] − a[:, None] (q, p, 2) and sb = `_sides(b)` (p, k) are the caller's: shared
+        with its distance computation and kept across steps. When the points a are b[a_in_b]
+        (moved devices), their new sides are written into sb first.
+
+        The wall ends' orientations come from one batched matmul (q small (p, 2) @ (2, 2k)
+        products: ~7x fewer numpy passes than the element-wise form). Wherever an orientation
+        product is exactly 0 (an end point on a wall's line, collinear links) the exact
+        element-wise test of `_crossed` decides instead, so touching cases stay exact.
+        """
+        k = self._att.size
+        # Wall ends relative to a, rotated: rel[:, 0] = ey − ay, rel[:, 1] = −(ex − ax).
+        rel = self._ends_rot[None] - (a[:, ::-1] * _ROT)[:, :, None]  # (q, 2, 2k)
+        o = u @ rel  # (q, p, 2k): orient(a, b, wall start) | orient(a, b, wall end)
+        sa = self._nwx * rel[:, 0, :k] - self._wy * rel[:, 1, :k]  # == _sides(a), bit for bit
+        p12 = o[..., :k] * o[..., k:]
+        if a_in_b is not None:
+            sb[a_in_b] = sa  # the other moved ends of this block must use their new sides too
+            p12[np.arange(a.shape[0]), a_in_b] = 1.0  # a point to itself: not a link, no fallback
+        p34 = sa[:, None, :] * sb[None]
+        hit = np.maximum(p12, p34) <= 0
+        if not (p12 * p34).all():  # rare: some orientation is exactly 0
+            zero = (p12 == 0) | (p34 == 0)
+            full = self._crossed(a[:, 0, None, None], a[:, 1, None, None], b[None, :, 0, None],
+                                 b[None, :, 1, None], sa[:, None, :], sb[None])
+            hit = np.where(zero, full, hit)
+        return hit @ self._att
+
+    def _loss_block(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(m, p) summed wall loss in dB between validated point sets; O(m·p·k)."""
+        m, p, k = a.shape[0], b.shape[0], len(self)
+        if k == 0 or m == 0 or p == 0:
+            return np.zeros((m, p))
+        sb = self._sides(b)
+        rows = max(1, _CHUNK // (2 * p * k))
+        if rows >= m:
+            return self._rows(a, b[None] - a[:, None], b, sb)
+        out = np.empty((m, p))
+        for s in range(0, m, rows):
+            aa = a[s:s + rows]
+            out[s:s + rows] = self._rows(aa, b[None] - aa[:, None], b, sb)
+        return out
+
+    def _loss_pairs(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(p,) summed wall loss in dB of links a[i]→b[i] (validated, same length); O(p·k)."""
+        p, k = a.shape[0], len(self)
+        if k == 0 or p == 0:
+            return np.zeros(p)
+        out = np.empty(p)
+        step = max(1, _CHUNK // k)
+        for s in range(0, p, step):
+            aa, bb = a[s:s + step], b[s:s + step]
+            hit = self._crossed(aa[:, 0:1], aa[:, 1:2], bb[:, 0:1], bb[:, 1:2],
+                                self._sides(aa), self._sides(bb))
+            out[s:s + step] = hit @ self._att
+        return out
+
+    def crossed(self, a, b) -> np.ndarray:
+        """Which walls each link a[i]→b[i] crosses: (p, k) bool. a, b: (p, 2) metres."""
+        a, b = _points("a", a), _points("b", b)
+        if a.shape != b.shape:
+            raise ValueError(f"a, b: shapes {a.shape} and {b.shape} must match (one link per row)")
+        if len(self) == 0:
+            return np.zeros((a.shape[0], 0), dtype=bool)
+        return self._crossed(a[:, 0:1], a[:, 1:2], b[:, 0:1], b[:, 1:2],
+                             self._sides(a), self._sides(b))
+
+    def loss_pairs(self, a, b) -> np.ndarray:
+        """Wall loss in dB of each link a[i]→b[i]: (p,). a, b: (p, 2) metres. O(p·k)."""
+        a, b = _points("a", a), _points("b", b)
+        if a.shape != b.shape:
+            raise ValueError(f"a, b: shapes {a.shape} and {b.shape} must match (one link per row)")
+        return self._loss_pairs(a, b)
+
+    def loss_between(self, a, b) -> np.ndarray:
+        """Wall loss in dB of every link a[i]→b[j]: (m, p). a: (m, 2), b: (p, 2) metres.
+
+        O(m·p·k) vectorised, processed in chunks of about 10⁶ link-wall tests.
+        """
+        return self._loss_block(_points("a", a), _points("b", b))
+
+    def loss_db(self, positions) -> np.ndarray:
+        """Symmetric (n, n) wall loss in dB between all devices; diagonal 0. O(n²·k / 2)."""
+        p = _points("positions", positions)
+        n = p.shape[0]
+        out = np.zeros((n, n))
+        if n < 2 or len(self) == 0:
+            return out
+        # Only the upper triangle is tested: a link and its reverse cross the same walls.
+        i, j = np.triu_indices(n, 1)
+        v = self._loss_pairs(p[i], p[j])
+        out[i, j] = v
+        out[j, i] = v
+        return out
+
+    # --- geometry queries ---------------------------------------------------------------
+
+    def distance_to_nearest(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """Distance (n,) metres from each point to its nearest wall point, and the direction.
+
+        direction: (n, 2) unit vector from the point toward that nearest wall point; (0, 0) when
+        the point lies on a wall. With no walls: distance inf and direction (0, 0). O(n·k).
+        """
+        p = _points("points", points)
+        n = p.shape[0]
+        if len(self) == 0:
+            return np.full(n, np.inf), np.zeros((n, 2))
+        px, py = p[:, 0:1], p[:, 1:2]
+        d2, qx, qy = _segment_point_sq(px, py, self._cx, self._cy, self._wx, self._wy, self._ww)
+        w = np.argmin(d2, axis=1)
+        r = np.arange(n)
+        dist = np.sqrt(d2[r, w])
+        vec = np.stack([qx[r, w] - p[:, 0], qy[r, w] - p[:, 1]], axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            unit = np.where(dist[:, None] > 0, vec / dist[:, None], 0.0)
+        return dist, unit
+
+    def motion_clear(self, start, end, radius: Metres) -> np.ndarray:
+        """Whether a disc of `radius` swept from start[i] to end[i] touches no wall: (n,) bool.
+
+        True iff the distance from the motion segment to every wall is > radius (a disc that
+        just touches a wall is not clear). start, end: (n, 2) metres. O(n·k) vectorised.
+        """
+        s, e = _points("start", start), _points("end", end)
+        if s.shape != e.shape:
+            raise ValueError(f"start, end: shapes {s.shape} and {e.shape} must match")
+        r = float(radius)
+        if not np.isfinite(r) or r < 0:
+            raise ValueError(f"radius: {radius} must be finite and >= 0 metres")
+        if len(self) == 0:
+            return np.ones(s.shape[0], dtype=bool)
+        return self._segment_distance(s, e) > r
+
+    def _segment_distance(self, s: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """Min distance from each segment s[i]→e[i] to the walls: (n,) metres."""
+        sx, sy, ex, ey = s[:, 0:1], s[:, 1:2], e[:, 0:1], e[:, 1:2]
+        hit = self._crossed(sx, sy, ex, ey, self._sides(s), self._sides(e))
+        # Disjoint segments are nearest at an end point of one of them: four point-segment tests.
+        d2 = np.minimum(
+            _segment_point_sq(sx, sy, self._cx, self._cy, self._wx, self._wy, self._ww)[0],
+            _segment_point_sq(ex, ey, self._cx, self._cy, self._wx, self._wy, self._ww)[0])
+        mx, my = ex - sx, ey - sy
+        mm = mx ** 2 + my ** 2
+        d2 = np.minimum(d2, _segment_point_sq(self._cx, self._cy, sx, sy, mx, my, mm)[0])
+        d2 = np.minimum(d2, _segment_point_sq(self._ex, self._ey, sx, sy, mx, my, mm)[0])
+        return np.sqrt(np.where(hit, 0.0, d2)).min(axis=1)
+
+    def buffered(self, radius: Metres):
+        """The walls grown by `radius` as one shapely geometry (e.g. for drawing collision zones)."""
+        return shapely.buffer(self.geometry, float(radius))

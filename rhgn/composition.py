@@ -1,0 +1,381 @@
+"""R-HGN: HGNs over the parts of an observation, probability tuples and an upper HGN (DHGN style).
+
+Training (`fit`) stores each part of every pattern in that part's HGN and counts, per pattern id,
+how often each environment label produced it; the counts normalised are the part's probability
+tuples. Each training pattern then gives the upper HGN a pattern of one component per part: the
+most probable label (argmax of the tuple; a tie goes to the first label) of each part's id. The
+upper HGN has its own tuples, counted the same way.
+
+Prediction (`predict_proba`): recall every part. If all parts recall, recall the upper HGN on
+their argmax labels; if it recalls, the prediction is its tuple. Otherwise the prediction is the
+mean of the tuples of the parts that recalled, and if none did there is no prediction (None).
+
+Modes: "exact" recalls parts the paper's way (any value or entry never stored fails the part);
+"nearest" recalls parts with `HGN.recall_nearest`, which always answers, so a prediction always
+exists. The upper HGN is recalled exactly in both modes: its components are labels, for which
+"the nearest value" means nothing, and a failed upper recall has a defined fallback.
+
+Recall is a pure function of the pattern once trained, so predictions are cached, exactly: the
+key is the pattern's float64 bytes, so only an identical pattern hits.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .hgn import HGN, HGNStats, _unique_rows, quantise
+from .modelfile import ModelFileError, read_model, write_model
+
+__all__ = ["DEFAULT_PARTS", "MODES", "RHGN", "RHGNStats"]
+
+Label = str
+
+DEFAULT_PARTS: tuple[tuple[int, ...], ...] = (
+    tuple(range(0, 21)),   # network: neighbourhood, ids, window counts, jamming, noise state
+    tuple(range(21, 34)),  # packets: held, neighbours' has >= 1 / is full
+    tuple(range(34, 49)),  # distance: distances and signal strengths (0.1), wall distance
+)
+"""Parts of the 49-component observation (DESIGN 4.9): network 0-20, packets 21-33, distance
+34-48."""
+
+MODES = ("exact", "nearest")
+
+_MISS = object()  # cache sentinel: None is a cached "no prediction"
+
+
+@dataclass(frozen=True)
+class RHGNStats:
+    """Size of a trained R-HGN: each part's HGN (in `parts` order) and the upper HGN; tuples:
+    rows of the id -> tuple tables (all parts and the upper HGN); bytes: approximate memory of
+    the HGNs and the tables (float64 tuples, int64 counts), excluding the recall cache."""
+
+    parts: tuple[HGNStats, ...]
+    upper: HGNStats
+    tuples: int
+    bytes: int
+
+
+class RHGN:
+    """R-HGN classifier over patterns of `n_components` numbers (49 for the observation).
+
+    labels: the environment labels, in the order of the tuples' entries (k of them).
+    parts: component indices of each part (each non-empty, no repeats); `n_components` is the
+        largest index + 1 and every pattern has exactly that many components.
+    mode: "exact" or "nearest" (see the module docstring).
+    cache_size: predictions kept for repeated patterns (0 disables the cache). The cache is
+        emptied when full: recall is exact, so clearing costs time, never correctness.
+    """
+
+    def __init__(self, labels: Sequence[Label], parts: Sequence[Sequence[int]] = DEFAULT_PARTS,
+                 mode: str = "exact", cache_size: int = 1 << 17) -> None:
+        self._labels = _check_labels(labels)
+        self._parts = _check_parts(parts)
+        if mode not in MODES:
+            raise ValueError(f"mode {mode!r} must be one of {', '.join(MODES)}")
+        if int(cache_size) != cache_size or cache_size < 0:
+            raise ValueError(f"cache_size {cache_size!r} must be an integer >= 0")
+        self._mode = mode
+        self._cache_size = int(cache_size)
+        self._width = 1 + max(max(p) for p in self._parts)
+        # Contiguous parts are sliced, others gathered: slicing a list is the faster of the two.
+        self._slices = [slice(p[0], p[-1] + 1) if p == tuple(range(p[0], p[-1] + 1)) else None
+                        for p in self._parts]
+        self._reset()
+
+    def _reset(self) -> None:
+        k = len(self._labels)
+        self._hgns = [HGN(len(p)) for p in self._parts]
+        self._upper = HGN(len(self._parts))
+        self._counts = [np.zeros((0, k), dtype=np.int64) for _ in self._parts]
+        self._upper_counts = np.zeros((0, k), dtype=np.int64)
+        self._tuples: list[np.ndarray] = []
+        self._upper_tuples = np.zeros((0, k))
+        self._argmax: list[list[int]] = []
+        self._fitted = False
+        self._cache: dict[bytes, np.ndarray | None] = {}
+
+    # -- properties -------------------------------------------------------------------------
+
+    @property
+    def labels(self) -> tuple[Label, ...]:
+        """Environment labels, the order of each tuple's entries."""
+        return self._labels
+
+    @property
+    def parts(self) -> tuple[tuple[int, ...], ...]:
+        """Component indices of each part."""
+        return self._parts
+
+    @property
+    def mode(self) -> str:
+        """"exact" or "nearest"."""
+        return self._mode
+
+    @property
+    def n_components(self) -> int:
+        """Components per pattern."""
+        return self._width
+
+    # -- training ---------------------------------------------------------------------------
+
+    def fit(self, patterns: ArrayLike, labels: Sequence[Label] | np.ndarray) -> RHGN:
+        """Train from scratch on (n, n_components) patterns and their n labels; return self.
+
+        Values are floats on the 0.1 grid as the observation gives them (quantised to integer
+        codes round(v * 10)). Duplicate patterns are stored once and counted by label.
+        Cost: O(n log n) per GN position, vectorised; about 20 s for a million observations.
+        """
+        x = np.asarray(patterns, dtype=np.float64)
+        if x.ndim != 2 or x.shape[1] != self._width:
+            raise ValueError(f"patterns shape {x.shape} must be (n, {self._width})")
+        y = self._label_indices(labels, len(x))
+        if len(x) == 0:
+            raise ValueError("fit needs at least one pattern")
+        self._reset()
+        k = len(self._labels)
+        part_ids = []
+        for i, part in enumerate(self._parts):
+            codes = quantise(x[:, self._slices[i]] if self._slices[i] else x[:, list(part)])
+            ids = self._hgns[i]._store_codes(codes)
+            part_ids.append(ids)
+            self._counts[i] = _count(ids, y, len(self._hgns[i]), k)
+        upper = np.stack([np.argmax(c, axis=1)[ids] for c, ids in zip(self._counts, part_ids)],
+                         axis=1)
+        uid = self._upper._store_codes(upper)
+        self._upper_counts = _count(uid, y, len(self._upper), k)
+        self._finish()
+        return self
+
+    def _finish(self) -> None:
+        """Derive the tuples and argmax tables from the counts; mark trained."""
+        self._tuples = [_normalise(c) for c in self._counts]
+        self._upper_tuples = _normalise(self._upper_counts)
+        self._argmax = [np.argmax(c, axis=1).tolist() for c in self._counts]
+        self._fitted = True
+        self._cache = {}
+
+    def _label_indices(self, labels: Sequence[Label] | np.ndarray, n: int) -> np.ndarray:
+        names = np.asarray(labels, dtype=object) if not isinstance(labels, np.ndarray) else labels
+        if names.shape != (n,):
+            raise ValueError(f"labels shape {names.shape} must be ({n},), one per pattern")
+        values, inverse = np.unique(names.astype(str), return_inverse=True)
+        index = {name: i for i, name in enumerate(self._labels)}
+        unknown = [v for v in values.tolist() if v not in index]
+        if unknown:
+            raise ValueError(f"label {unknown[0]!r} is not one of the model's labels "
+                             f"{list(self._labels)}")
+        return np.array([index[v] for v in values.tolist()], dtype=np.int64)[inverse.ravel()]
+
+    # -- prediction -------------------------------------------------------------------------
+
+    def predict_proba(self, pattern: ArrayLike) -> np.ndarray | None:
+        """The tuple for one pattern ((n_components,) floats): (k,) float64 summing to 1, or
+        None if no part recalls. The array is read-only (it may be shared with the cache).
+
+        Cost: a cache hit is one hash of the pattern's bytes; a miss is one HGN recall per part
+        plus the upper HGN, O(sum of S**2).
+        """
+        x = np.asarray(pattern, dtype=np.float64)
+        if x.shape != (self._width,):
+            raise ValueError(f"pattern shape {x.shape} must be ({self._width},)")
+        if not self._fitted:
+            raise ValueError("RHGN is not trained: call fit() or RHGN.load() first")
+        key = x.tobytes()
+        hit = self._cache.get(key, _MISS)
+        if hit is not _MISS:
+            return hit  # type: ignore[return-value]
+        result = self._predict_codes(quantise(x).tolist())
+        self._remember(key, result)
+        return result
+
+    def predict_proba_many(self, patterns: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Tuples for (n, n_components) patterns: (proba (n, k) float64, failed (n,) bool).
+
+        failed[i] is True where there is no prediction; those rows of proba are NaN. Each
+        distinct pattern is recalled once (and looked up in the cache first).
+        """
+        x = np.ascontiguousarray(patterns, dtype=np.float64)
+        if x.ndim != 2 or x.shape[1] != self._width:
+            raise ValueError(f"patterns shape {x.shape} must be (n, {self._width})")
+        if not self._fitted:
+            raise ValueError("RHGN is not trained: call fit() or RHGN.load() first")
+        n, k = len(x), len(self._labels)
+        step = 8 * self._width
+        buf = x.tobytes()
+        keys = [buf[i: i + step] for i in range(0, n * step, step)]
+        # Distinct patterns of this batch in first-seen order, then one lookup or recall each.
+        distinct = list(dict.fromkeys(keys))
+        position = {key: j for j, key in enumerate(distinct)}
+        cache = self._cache
+        results = [cache.get(key, _MISS) for key in distinct]
+        missing = [j for j, r in enumerate(results) if r is _MISS]
+        if missing:
+            rows = np.frombuffer(b"".join(distinct[j] for j in missing), dtype=np.float64)
+            codes = quantise(rows.reshape(len(missing), self._width)).tolist()
+            for j, q in zip(missing, codes):
+                results[j] = self._predict_codes(q)
+                self._remember(distinct[j], results[j])
+        table = np.full((len(distinct) + 1, k), np.nan)
+        ok = np.array([r is not None for r in results] + [False])
+        if ok.any():
+            table[np.flatnonzero(ok)] = np.stack([r for r in results if r is not None])
+        index = np.fromiter((position[key] for key in keys), dtype=np.intp, count=n)
+        return table[index], ~ok[index]
+
+    def _predict_codes(self, q: list[int]) -> np.ndarray | None:
+        """Prediction for one pattern given as integer codes (no cache)."""
+        found, labels = [], []
+        nearest = self._mode == "nearest"
+        for hgn, part, sl, tuples, argmax in zip(self._hgns, self._parts, self._slices,
+                                                 self._tuples, self._argmax):
+            sub = q[sl] if sl is not None else [q[i] for i in part]
+            pid = hgn._recall_nearest_codes(sub)[0] if nearest else hgn._recall_codes(sub)
+            if pid is not None:
+                found.append(tuples[pid])
+                labels.append(argmax[pid])
+        if len(labels) == len(self._parts):
+            uid = self._upper._recall_codes(labels)
+            if uid is not None:
+                return self._upper_tuples[uid]
+        if not found:
+            return None
+        mean = np.mean(found, axis=0)
+        mean.flags.writeable = False
+        return mean
+
+    def _remember(self, key: bytes, result: np.ndarray | None) -> None:
+        if self._cache_size == 0:
+            return
+        if len(self._cache) >= self._cache_size:
+            self._cache.clear()  # a full clear keeps the bound at O(1) amortised, no bookkeeping
+        self._cache[key] = result
+
+    def clear_cache(self) -> None:
+        """Forget cached predictions (results do not change; the next recalls are slower)."""
+        self._cache = {}
+
+    # -- reporting --------------------------------------------------------------------------
+
+    def stats(self) -> RHGNStats:
+        """GNs, entries and bytes per part and layer, and of the upper HGN."""
+        parts = tuple(h.stats() for h in self._hgns)
+        upper = self._upper.stats()
+        tables = self._counts + [self._upper_counts]
+        rows = sum(len(c) for c in tables)
+        size = sum(p.bytes for p in parts) + upper.bytes + sum(2 * c.nbytes for c in tables)
+        return RHGNStats(parts, upper, rows, size)
+
+    # -- model files ------------------------------------------------------------------------
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the trained model to `path` (npz: integer arrays and a JSON header).
+
+        An HGN's memory is a deterministic function of the distinct patterns it stored, in the
+        order first stored, so the file holds those (as integer codes) with their label counts,
+        for each part and for the upper HGN; `load` stores them again and gets the same GNs,
+        entries and ids. This is a fraction of the size of the bias arrays themselves.
+        """
+        if not self._fitted:
+            raise ValueError("RHGN is not trained: nothing to save")
+        header = {"labels": list(self._labels), "parts": [list(p) for p in self._parts],
+                  "mode": self._mode}
+        arrays = {}
+        for i, (hgn, counts) in enumerate(zip(self._hgns, self._counts)):
+            arrays[f"part{i}_patterns"] = hgn._table()
+            arrays[f"part{i}_counts"] = counts
+        arrays["upper_patterns"] = self._upper._table()
+        arrays["upper_counts"] = self._upper_counts
+        write_model(path, header, arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, mode: str | None = None,
+             cache_size: int = 1 << 17) -> RHGN:
+        """Read a model written by `save`. mode: None keeps the saved mode.
+
+        Raises ModelFileError (one line naming the file and the problem) for a file that is
+        missing, truncated, altered, of another format version, or inconsistent.
+        """
+        header, arrays = read_model(path)
+        name = os.fspath(path)
+        try:
+            model = cls(header["labels"], header["parts"], header["mode"] if mode is None else mode,
+                        cache_size)
+        except (ValueError, TypeError) as err:
+            raise ModelFileError(f"{name}: header: {err}") from None
+        k = len(model._labels)
+        sources = [(f"part{i}", h, len(p)) for i, (h, p) in enumerate(zip(model._hgns,
+                                                                          model._parts))]
+        sources.append(("upper", model._upper, len(model._parts)))
+        counts = []
+        for prefix, hgn, size in sources:
+            patterns = arrays.get(f"{prefix}_patterns")
+            count = arrays.get(f"{prefix}_counts")
+            if patterns is None or count is None:
+                raise ModelFileError(f"{name}: {prefix}: arrays missing")
+            if patterns.ndim != 2 or patterns.shape[1] != size:
+                raise ModelFileError(f"{name}: {prefix}_patterns: shape {patterns.shape} must "
+                                     f"be (n, {size})")
+            if count.shape != (len(patterns), k):
+                raise ModelFileError(f"{name}: {prefix}_counts: shape {count.shape} must be "
+                                     f"({len(patterns)}, {k})")
+            if len(patterns) == 0 or (count < 0).any() or (count.sum(axis=1) < 1).any():
+                raise ModelFileError(f"{name}: {prefix}_counts: every pattern needs counts >= 0 "
+                                     f"with at least one")
+            if prefix == "upper" and ((patterns < 0) | (patterns >= k)).any():
+                raise ModelFileError(f"{name}: upper_patterns: components must be label "
+                                     f"indices in [0, {k})")
+            if np.abs(patterns).max() >= 2**53:
+                raise ModelFileError(f"{name}: {prefix}_patterns: codes must be below 2**53")
+            if len(_unique_rows(patterns)[0]) != len(patterns):
+                raise ModelFileError(f"{name}: {prefix}_patterns: repeated patterns")
+            try:
+                ids = hgn._store_codes(patterns)
+            except ValueError as err:
+                raise ModelFileError(f"{name}: {prefix}_patterns: {err}") from None
+            assert (ids == np.arange(len(patterns))).all()  # distinct rows get ids in order
+            counts.append(count.astype(np.int64))
+        model._counts = counts[:-1]
+        model._upper_counts = counts[-1]
+        model._finish()
+        return model
+
+
+def _count(ids: np.ndarray, labels: np.ndarray, n_ids: int, k: int) -> np.ndarray:
+    """Label counts per id: (n_ids, k) int64."""
+    return np.bincount(ids * k + labels, minlength=n_ids * k).reshape(n_ids, k)
+
+
+def _normalise(counts: np.ndarray) -> np.ndarray:
+    """Rows of counts divided by their sums, read-only (n, k) float64. The ids are dense
+    0 .. n-1, so this array is the id -> tuple hash table (a perfect hash)."""
+    tuples = counts / counts.sum(axis=1, keepdims=True)
+    tuples.flags.writeable = False
+    return tuples
+
+
+def _check_labels(labels: Sequence[Label]) -> tuple[Label, ...]:
+    if isinstance(labels, str):
+        raise ValueError(f"labels {labels!r} must be a sequence of label names, not one string")
+    out = tuple(labels)
+    if not out or not all(isinstance(name, str) and name for name in out):
+        raise ValueError(f"labels {list(out)!r} must be one or more non-empty strings")
+    if len(set(out)) != len(out):
+        raise ValueError(f"labels {list(out)!r} must be distinct")
+    return out
+
+
+def _check_parts(parts: Sequence[Sequence[int]]) -> tuple[tuple[int, ...], ...]:
+    out = tuple(tuple(int(i) for i in p) for p in parts)
+    if not out:
+        raise ValueError("parts must hold at least one part")
+    for n, p in enumerate(out):
+        if not p or min(p) < 0 or len(set(p)) != len(p):
+            raise ValueError(f"parts[{n}] {list(p)} must be distinct component indices >= 0")
+        if any(int(i) != i for i in parts[n]):
+            raise ValueError(f"parts[{n}] must hold integers")
+    return out

@@ -1,0 +1,239 @@
+"""Tests for radio.channel: beacon links, carrier sense and SNIR reception."""
+
+import math
+
+import numpy as np
+import pytest
+
+from radio import BROADCAST, Channel, Jammers, LogDistance, Shadowing, Walls
+
+FLOOR_MW = 1e-10  # −100 dBm
+
+
+def _rx(d, tx=12.0, pl0=40.05, n=2.5):
+    """Closed-form mean received power in dBm at distance d (d >= 1 m)."""
+    return tx - (pl0 + 10 * n * math.log10(d))
+
+
+def _mw(dbm):
+    return 10 ** (dbm / 10)
+
+
+def _channel(positions, *, jammers=None, walls=None, sigma=0.0, **kw):
+    ch = Channel(LogDistance(), walls, jammers, shadowing=Shadowing(sigma), **kw)
+    ch.update(np.asarray(positions, dtype=float))
+    return ch
+
+
+def _line(*xs):
+    return [[x, 0.0] for x in xs]
+
+
+def test_two_senders_by_hand():
+    """A (x 0) unicasts to x 10, B (x 40) broadcasts: SNIR of every pair from the formula; x 10
+    takes A, x 45 takes B, x 25 (5.5 dB) takes nothing."""
+    pos = _line(0, 10, 40, 25, 45)
+    st = _channel(pos).begin_step(np.random.default_rng(0), [])
+    st.start(0, 1)
+    st.start(2, BROADCAST)
+    rec = st.resolve()
+    x = np.array(pos)[:, 0]
+    p = np.zeros((2, 5))
+    for k, s in enumerate([0, 2]):
+        for j in range(5):
+            p[k, j] = 0.0 if j == s else _mw(_rx(abs(x[j] - x[s])))
+    with np.errstate(divide="ignore"):
+        expected = 10 * np.log10(p / (FLOOR_MW + p[::-1]))  # −inf where k does not reach j
+    np.testing.assert_allclose(rec.snir_db, expected, atol=1e-9)
+    assert expected[0, 1] == pytest.approx(11.93, abs=0.01) and expected[1, 3] < 10 < expected[1, 4]
+    assert rec.taken.tolist() == [-1, 0, -1, -1, 1]
+    assert rec.success.tolist() == [True, True]
+    assert rec.decoded_by(0).tolist() == [1] and rec.decoded_by(1).tolist() == [4]
+
+
+def test_half_duplex():
+    """A device that transmits this step receives nothing, even a strong packet for it."""
+    st = _channel(_line(0, 5, 60)).begin_step(np.random.default_rng(0), [])
+    st.start(0, 1)
+    st.start(1, 2)
+    rec = st.resolve()
+    assert rec.snir_db[0, 1] > 10 and rec.rx_dbm[0, 1] > -65
+    assert rec.taken[1] == -1 and rec.captured[1] == -1
+    assert rec.success.tolist() == [False, False]  # x 60 is 55 m from x 5: below sensitivity
+
+
+def test_sensitivity_edge():
+    """rx exactly at sensitivity decodes; a sensitivity 1e-4 dB higher does not."""
+    # PL(10 m) = 40 + 25·log10(10) = 65 dB exactly, so tx 0 dBm arrives at exactly −65 dBm.
+    kw = dict(tx_power_dbm=0.0)
+    for sens, ok in ((-65.0, True), (-64.9999, False)):
+        ch = Channel(LogDistance(2.5, 1.0, 40.0), None, None, shadowing=Shadowing(0),
+                     sensitivity_dbm=sens, **kw)
+        ch.update(np.array(_line(0, 10)))
+        st = ch.begin_step(np.random.default_rng(0), [])
+        st.start(0, 1)
+        rec = st.resolve()
+        assert rec.rx_dbm[0, 1] == -65.0
+        assert rec.success.tolist() == [ok]
+        assert (ch.beacon_links([])[0].size == 2) is ok
+
+
+def test_capture_takes_the_strongest_decodable():
+    """With a −5 dB threshold two broadcasts are decodable at x 10; it captures the nearer one."""
+    ch = _channel(_line(0, 10, 22), snir_threshold_db=-5.0)
+    st = ch.begin_step(np.random.default_rng(0), [])
+    st.start(2, BROADCAST)
+    st.start(0, BROADCAST)
+    rec = st.resolve()
+    snir_a = 10 * math.log10(_mw(_rx(10)) / (FLOOR_MW + _mw(_rx(12))))
+    snir_b = 10 * math.log10(_mw(_rx(12)) / (FLOOR_MW + _mw(_rx(10))))
+    assert rec.snir_db[1, 1] == pytest.approx(snir_a, abs=1e-9)
+    assert rec.snir_db[0, 1] == pytest.approx(snir_b, abs=1e-9)
+    assert snir_a > snir_b >= -5.0
+    assert rec.captured[1] == 1 and rec.taken[1] == 1
+    assert rec.decoded_by(0).size == 0
+
+
+def test_overheard_unicast_is_captured_not_taken():
+    """A bystander that decodes a unicast for another device captures it but takes nothing."""
+    st = _channel(_line(0, 5, -5)).begin_step(np.random.default_rng(0), [])
+    st.start(0, 1)
+    rec = st.resolve()
+    assert rec.captured.tolist() == [-1, 0, 0]
+    assert rec.taken.tolist() == [-1, 0, -1]
+    assert rec.decoded_by(0).tolist() == [1]
+
+
+def test_jammer_pushes_link_below_threshold():
+    """A 5 dBm jammer 20 m from the receiver drops a 20 m link's SNIR from ~39 dB to ~7 dB."""
+    jam = Jammers([[20.0, 20.0]], [5.0], LogDistance())
+    ch = _channel(_line(0, 20), jammers=jam)
+    expected = {False: _rx(20) + 100.0,
+                True: 10 * math.log10(_mw(_rx(20)) / (FLOOR_MW + _mw(_rx(20, tx=5.0))))}
+    assert expected[True] < 10 < expected[False]
+    for on in (False, True):
+        st = ch.begin_step(np.random.default_rng(0), [on])
+        st.start(0, 1)
+        rec = st.resolve()
+        assert rec.snir_db[0, 1] == pytest.approx(expected[on], abs=1e-9)
+        assert rec.success.tolist() == [not on]
+        assert (ch.beacon_links([on])[0].size == 2) is (not on)
+    assert ch.noise_dbm([True])[1] == pytest.approx(
+        10 * math.log10(FLOOR_MW + _mw(_rx(20, tx=5.0))), abs=1e-9)
+
+
+def test_carrier_sense_threshold_edges():
+    """Sensed power is floor + started transmissions in mW; clear just above it, busy just below."""
+    pos = _line(0, 15)
+    sensed = 10 * math.log10(FLOOR_MW + _mw(_rx(15)))
+    for cs, clear in ((sensed + 1e-6, True), (sensed - 1e-6, False)):
+        st = _channel(pos, carrier_sense_dbm=cs).begin_step(np.random.default_rng(0), [])
+        assert st.sensed_dbm(1) == pytest.approx(-100.0, abs=1e-12) and st.clear_to_send(1)
+        st.start(0, BROADCAST)
+        assert st.sensed_dbm(1) == pytest.approx(sensed, abs=1e-9)
+        assert st.clear_to_send(1) is clear
+
+
+def test_carrier_sense_uses_the_transmissions_shadowing():
+    """With shadowing, the power sensed is the same draw that reception uses."""
+    rng = np.random.default_rng(4)
+    pos = rng.uniform(0, 30, (12, 2))
+    st = _channel(pos, sigma=3.0).begin_step(np.random.default_rng(5), [])
+    st.start(0, 3)
+    st.start(7, BROADCAST)
+    sensed = st.sensed_all_dbm()
+    rec = st.resolve()
+    expected = 10 * np.log10(FLOOR_MW + _mw(rec.rx_dbm).sum(axis=0))
+    np.testing.assert_allclose(sensed, expected, atol=1e-9)
+    assert st.sensed_dbm(5) == pytest.approx(expected[5], abs=1e-9)
+
+
+def test_beacon_links_match_brute_force():
+    """beacon_links lists exactly the directed pairs passing both rules, sorted by (src, dst)."""
+    rng = np.random.default_rng(6)
+    walls = Walls(rng.uniform(0, 80, (10, 2, 2)), rng.uniform(1, 20, 10))
+    jam = Jammers([[40, 40]], [0.0], LogDistance(), walls)
+    for dense in (1000, 0):
+        ch = _channel(rng.uniform(0, 80, (70, 2)), jammers=jam, walls=walls, dense_max_n=dense)
+        src, dst, rx = ch.beacon_links([True])
+        m = ch.mean_rx_dbm
+        noise = ch.noise_dbm([True])
+        ok = (m >= -65) & (m - noise[None, :] >= 10)
+        es, ed = np.nonzero(ok)
+        np.testing.assert_array_equal(src, es)
+        np.testing.assert_array_equal(dst, ed)
+        np.testing.assert_array_equal(rx, m[es, ed])
+        assert 0 < src.size < 70 * 69
+
+
+def test_dense_and_sparse_forms_agree():
+    """The dense (small n) and cKDTree forms give the same budget, beacons and reception."""
+    rng = np.random.default_rng(10)
+    walls = Walls(rng.uniform(0, 100, (20, 2, 2)), rng.uniform(1, 30, 20))
+    jam = Jammers([[50, 50]], [5.0], LogDistance(), walls)
+    pos = rng.uniform(0, 100, (80, 2))
+    out = []
+    for dense in (1000, 0):
+        ch = _channel(pos, jammers=jam, walls=walls, sigma=3.0, dense_max_n=dense)
+        st = ch.begin_step(np.random.default_rng(1), [True])
+        for s, t in ((3, 9), (40, BROADCAST), (17, 2), (66, BROADCAST)):
+            st.start(s, t)
+        out.append((ch.mean_rx_dbm, ch.beacon_links([True]), st.resolve()))
+    (m0, b0, r0), (m1, b1, r1) = out
+    np.testing.assert_allclose(m0, m1, atol=1e-9)
+    for x, y in zip(b0, b1):
+        np.testing.assert_allclose(x, y, atol=1e-9)
+    np.testing.assert_allclose(r0.snir_db, r1.snir_db, atol=1e-9)
+    np.testing.assert_array_equal(r0.taken, r1.taken)
+    assert (r0.taken >= 0).any()
+
+
+@pytest.mark.parametrize("dense", [1000, 0])
+def test_interference_cutoff(dense):
+    """Receivers beyond the distance where tx falls below floor − margin get −inf, nearer finite."""
+    ch = _channel(_line(0, 700, 800), cutoff_margin_db=0.0, dense_max_n=dense)
+    r = 10 ** ((12 + 100 - 40.05) / 25)
+    assert ch.interference_range_m == pytest.approx(r, rel=1e-12) and 700 < r < 800
+    st = ch.begin_step(np.random.default_rng(0), [])
+    st.start(0, BROADCAST)
+    row = st.resolve().rx_dbm[0]
+    assert row[1] == pytest.approx(_rx(700), abs=1e-9) and row[2] == -np.inf
+    assert np.all(ch.mean_rx_dbm == -np.inf)  # all pairs beyond link range (≈ 30 m)
+
+
+def test_per_link_shadowing_is_symmetric_across_steps():
+    """With per_link shadowing, A→B in one step and B→A in the next see the same draw."""
+    ch = _channel(_line(0, 12, 30), sigma=4.0)
+    ch.shadowing = Shadowing(4.0, "per_link")
+    rng = np.random.default_rng(3)
+    rows = []
+    for s, t in ((0, 1), (1, 0)):
+        st = ch.begin_step(rng, [])
+        st.start(s, t)
+        rows.append(st.resolve().rx_dbm[0])
+    assert rows[0][1] == pytest.approx(rows[1][0], abs=1e-12)
+    assert rows[0][1] != pytest.approx(_rx(12), abs=1e-6)
+
+
+def test_step_misuse_is_an_error():
+    """Sending twice, addressing oneself or a bad device, or a stale step raise."""
+    ch = _channel(_line(0, 10, 20))
+    st = ch.begin_step(np.random.default_rng(0), [])
+    st.start(0, 1)
+    with pytest.raises(ValueError, match="already transmits"):
+        st.start(0, 2)
+    with pytest.raises(ValueError, match="target: 1 must differ"):
+        st.start(1, 1)
+    with pytest.raises(ValueError, match=r"target: 7 must be a device index in \[0, 3\)"):
+        st.start(2, 7)
+    ch.update(np.array(_line(0, 10, 21)))
+    with pytest.raises(RuntimeError, match="positions changed"):
+        st.sensed_dbm(0)
+    with pytest.raises(ValueError, match="active_jammers: 1 flags"):
+        ch.begin_step(np.random.default_rng(0), [True])
+
+
+def test_empty_step():
+    """A step with no transmission resolves to nothing taken."""
+    rec = _channel(_line(0, 10)).begin_step(np.random.default_rng(0), []).resolve()
+    assert rec.snir_db.shape == (0, 2) and rec.taken.tolist() == [-1, -1]

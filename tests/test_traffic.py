@@ -1,0 +1,87 @@
+"""Packets, buffers, acknowledgements and the conservation invariant."""
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from desim.traffic import ACK, DATA, Traffic, draw_pairs
+
+
+def test_origins_follow_out_percentages():
+    """Origins drawn with out 70/30 match those shares (chi-square goodness of fit, 99%)."""
+    rng = np.random.default_rng(1)
+    o, d = draw_pairs(rng, 20_000, np.array([70.0, 30.0, 0.0]), np.array([0.0, 50.0, 50.0]))
+    counts = np.bincount(o, minlength=3)
+    assert counts[2] == 0
+    _, p = stats.chisquare(counts[:2], f_exp=[14_000, 6_000])
+    assert p > 0.01
+
+
+def test_destination_never_equals_origin_and_is_renormalised():
+    """With all-to-all 1/3 traffic a packet never targets its origin, and each of the two other
+    nodes gets half of an origin's packets."""
+    rng = np.random.default_rng(2)
+    pct = np.array([33.0, 33.0, 33.0])
+    o, d = draw_pairs(rng, 30_000, pct, pct)
+    assert not np.any(o == d)
+    from_0 = d[o == 0]
+    share = np.mean(from_0 == 1)
+    half_width = 2.58 * np.sqrt(0.25 / len(from_0))
+    assert abs(share - 0.5) < half_width
+
+
+def _two_node_traffic(packets=5, buffer=2):
+    t = Traffic(n_agents=2, n_nodes=2, buffer=buffer)
+    t.start_stage(0, packets, np.array([100.0, 0.0]), np.array([0.0, 100.0]),
+                  np.random.default_rng(0))
+    return t
+
+
+def test_packets_start_at_their_origin_node():
+    """A new stage puts every data packet in its origin node's queue (device index A + node)."""
+    t = _two_node_traffic()
+    assert t.fill.tolist() == [0, 0, 5, 0]
+    assert set(t.origins.tolist()) == {2} and set(t.dests.tolist()) == {3}
+
+
+def test_delivery_emits_an_acknowledgement_back_to_the_origin():
+    """Data reaching its destination makes the destination hold an ack addressed to the origin;
+    the ack's delivery completes the stage once every packet is home."""
+    t = _two_node_traffic(packets=1)
+    pkt = t.head(2)
+    t.transfer(pkt, 2, 0)
+    assert t.fill.tolist() == [1, 0, 0, 0]
+    assert t.transfer(pkt, 0, 3) is True
+    ack = t.head(3)
+    assert t.kind(ack) == ACK and t.dests[ack] == 2 and t.kind(pkt) == DATA
+    assert not t.stage_done
+    t.transfer(ack, 3, 1)
+    t.transfer(ack, 1, 2)
+    assert t.stage_done and t.delivered_data == 1 and t.delivered_acks == 1
+    t.check_conservation(0)
+
+
+def test_agent_buffer_room_and_node_room():
+    """An agent holds at most buffer − 1 packets for one destination (one slot stays free for
+    the other direction); nodes always have room."""
+    t = _two_node_traffic(packets=5, buffer=3)
+    pkt = t.head(2)
+    for _ in range(2):
+        t.transfer(t.head(2), 2, 0)
+    nxt = t.head(2)
+    assert not t.has_room(0, nxt) and t.has_room(1, nxt) and t.has_room(2, nxt)
+    t.transfer(pkt, 0, 3)                      # deliver one: an ack for node 0 appears at 3
+    ack = t.head(3)
+    t.transfer(ack, 3, 0)                      # the ack still fits beside the data
+    assert t.fill[0] == 2 and t.has_room(0, nxt)
+    t.transfer(nxt, 2, 0)
+    assert t.fill[0] == 3 and not t.has_room(0, t.head(2))
+
+
+def test_conservation_check_detects_a_duplicate():
+    """The debug invariant fails when a packet sits in two queues."""
+    t = _two_node_traffic(packets=2)
+    t.queues[0].append(t.head(2))
+    t.fill[0] += 1
+    with pytest.raises(AssertionError):
+        t.check_conservation(3)
