@@ -105,10 +105,13 @@ def generate(root: Path, runs: int, steps: int, agents: int, seed: int = 0) -> N
     pd.DataFrame(rows).to_parquet(root / "summary.parquet")
 
 
-def _peak_mb() -> tuple[float, float]:
-    """Peak RSS in MB of this process and of its largest finished child (Linux: ru_maxrss KB)."""
-    return (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-            resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)
+def _peak_mb() -> float:
+    """Peak RSS of this process in MB (Linux reports ru_maxrss in KB).
+
+    With --workers > 1 the workers are children of the forkserver, not of this process, so
+    their RSS is not included.
+    """
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def main() -> None:
@@ -130,7 +133,7 @@ def main() -> None:
               f"({args.runs * args.steps * args.agents / 1e6:.0f}M agent rows) in "
               f"{time.perf_counter() - t0:.1f} s at {root}")
     size = sum(p.stat().st_size for p in root.rglob("*.parquet")) / 1e6
-    print(f"parquet on disk: {size:.0f} MB; peak RSS so far {_peak_mb()[0]:.0f} MB")
+    print(f"parquet on disk: {size:.0f} MB; peak RSS so far {_peak_mb():.0f} MB")
 
     t0 = time.perf_counter()
     rows = 0
@@ -141,15 +144,14 @@ def main() -> None:
         pq.read_table(run / "steps.parquet", columns=["connected", "hops", "components"])
     baseline = time.perf_counter() - t0
     print(f"baseline (read the report's columns of every trace): {baseline:.1f} s, "
-          f"{rows / 1e6:.0f}M agent rows; peak RSS {_peak_mb()[0]:.0f} MB")
+          f"{rows / 1e6:.0f}M agent rows; peak RSS {_peak_mb():.0f} MB")
 
     t0 = time.perf_counter()
     result = report(root, tmp / "report", workers=args.workers)
     wall = time.perf_counter() - t0
-    own, child = _peak_mb()
     print(f"report (workers={args.workers}): {wall:.1f} s = {wall / baseline:.2f} × baseline; "
-          f"{len(result.figures)} figures, {len(result.tables)} tables; peak RSS {own:.0f} MB"
-          + (f" (largest worker {child:.0f} MB)" if args.workers > 1 else ""))
+          f"{len(result.figures)} figures, {len(result.tables)} tables; peak RSS "
+          f"{_peak_mb():.0f} MB")
     if args.keep or args.dir:
         print(f"kept {tmp}")
     else:

@@ -140,13 +140,10 @@ class Sensing:
         self.sink[:] = self.n_agents + pair[1]
         self.source[:] = self.n_agents + pair[0]
 
-    def observe(self, step, positions, links, fill, heads, packet_origin, packet_dest,
-                walls_sense, jam_sense, noise_dbm, buffer, max_speed, lidar_range,
-                queues, by_dest, per_dest) -> Observation:
-        """Build the step's observation.
-
-        links: (src, dst, rx_dbm) directed beacon links of the channel.
-        """
+    def neighbours(self, positions: np.ndarray, links) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(nbr, nbr_rx, nbr_dist), each (A, n), from the channel's directed beacon links
+        (src, dst, rx_dbm). Depends on positions and jammers only, so the kernel reuses it on
+        steps where nothing moved."""
         A = self.n_agents
         n = positions.shape[0]
         src, dst, rx = links
@@ -158,6 +155,14 @@ class Sensing:
         nbr_rx[dst, src] = rx
         nbr_dist = np.full((A, n), np.inf)
         nbr_dist[dst, src] = np.linalg.norm(positions[src] - positions[dst], axis=1)
+        return nbr, nbr_rx, nbr_dist
+
+    def observe(self, step, positions, neighbours, fill, heads, packet_origin, packet_dest,
+                walls_sense, jam_sense, noise_dbm, buffer, max_speed, lidar_range,
+                queues, by_dest, per_dest) -> Observation:
+        """Build the step's observation from its neighbour arrays (see `neighbours`)."""
+        A = self.n_agents
+        nbr, nbr_rx, nbr_dist = neighbours
         node_seen = nbr[:, A:]
         if node_seen.any():
             ai, ni = np.nonzero(node_seen)

@@ -104,6 +104,7 @@ class Simulation:
         )
         segs, att = sc.wall_segments()
         self.walls = radio.Walls(segs, att)
+        self.has_walls = len(segs) > 0
         self.jammer_ids = [j.id for j in sc.jammers]
         jpos = np.array([j.position for j in sc.jammers], float).reshape(-1, 2)
         jpow = np.array([j.power_dbm for j in sc.jammers], float)
@@ -130,6 +131,8 @@ class Simulation:
         self.undecoded_dbm = np.full(A, -np.inf)
         self.loud_dir = np.zeros((A, 2))
         self.velocity = np.zeros((A, 2))
+        self._pos_version = 0
+        self._geom_key = None
 
         # -- traffic ----------------------------------------------------------------------------
         self.traffic = Traffic(A, N, self.buffer)
@@ -247,7 +250,9 @@ class Simulation:
                     else:
                         pos = pos + vec * (budget / d)
                         budget = 0.0
-                self.positions[dev] = pos
+                if np.any(self.positions[dev] != pos):
+                    self.positions[dev] = pos
+                    self._pos_version += 1
             yield self.env.timeout(1)
 
     def _steps(self):
@@ -277,12 +282,20 @@ class Simulation:
             self._finished.succeed()
 
     # -- phases ---------------------------------------------------------------------------------
-    def _sense(self, step: int) -> Observation:
+    def _geometry(self):
+        """Everything sensed that depends only on positions and the active jammers: beacon
+        neighbours, LIDAR wall distances, jamming power and direction. Recomputed only when a
+        device moved or the jammer set changed (agents in equilibrium leave it untouched)."""
+        key = (self._pos_version, self.active_jammers.tobytes())
+        if key == self._geom_key:
+            return self._geom
         A = self.A
         self.channel.update(self.positions)
         links = self.channel.beacon_links(self.active_jammers)
+        nb = self.sensing.neighbours(self.positions, links)
         pos = self.positions[:A]
         wd, wdir = self.walls.distance_to_nearest(pos)
+        self._wall_d, self._wall_dir = wd, wdir     # unclipped, for the move phase
         far = wd > self.lidar_range
         wd = np.where(far, np.inf, wd)
         wdir = np.where(far[:, None], 0.0, wdir)
@@ -297,10 +310,17 @@ class Simulation:
         else:
             jdbm = np.full(A, -np.inf)
             jdir = np.zeros((A, 2))
+        self._geom = (nb, (wd, wdir), (jdbm, jdir))
+        self._geom_key = key
+        return self._geom
+
+    def _sense(self, step: int) -> Observation:
+        A = self.A
+        nb, walls_sense, jam_sense = self._geometry()
         heads = np.array([self.traffic.head(a) for a in range(A)], np.int64)
         obs = self.sensing.observe(
-            step, self.positions, links, self.traffic.fill, heads,
-            self.traffic.origins, self.traffic.dests, (wd, wdir), (jdbm, jdir),
+            step, self.positions, nb, self.traffic.fill, heads,
+            self.traffic.origins, self.traffic.dests, walls_sense, jam_sense,
             self.noise_dbm, self.buffer, self.max_speed, self.lidar_range,
             self.traffic.queues, self.traffic.by_dest, self.traffic.per_dest,
         )
@@ -434,33 +454,43 @@ class Simulation:
         over = speed > self.max_speed
         if over.any():
             v[over] *= (self.max_speed / speed[over])[:, None]
+        # Dead band: a commanded move under 0.1 mm is no move, so agents at equilibrium keep
+        # every position-dependent computation cached.
+        v[np.linalg.norm(v, axis=1) * self.dt < 1e-4] = 0.0
         pos = self.positions[:A]
         new = pos + v * self.dt
         w, h = self.arena
         r = self.radius
         new[:, 0] = np.clip(new[:, 0], r, w - r)
         new[:, 1] = np.clip(new[:, 1], r, h - r)
-        moving = np.any(new != pos, axis=1)
-        if moving.any() and len(self.walls.lines):
-            idx = np.flatnonzero(moving)
+        step_len = np.linalg.norm(new - pos, axis=1)
+        # Only agents whose LIDAR wall distance (sensed this step from the same positions) is
+        # within reach of this move need the exact swept-disc test; most steps none do.
+        wall_d = self._wall_d
+        near = (step_len > 0) & (wall_d <= r + step_len + 1e-6)
+        if near.any() and self.has_walls:
+            idx = np.flatnonzero(near)
             ok = self.walls.motion_clear(pos[idx], new[idx], r)
             blocked = idx[~ok]
             if len(blocked):
                 # Slide along the wall: drop the velocity component toward the closest wall.
-                _, nrm = self.walls.distance_to_nearest(pos[blocked])
+                nrm = self._wall_dir[blocked]
                 vb = v[blocked]
                 into = np.sum(vb * nrm, axis=1, keepdims=True)
                 vt = vb - np.maximum(into, 0.0) * nrm
                 alt = pos[blocked] + vt * self.dt
                 ok2 = self.walls.motion_clear(pos[blocked], alt, r)
                 new[blocked] = np.where(ok2[:, None], alt, pos[blocked])
-        self.positions[:A] = new
+        moved = np.any(new != pos)
+        if moved:
+            self.positions[:A] = new
+            self._pos_version += 1
 
     def _periodic(self, step: int, obs: Observation) -> None:
         self.controller.end_step(obs)
         self.trace.record(step, self.stage, self.controller, self.positions[: self.A])
-        self.links.record(step, self.stage, self.channel.mean_rx_dbm, self._pair,
-                          self.traffic.delivered_data, self.transmissions)
+        self.links.record(step, self.stage, lambda: self.channel.mean_rx_dbm, self._pair,
+                          self.traffic.delivered_data, self.transmissions, self._pos_version)
         if self.debug:
             self.traffic.check_conservation(step)
         if self.traffic.stage_done and not self._stage_done.triggered:

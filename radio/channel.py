@@ -15,6 +15,7 @@ from radio.walls import Walls
 __all__ = ["BROADCAST", "Channel", "StepChannel", "Reception"]
 
 BROADCAST = -1  # target of a transmission addressed to every device
+_SCALAR_N = 32  # up to this many devices, per-device bookkeeping runs as plain Python
 
 
 class Channel:
@@ -120,7 +121,11 @@ class Channel:
             moved = np.ones(n, dtype=bool)
             idx = np.arange(n)
         else:
-            moved = (p != self._pos).any(axis=1)
+            if p.flags.c_contiguous and self._pos.flags.c_contiguous:
+                # Rows compared as one complex number each: one pass instead of != then any().
+                moved = (p.view(np.complex128) != self._pos.view(np.complex128))[:, 0]
+            else:
+                moved = (p != self._pos).any(axis=1)
             idx = np.flatnonzero(moved)
             if idx.size == 0:
                 self._recomputed = 0
@@ -245,7 +250,7 @@ class Channel:
         j = len(self.jammers)
         if active_jammers is None:
             return np.zeros(j, dtype=bool)
-        a = np.asarray(active_jammers, dtype=bool).reshape(-1)
+        a = np.asarray(active_jammers, dtype=bool)
         if a.shape != (j,):
             raise ValueError(f"active_jammers: {a.size} flags must be one per jammer ({j})")
         return a
@@ -430,7 +435,7 @@ class StepChannel:
             ch = self._ch
             m = len(self._rows)
             self._reception = Reception(
-                np.array(self._senders, dtype=np.intp), np.array(self._targets, dtype=np.intp),
+                self._senders, self._targets,
                 np.array(self._rows) if m else np.empty((0, self._n)), self._base,
                 ch._others(m) if m > 1 else None, ch.sensitivity_dbm, ch.snir_threshold_db)
         return self._reception
@@ -456,11 +461,15 @@ class Reception:
 
     __slots__ = ("senders", "targets", "rx_dbm", "snir_db", "captured", "taken", "_success")
 
-    def __init__(self, senders: np.ndarray, targets: np.ndarray, rx_dbm: np.ndarray,
+    def __init__(self, senders: list[int], targets: list[int], rx_dbm: np.ndarray,
                  base_mw: np.ndarray, others: np.ndarray | None, sensitivity_dbm: Dbm,
                  snir_threshold_db: Db) -> None:
         m, n = rx_dbm.shape
-        self.senders, self.targets, self.rx_dbm = senders, targets, rx_dbm
+        # One array with a trailing sentinel: index −1 (nothing captured) reads n, no device.
+        tx = np.array(targets + [n], dtype=np.intp)
+        self.senders = np.array(senders, dtype=np.intp)
+        self.targets = tx[:m]
+        self.rx_dbm = rx_dbm
         self._success = None
         if m == 0:
             self.snir_db = np.empty((0, n))
@@ -471,16 +480,21 @@ class Reception:
         # rx − 10·log10(I) is 10·log10(P / I) without a log of 0 where k does not reach j.
         self.snir_db = rx_dbm - 10.0 * np.log10(interference)
         ok = (rx_dbm >= sensitivity_dbm) & (self.snir_db >= snir_threshold_db)
-        ok[:, senders] = False  # half duplex: a transmitting device receives nothing
+        ok[:, self.senders] = False  # half duplex: a transmitting device receives nothing
         if m == 1:
             captured = np.where(ok[0], 0, -1)
         else:
             best = np.where(ok, rx_dbm, -np.inf).argmax(axis=0)
             captured = np.where(ok.any(axis=0), best, -1)
-        # Index −1 (nothing captured) reads the sentinel −2, which matches no device.
-        tgt = np.append(targets, -2)[captured]
         self.captured = captured
-        self.taken = np.where((tgt == BROADCAST) | (tgt == np.arange(n)), captured, -1)
+        if n <= _SCALAR_N:
+            # A few devices: a list comprehension beats five small numpy passes.
+            t = tx.tolist()
+            self.taken = np.array([c if c >= 0 and (t[c] == BROADCAST or t[c] == j) else -1
+                                   for j, c in enumerate(captured.tolist())], dtype=np.intp)
+        else:
+            tgt = tx[captured]
+            self.taken = np.where((tgt == BROADCAST) | (tgt == np.arange(n)), captured, -1)
 
     @property
     def success(self) -> np.ndarray:

@@ -57,7 +57,7 @@ class Walls:
     attenuation_db: (k,) float64 dB, each finite and >= 0.
     """
 
-    __slots__ = ("_seg", "_att", "_cx", "_cy", "_ex", "_ey", "_wx", "_wy", "_ww", "_ends_rot", "_nwx", "_geometry")
+    __slots__ = ("_seg", "_att", "_cx", "_cy", "_ex", "_ey", "_wx", "_wy", "_ww", "_ends_rot", "_nw", "_geometry")
 
     def __init__(self, segments, attenuation_db) -> None:
         seg = np.asarray(segments, dtype=float)
@@ -85,7 +85,7 @@ class Walls:
         self._ww = self._wx ** 2 + self._wy ** 2
         ends = np.concatenate([seg[:, 0], seg[:, 1]])  # (2k, 2): starts, then ends
         self._ends_rot = np.stack([ends[:, 1], -ends[:, 0]])  # (2, 2k): (y, −x) per wall end
-        self._nwx = -self._wx
+        self._nw = np.stack([-self._wx, -self._wy])  # (2, k): −w, for _rows' side test
         self._geometry = None
 
     def __len__(self) -> int:
@@ -162,14 +162,16 @@ class Walls:
         # Wall ends relative to a, rotated: rel[:, 0] = ey − ay, rel[:, 1] = −(ex − ax).
         rel = self._ends_rot[None] - (a[:, ::-1] * _ROT)[:, :, None]  # (q, 2, 2k)
         o = u @ rel  # (q, p, 2k): orient(a, b, wall start) | orient(a, b, wall end)
-        sa = self._nwx * rel[:, 0, :k] - self._wy * rel[:, 1, :k]  # == _sides(a), bit for bit
+        # orient(c, e, a) = −wx·rel0 − wy·rel1: the same two products and sum as _sides(a).
+        sa = (rel[:, :, :k] * self._nw).sum(axis=1)
         p12 = o[..., :k] * o[..., k:]
+        expected = p12.size
         if a_in_b is not None:
             sb[a_in_b] = sa  # the other moved ends of this block must use their new sides too
-            p12[np.arange(a.shape[0]), a_in_b] = 1.0  # a point to itself: not a link, no fallback
+            expected -= a.shape[0] * k  # a point to itself (u = 0) gives exact zeros: not links
         p34 = sa[:, None, :] * sb[None]
         hit = np.maximum(p12, p34) <= 0
-        if not (p12 * p34).all():  # rare: some orientation is exactly 0
+        if np.count_nonzero(p12 * p34) != expected:  # rare: some orientation is exactly 0
             zero = (p12 == 0) | (p34 == 0)
             full = self._crossed(a[:, 0, None, None], a[:, 1, None, None], b[None, :, 0, None],
                                  b[None, :, 1, None], sa[:, None, :], sb[None])
