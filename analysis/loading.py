@@ -105,8 +105,12 @@ def _is_null(value: Any) -> bool:
 
 
 def _run_id(row: dict[str, Any]) -> str:
-    """`<scenario name>-<scenario hash[:12]>-<controller>-s<seed>` (docs/results.md)."""
-    return f"{row['scenario']}-{str(row['scenario_hash'])[:12]}-{row['controller']}-s{int(row['seed'])}"
+    """`<scenario name>-<scenario hash[:12]>-<controller>-s<seed>` (docs/results.md).
+
+    Characters of the name other than letters, digits and `._-` become `_`, as the writer does.
+    """
+    name = "".join(c if c.isalnum() or c in "._-" else "_" for c in str(row["scenario"]))
+    return f"{name}-{str(row['scenario_hash'])[:12]}-{row['controller']}-s{int(row['seed'])}"
 
 
 def _read_json(path: Path) -> dict[str, Any]:

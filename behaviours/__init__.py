@@ -18,3 +18,13 @@ for _name, _cls in (("mb1", MB1), ("mb2", MB2), ("mb3", MB3)):
     register_behaviour(_name, _cls)
     register_controller(_name, lambda ctx, _n=_name: FixedController(ctx, _n))
 register_controller("rand", RandomController)
+
+
+def _rhgn(ctx):
+    # Imported on use: the rhgn package and its model are needed only by this controller.
+    from .rhgn_controller import RHGNController
+
+    return RHGNController(ctx)
+
+
+register_controller("rhgn", _rhgn)

@@ -7,7 +7,7 @@ import numpy as np
 from desim.behaviour import Decision
 from desim.sensing import Observation
 
-from .spacing import toward
+from .spacing import SpacingParams, spacing_velocity
 
 __all__ = ["MB2", "MB2Params"]
 
@@ -38,9 +38,9 @@ def _rot90(v: np.ndarray) -> np.ndarray:
 class MB2:
     """Ferrying with wall circumvention (paper §4.3, DESIGN §4.10).
 
-    A loaded agent heads for its head packet's destination and an empty one for the source,
-    without even spacing; an agent holds position while it can forward its packet (or, empty,
-    while the source or a loaded agent is in range), so a relay forms at radio range. When a wall
+    Agents follow the swarm's chain rule (toward the neighbours that lead to the packet's origin
+    and destination, the front toward the destination) and forward each packet along the
+    hop-count gradient, carrying it while no route exists. When a wall
     is within LIDAR range the motion is dominated by an orbit around it at ``keep_m``: the orbit
     direction is chosen toward the goal when the wall is first seen or when a closer wall
     appears, reversed when the agent cannot move without collision, and ended when the goal
@@ -53,9 +53,10 @@ class MB2:
     number = 2
 
     def __init__(self, n_agents: int, rng: np.random.Generator, dt: float = 0.1,
-                 params: MB2Params | None = None) -> None:
+                 params: MB2Params | None = None, spacing: SpacingParams | None = None) -> None:
         self.dt = dt
         self.p = params or MB2Params()
+        self.spacing = spacing or SpacingParams()
         self.orbit = np.zeros(n_agents, np.int8)
         self.orbit_dist = np.full(n_agents, np.inf)
         self.last_pos = np.full((n_agents, 2), np.nan)
@@ -65,17 +66,14 @@ class MB2:
         p = self.p
         A = obs.n_agents
         pos = obs.positions[agents]
-        target, packet = obs.greedy_forward(agents)
-        loaded = obs.fill[agents] > 0
-        goal = np.where(loaded[:, None], obs.sink_pos[agents], obs.source_pos[agents])
-        goal_dev = np.where(loaded, obs.sink[agents], obs.source[agents])
+        target, packet = obs.greedy_forward(agents, rule="gradient")
+        # The chain rule of MB-1 (toward the midpoint of source-ward and sink-ward neighbours,
+        # the front toward the sink) sets where the agent wants to go; walls then take over.
+        v = spacing_velocity(obs, agents, self.spacing, self.dt)
+        speed = np.linalg.norm(v, axis=1, keepdims=True)
+        gdir = np.where(speed > 1e-9, v / np.maximum(speed, 1e-12), 0.0)
+        goal_dev = obs.sink[agents]
         goal_in_range = obs.nbr[agents, goal_dev]
-        loaded_nbr = (obs.nbr[agents, :A] & (obs.fill[:A] > 0)[None, :]).any(axis=1)
-        hold = np.where(loaded, target >= 0, goal_in_range | loaded_nbr)
-
-        v = toward(pos, goal, obs.max_speed, self.dt)
-        gvec = goal - pos
-        gdir = gvec / np.maximum(np.linalg.norm(gvec, axis=1, keepdims=True), 1e-12)
 
         wd = obs.wall_dist[agents]
         n = obs.wall_dir[agents]
@@ -109,7 +107,6 @@ class MB2:
         if side.any():
             push = np.clip(p.radial_gain * (p.keep_m - wd[side]), 0.0, 1.0)
             v[side] = v[side] - push[:, None] * n[side] * obs.max_speed
-        v = np.where(hold[:, None], 0.0, v)
 
         self.orbit[agents] = orbit
         self.orbit_dist[agents] = odist

@@ -44,11 +44,22 @@ class Observation:
     def agent_pos(self) -> np.ndarray:
         return self.positions[: self.n_agents]
 
-    def next_hops(self, agents: np.ndarray, packets: np.ndarray) -> np.ndarray:
-        """(k,) greedy next hop of packet ``packets[i]`` held by ``agents[i]``, or -1.
+    def hops_to_nodes(self) -> np.ndarray:
+        """(n, N) hop count from every device to every network node over the beacon graph
+        (inf where no route); network nodes do not relay. Computed on first use and cached by
+        the kernel while nothing moves. It stands for the hop-count gradient that beacons carry
+        (each device advertising its hops to each node), exact in the steady state."""
+        return self.extra["hops"]()
 
-        The neighbour closest to the packet's destination that is closer to it than the agent
-        itself and has room; network nodes are hops only for packets addressed to them.
+    def next_hops(self, agents: np.ndarray, packets: np.ndarray,
+                  rule: str = "geographic") -> np.ndarray:
+        """(k,) next hop of packet ``packets[i]`` held by ``agents[i]``, or -1.
+
+        ``geographic`` (MB-1, MB-3): the neighbour closest to the packet's destination that is
+        closer to it than the agent itself. ``gradient`` (MB-2): the neighbour with the fewest
+        hops to the destination, fewer than the agent's own (ties: the closer to the
+        destination), which finds a way around a wall where distance alone does not. Either way
+        the hop must have room; network nodes are hops only for packets addressed to them.
         Entries with packet -1 get -1. Cost O(k·n).
         """
         k = len(agents)
@@ -69,13 +80,21 @@ class Observation:
             (by_dest[:A, dest - A].T < self.extra["per_dest"])
         node_cols = np.arange(A, self.positions.shape[0])
         ok[:, A:] &= node_cols[None, :] == dest[:, None]
-        d_dev = np.where(ok & (d_dev < d_self[:, None]), d_dev, np.inf)
-        best = np.argmin(d_dev, axis=1)
-        found = np.isfinite(d_dev[np.arange(len(a)), best])
+        if rule == "gradient":
+            hops = self.hops_to_nodes()[:, dest - A].T          # (k, n)
+            mine = hops[np.arange(len(a)), a]
+            # Fewest hops first, distance to the destination breaking ties (below one hop).
+            score = hops + np.minimum(d_dev, 1e6) * 1e-7
+            score = np.where(ok & (hops < mine[:, None]), score, np.inf)
+        else:
+            score = np.where(ok & (d_dev < d_self[:, None]), d_dev, np.inf)
+        best = np.argmin(score, axis=1)
+        found = np.isfinite(score[np.arange(len(a)), best])
         out[np.flatnonzero(has)] = np.where(found, best, -1)
         return out
 
-    def greedy_forward(self, agents: np.ndarray, depth: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    def greedy_forward(self, agents: np.ndarray, depth: int = 10,
+                       rule: str = "geographic") -> tuple[np.ndarray, np.ndarray]:
         """(target (k,), packet (k,)): each agent forwards its head packet to its greedy next hop;
         when the head has none, the first of its first ``depth`` packets bound for another
         destination is tried (so an acknowledgement is not stuck behind data that cannot move).
@@ -83,7 +102,7 @@ class Observation:
         `next_hops` evaluations are made whatever the buffer holds."""
         k = len(agents)
         heads = self.head[agents]
-        target = self.next_hops(agents, heads)
+        target = self.next_hops(agents, heads, rule)
         packet = np.where(target >= 0, heads, -1)
         stuck = np.flatnonzero((target < 0) & (heads >= 0))
         if len(stuck):
@@ -101,7 +120,7 @@ class Observation:
                         break
             has = alt >= 0
             if has.any():
-                hop = self.next_hops(agents[stuck[has]], alt[has])
+                hop = self.next_hops(agents[stuck[has]], alt[has], rule)
                 sel = stuck[has]
                 target[sel] = hop
                 packet[sel] = np.where(hop >= 0, alt[has], -1)

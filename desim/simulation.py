@@ -293,6 +293,8 @@ class Simulation:
         self.channel.update(self.positions)
         links = self.channel.beacon_links(self.active_jammers)
         nb = self.sensing.neighbours(self.positions, links)
+        self._links = links
+        self._hops = None
         pos = self.positions[:A]
         wd, wdir = self.walls.distance_to_nearest(pos)
         self._wall_d, self._wall_dir = wd, wdir     # unclipped, for the move phase
@@ -314,6 +316,22 @@ class Simulation:
         self._geom_key = key
         return self._geom
 
+    def _hop_matrix(self) -> np.ndarray:
+        """(n, N) hops from every device to every node over the beacon graph; cached with the
+        geometry (recomputed only after something moved)."""
+        if self._hops is None:
+            from scipy.sparse import csr_matrix
+            from scipy.sparse.csgraph import shortest_path
+
+            src, dst, _ = self._links
+            relay = src < self.A                   # network nodes do not forward
+            g = csr_matrix((np.ones(int(relay.sum())), (src[relay], dst[relay])),
+                           shape=(self.n, self.n))
+            # Hops *to* node d = shortest paths from d on the reversed graph.
+            d = shortest_path(g.T, unweighted=True, indices=np.arange(self.A, self.n))
+            self._hops = d.T
+        return self._hops
+
     def _sense(self, step: int) -> Observation:
         A = self.A
         nb, walls_sense, jam_sense = self._geometry()
@@ -325,6 +343,7 @@ class Simulation:
             self.traffic.queues, self.traffic.by_dest, self.traffic.per_dest,
         )
         obs.extra["stage"] = self.stage
+        obs.extra["hops"] = self._hop_matrix
         obs.extra["undecoded_dbm"] = self.undecoded_dbm
         obs.extra["loud_dir"] = self.loud_dir
         for f in self.observers:

@@ -9,13 +9,13 @@ label: "2.2"
 description: nodes on a 100 m triangle, all-to-all traffic, jammer at the centre inactive
 steps: 50000
 arena: {width: 140, height: 130}
-swarm: {size: 8, start: {center: [70, 49], radius: 5}}
+swarm: {size: 8, start: {center: [30, 30], radius: 5}}
 nodes:
   - {id: A, position: [20, 20]}
   - {id: B, position: [120, 20]}
   - {id: C, position: [70, 106.603]}
 jammers:
-  - {id: j1, position: [70, 48.868], power_dbm: 5}
+  - {id: j1, position: [70, 48.868], power_dbm: 6}
 stages:
   - packets: 1000
     # The paper's 33/33/33; percentages within 1 of 100 are accepted.

@@ -1,0 +1,136 @@
+"""The R-HGN controller: per-agent environment matching, belief sharing and behaviour selection."""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any
+
+import numpy as np
+
+from desim.behaviour import ControllerContext, Decision, behaviour_class
+from desim.errors import DesimError
+from desim.patterns import PatternBuilder
+from desim.sensing import Observation
+
+from .controllers import BEHAVIOUR_NAMES
+
+__all__ = ["PAPER_MAP", "RHGNController", "default_model_path", "read_behaviour_map"]
+
+#: The paper's environment → behaviour map (Table 2), used when a model has no map beside it.
+PAPER_MAP = {"1.1": 1, "1.2": 2, "1.3": 1, "2.1": 1, "2.2": 1, "2.3": 3}
+
+_NUMBER = {v: k for k, v in BEHAVIOUR_NAMES.items()}
+
+
+def default_model_path() -> str:
+    """The model trained on the designed environments that ships with desim."""
+    return os.path.join(os.path.dirname(__file__), "models", "rhgn-designed.npz")
+
+
+def read_behaviour_map(model_path: str) -> dict[str, int]:
+    """The environment → behaviour map beside a model (``<model>.map.json``), else the paper's."""
+    side = os.path.splitext(model_path)[0] + ".map.json"
+    if not os.path.exists(side):
+        return dict(PAPER_MAP)
+    try:
+        data = json.loads(open(side).read())
+        return {str(k): int(v) for k, v in data["map"].items()}
+    except (ValueError, KeyError, TypeError) as err:
+        raise DesimError(f"{side}: not a behaviour map ({err})") from None
+
+
+class RHGNController:
+    """R-HGN behaviour selection (paper §3.2, DESIGN §4.12).
+
+    Every step each agent forms its 49-component pattern and recalls its probability tuple, which
+    it adds to its collection. Every ``share_every`` steps it broadcasts the mean of its
+    collection (a real transmission replacing that step's data; agent a broadcasts on steps
+    with ``(step + a) % share_every == 0``, staggered so the swarm's beliefs do not all collide
+    in one mini-slot); an agent that decodes one adds it to its collection with the weight of its
+    own. Every ``select_every`` steps the agent takes the most probable environment of its
+    collection, switches to the behaviour mapped to it and clears the collection. Before its first
+    selection it runs ``initial_behaviour``. Its prediction at a step is the environment it would
+    select then (−1 while the collection is empty).
+    """
+
+    name = "rhgn"
+
+    def __init__(self, ctx: ControllerContext) -> None:
+        from rhgn import RHGN, ModelFileError
+
+        opts = ctx.options or {}
+        path = opts.get("model") or default_model_path()
+        if not os.path.isabs(path) and ctx.scenario_dir and opts.get("model"):
+            path = os.path.join(ctx.scenario_dir, path)
+        if not os.path.exists(path):
+            raise DesimError(f"rhgn.model: {path}: model file not found "
+                             "(train one with `python -m desim train`)")
+        try:
+            self.model = RHGN.load(path, mode=opts.get("mode") or None)
+        except ModelFileError as err:
+            raise DesimError(str(err)) from None
+        self.labels = [str(x) for x in self.model.labels]
+        bmap = read_behaviour_map(path)
+        self.map = np.array([bmap.get(lab, 1) for lab in self.labels], np.int8)
+        n = ctx.n_agents
+        self.n = n
+        self.share_every = int(opts.get("share_every") or 10)
+        self.select_every = int(opts.get("select_every") or 500)
+        first = _NUMBER[opts.get("initial_behaviour") or "mb1"]
+        self.active = np.full(n, first, np.int8)
+        self.selected = np.zeros(n, bool)
+        self.behaviours = {num: behaviour_class(name)(n, ctx.rng, dt=ctx.dt)
+                           for num, name in BEHAVIOUR_NAMES.items()}
+        self.builder = PatternBuilder(n)
+        k = len(self.labels)
+        self.sum = np.zeros((n, k))
+        self.count = np.zeros(n, np.int64)
+        self._offset = np.arange(n)
+        self._step = 0
+
+    def decide(self, obs: Observation) -> Decision:
+        self._step = obs.step
+        pattern = self.builder.update(obs)
+        proba, failed = self.model.predict_proba_many(pattern)
+        ok = ~failed
+        self.sum[ok] += proba[ok]
+        self.count[ok] += 1
+        out = Decision.idle(self.n)
+        for num, beh in self.behaviours.items():
+            agents = np.flatnonzero(self.active == num)
+            if len(agents):
+                d = beh.decide(obs, agents)
+                out.velocity[agents] = d.velocity
+                out.target[agents] = d.target
+                out.packet[agents] = d.packet
+        return out
+
+    def broadcasting(self, step: int) -> np.ndarray:
+        return ((step + self._offset) % self.share_every == 0) & (self.count > 0)
+
+    def belief(self, agent: int) -> Any:
+        return self.sum[agent] / self.count[agent]
+
+    def receive_belief(self, agent: int, payload: Any) -> None:
+        self.sum[agent] += payload
+        self.count[agent] += 1
+
+    def end_step(self, obs: Observation) -> None:
+        self.selected[:] = False
+        if (obs.step + 1) % self.select_every:
+            return
+        have = self.count > 0
+        if have.any():
+            choice = np.argmax(self.sum[have], axis=1)
+            self.active[have] = self.map[choice]
+            self.selected[have] = True
+        self.sum[:] = 0.0
+        self.count[:] = 0
+
+    def prediction(self) -> np.ndarray:
+        out = np.full(self.n, -1, np.int16)
+        have = self.count > 0
+        if have.any():
+            out[have] = np.argmax(self.sum[have], axis=1)
+        return out
