@@ -12,6 +12,7 @@ Run: python benchmarks/radio_step.py   (prints figures, asserts nothing)
 from __future__ import annotations
 
 import math
+import os
 import random
 import time
 
@@ -107,7 +108,8 @@ class PlainPython:
         for s, t in intents:
             sensed = noise[s] + sum(10 ** (r[s] / 10) for r in rows)
             clear += 10 * math.log10(sensed) < CS
-            rows.append([-math.inf if j == s else self.m[s][j] - gauss(0.0, SIGMA) for j in range(n)])
+            rows.append([-math.inf if j == s else self.m[s][j] - gauss(0.0, SIGMA)
+                         for j in range(n)])
             senders.append(s)
         mw = [[10 ** (v / 10) for v in r] for r in rows]
         taken = [-1] * n
@@ -131,8 +133,11 @@ def _intents(rng, n, steps, m=4):
     out = []
     for _ in range(steps):
         senders = rng.choice(n, m, replace=False)
-        targets = [int(rng.integers(0, n - 1)) if rng.random() < 0.75 else BROADCAST for _ in senders]
-        out.append([(int(s), t + (t >= s) if t != BROADCAST else t) for s, t in zip(senders, targets)])
+        targets = [int(rng.integers(0, n - 1)) if rng.random() < 0.75 else BROADCAST
+                   for _ in senders]
+        # A unicast target drawn among the n − 1 others: skip over the sender itself.
+        out.append([(int(s), t + (t >= s) if t != BROADCAST else t)
+                    for s, t in zip(senders, targets)])
     return out
 
 
@@ -154,6 +159,35 @@ def bench_numpy(n, arena, n_walls, n_nodes, steps, seed=1):
         clear += c
     dt = (time.perf_counter() - t0) / steps
     return dt, ch, decoded / steps, clear / steps
+
+
+def phases(n, arena, n_walls, n_nodes, steps, seed=1):
+    """Mean µs per step of each phase: update, beacons, begin + carrier sense + starts, resolve."""
+    walls, jam_pos, pos, vel, rng = world(n, arena, n_walls, n_nodes, seed)
+    jam = Jammers(jam_pos, [5.0], LogDistance(EXP, 1.0, PL0), walls)
+    ch = Channel(LogDistance(EXP, 1.0, PL0), walls, jam, shadowing=Shadowing(SIGMA))
+    intents = _intents(rng, n, steps)
+    active = np.array([True])
+    ch.update(pos)
+    acc = np.zeros(4)
+    clock = time.perf_counter
+    for k in range(steps):
+        if k % 100 == 99:
+            vel *= -1.0
+        pos += vel
+        t0 = clock()
+        ch.update(pos)
+        t1 = clock()
+        ch.beacon_links(active)
+        t2 = clock()
+        st = ch.begin_step(rng, active)
+        for s, t in intents[k]:
+            st.clear_to_send(s)
+            st.start(s, t)
+        t3 = clock()
+        st.resolve()
+        acc += (t1 - t0, t2 - t1, t3 - t2, clock() - t3)
+    return acc / steps * 1e6
 
 
 def bench_python(n, arena, n_walls, n_nodes, steps, seed=1):
@@ -201,6 +235,7 @@ def main() -> None:
     print("radio step benchmark (update + beacon links + 4 transmissions with carrier sense + "
           "SNIR resolve; σ = 3 dB, 1 active jammer)")
     print(f"cross-check numpy vs plain Python (σ = 0, 50 steps): agree = {cross_check()}")
+    print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at start")
     cases = [(11, 100.0, 20, 3, 20000), (100, 100.0, 20, 10, 2000), (1000, 300.0, 20, 100, 60)]
     results = {}
     for n, arena, k, nodes, steps in cases:
@@ -211,6 +246,10 @@ def main() -> None:
         print(f"  n={n:5d}  arena {arena:.0f} m  walls {k}  {mode:7s} pairs in link range "
               f"{pairs:6d}  {dt * 1e6:10.1f} µs/step  (taken/step {decoded:.2f}, "
               f"clear-to-send {clear:.2f}/4)")
+    for n, arena, k, nodes, steps in (cases[0], cases[2]):
+        u, b, c, r = phases(n, arena, k, nodes, steps)
+        print(f"  phases n={n:5d}: update {u:8.1f}  beacons {b:7.1f}  begin+CS+4 starts {c:7.1f}  "
+              f"resolve {r:7.1f}  (µs/step)")
     py = bench_python(11, 100.0, 20, 3, 2000)
     print(f"  plain Python, n=11, walls 20: {py * 1e6:10.1f} µs/step  "
           f"-> numpy is {py / results[11]:.1f}x faster")

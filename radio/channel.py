@@ -39,15 +39,14 @@ class Channel:
                  tx_power_dbm: Dbm = 12.0, noise_floor_dbm: Dbm = -100.0,
                  sensitivity_dbm: Dbm = -65.0, snir_threshold_db: Db = 10.0,
                  carrier_sense_dbm: Dbm = -68.0, shadowing: Shadowing,
-                 cutoff_margin_db: Db = 10.0, dense_max_n: int = 64) -> None:
-        if not isinstance(path_loss, LogDistance):
-            raise ValueError(f"path_loss: {path_loss!r} must be a LogDistance")
-        if walls is not None and not isinstance(walls, Walls):
-            raise ValueError(f"walls: {walls!r} must be a Walls or None")
-        if jammers is not None and not isinstance(jammers, Jammers):
-            raise ValueError(f"jammers: {jammers!r} must be a Jammers or None")
-        if not isinstance(shadowing, Shadowing):
-            raise ValueError(f"shadowing: {shadowing!r} must be a Shadowing (sigma 0 for none)")
+                 cutoff_margin_db: Db = 10.0, dense_max_n: int = 40) -> None:
+        for name, value, kind, optional in (("path_loss", path_loss, LogDistance, False),
+                                            ("walls", walls, Walls, True),
+                                            ("jammers", jammers, Jammers, True),
+                                            ("shadowing", shadowing, Shadowing, False)):
+            if not (isinstance(value, kind) or (optional and value is None)):
+                raise ValueError(f"{name}: {value!r} must be a {kind.__name__}"
+                                 + (" or None" if optional else ""))
         self.path_loss = path_loss
         self.walls = walls if walls is not None and len(walls) else None
         self.jammers = jammers if jammers is not None else Jammers(np.zeros((0, 2)), [], path_loss)
@@ -68,7 +67,8 @@ class Channel:
             self.tx_power_dbm - self.sensitivity_dbm)
         self.interference_range_m: Metres = path_loss.distance_for_loss(
             self.tx_power_dbm - self.noise_floor_dbm + self.cutoff_margin_db)
-        jw = self.jammers.walls if self.jammers.walls is not None and len(self.jammers.walls) else None
+        jw = self.jammers.walls
+        jw = jw if jw is not None and len(jw) else None
         # Jammers sharing the devices' models ride along as extra columns of the dense block.
         self._fold = bool(len(self.jammers)) and jw is self.walls and \
             self.jammers.path_loss.same_as(path_loss)
@@ -89,18 +89,12 @@ class Channel:
         return max(self._n, 0)
 
     @property
-    def positions(self) -> np.ndarray:
-        """(n, 2) metres as of the last update (a copy)."""
-        self._need_positions()
-        return self._pos.copy()
-
-    @property
     def recomputed_pairs(self) -> int:
         """How many device pairs the last update recomputed (pairs with a moved end point)."""
         return self._recomputed
 
     def _need_positions(self) -> None:
-        if self._pos is None:
+        if self._pos is None:  # every query needs one update first
             raise RuntimeError("Channel: call update(positions) before querying the channel")
 
     def update(self, positions) -> None:
@@ -158,7 +152,7 @@ class Channel:
         a = P[idx]
         u = P[None] - a[:, None]  # (q, n + j, 2), shared by distances and wall orientations
         d = np.hypot(u[..., 0], u[..., 1])
-        v = self.tx_power_dbm - self.path_loss._loss(d)
+        v = self.path_loss._rx(self.tx_power_dbm, d)
         if self.walls is not None:
             # Sides of unmoved points stay valid across steps; the moved ones are refreshed inside.
             v -= self.walls._rows(a, u, P, self._S, idx)
@@ -189,24 +183,24 @@ class Channel:
         order = np.argsort(key)  # sorted keys: old values are found by binary search
         i, j, key = i[order], j[order], key[order]
         calc = moved[i] | moved[j]
-        d = np.empty(key.size)
         v = np.empty(key.size)
         if not first and self._pkey.size:
             keep = np.flatnonzero(~calc)
             at = np.minimum(np.searchsorted(self._pkey, key[keep]), self._pkey.size - 1)
             found = self._pkey[at] == key[keep]
-            d[keep[found]] = self._pd[at[found]]
             v[keep[found]] = self._pv[at[found]]
             calc[keep[~found]] = True
         else:
             calc[:] = True
         c = np.flatnonzero(calc)
-        a, b = p[i[c]], p[j[c]]
-        d[c] = np.hypot(a[:, 0] - b[:, 0], a[:, 1] - b[:, 1])
-        v[c] = self.tx_power_dbm - self.path_loss._loss(d[c])
+        ic, jc = i[c], j[c]
+        a, b = p[ic], p[jc]
+        v[c] = self.path_loss._rx(self.tx_power_dbm, np.hypot(a[:, 0] - b[:, 0], a[:, 1] - b[:, 1]))
         if self.walls is not None:
-            v[c] -= self.walls._loss_pairs(a, b)
-        self._pi, self._pj, self._pkey, self._pd, self._pv = i, j, key, d, v
+            # Sides once per device (n·k), gathered per pair: the pair test needs no more.
+            self._S = self.walls._sides(p)
+            v[c] -= self.walls._loss_pairs(a, b, self._S[ic], self._S[jc])
+        self._pi, self._pj, self._pkey, self._pv = i, j, key, v
         self._recomputed = int(c.size)
         lo, hi = p.min(axis=0), p.max(axis=0)
         # When the whole swarm is within interference range, rows skip the tree query.
@@ -270,13 +264,6 @@ class Channel:
             self._noise[key] = hit
         return hit
 
-    def jammer_dbm(self, active_jammers) -> np.ndarray:
-        """(n,) summed power of the active jammers at each device in dBm (-inf when none)."""
-        self._need_positions()
-        a = self._active(active_jammers)
-        with np.errstate(divide="ignore"):
-            return 10.0 * np.log10(self._jam_mw @ a.astype(float))
-
     def noise_dbm(self, active_jammers) -> np.ndarray:
         """(n,) thermal floor + active jammers at each device in dBm (no transmissions)."""
         return self._noise_mw_dbm(active_jammers)[1].copy()
@@ -320,23 +307,21 @@ class Channel:
         if self._dense:
             return self._budget[s] - shadow
         p = self._pos
-        if self._all_in_range:
-            idx = np.arange(n)
-        else:
-            idx = np.asarray(self._tree.query_ball_point(p[s], self.interference_range_m),
-                             dtype=np.intp)
+        idx = np.arange(n) if self._all_in_range else np.asarray(self._tree.query_ball_point(
+            p[s], self.interference_range_m, return_sorted=True), dtype=np.intp)
         b = p[idx]
-        v = self.tx_power_dbm - self.path_loss._loss(np.hypot(b[:, 0] - p[s, 0], b[:, 1] - p[s, 1]))
+        u = b - p[s]
+        v = self.path_loss._rx(self.tx_power_dbm, np.hypot(u[:, 0], u[:, 1]))
         if self.walls is not None:
-            v -= self.walls._loss_block(p[s:s + 1], b)[0]
+            me = np.searchsorted(idx, s)  # idx is sorted; s is in it (distance 0)
+            v -= self.walls._rows(p[s:s + 1], u[None], b, self._S[idx], np.array([me]))[0]
         row = np.full(n, -np.inf)
         row[idx] = v - shadow[idx]
         row[s] = -np.inf
         return row
 
     def _others(self, m: int) -> np.ndarray:
-        """(m, m) matrix 1 − I: (1 − I) @ mw sums the other transmissions exactly (no cancellation
-        of a total minus the own term); cached per m."""
+        """(m, m) matrix 1 − I, cached: (1 − I) @ mw sums the others exactly (no total − own)."""
         op = self._offdiag.get(m)
         if op is None:
             op = self._offdiag[m] = 1.0 - np.eye(m)
@@ -369,15 +354,10 @@ class StepChannel:
         try:
             d = operator.index(device)
         except TypeError:
-            raise ValueError(f"{name}: {device!r} must be a device index in [0, {self._n})") from None
+            d = -1
         if not 0 <= d < self._n:
             raise ValueError(f"{name}: {device!r} must be a device index in [0, {self._n})")
         return d
-
-    @property
-    def senders(self) -> list[int]:
-        """Devices that started a transmission so far this step, in order."""
-        return list(self._senders)
 
     def sensed_dbm(self, device: int) -> Dbm:
         """Power sensed at `device` in dBm: floor + active jammers + every transmission started so
@@ -412,7 +392,7 @@ class StepChannel:
         if self._reception is not None:
             raise RuntimeError("StepChannel: start() after resolve(); open a new step")
         if s in self._senders:
-            raise ValueError(f"sender: device {s} already transmits this step (one packet per step)")
+            raise ValueError(f"sender: device {s} already transmits this step (one per step)")
         if target == BROADCAST:
             t = BROADCAST
         else:
@@ -447,17 +427,16 @@ class Reception:
     Attributes (m transmissions, n devices):
       senders, targets: (m,) int (targets: a device or BROADCAST)
       rx_dbm: (m, n) received power of transmission k at device j, shadowing included
-      snir_db: (m, n) SNIR of k at j; interference = every other transmission of the step +
-               active jammers + floor, summed in mW (-inf where k does not reach j)
-      captured: (n,) int, the transmission j locked onto (strongest decodable; ties to the lower
-                k), -1 if none; j may capture a unicast addressed to another device (overhearing)
-      taken: (n,) int, the transmission j took as its own: captured if broadcast or addressed to
-             j, else -1 (an overheard unicast is not taken). Buffer room is the caller's check.
+      snir_db: (m, n) SNIR of k at j; interference = the step's other transmissions + active
+               jammers + floor, summed in mW (-inf where k does not reach j)
+      captured: (n,) int, the strongest transmission decodable at j (ties: lower k), -1 if none;
+                it may be a unicast addressed to another device (overheard)
+      taken: (n,) int, captured if broadcast or addressed to j, else -1 (an overheard unicast
+             is not taken). Buffer room is the caller's check.
       success: (m,) bool, unicast: its target took it; broadcast: at least one device took it.
 
     Decodable at j: j does not transmit this step (half duplex), rx >= sensitivity and
-    SNIR >= threshold.
-    """
+    SNIR >= threshold."""
 
     __slots__ = ("senders", "targets", "rx_dbm", "snir_db", "captured", "taken", "_success")
 

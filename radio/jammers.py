@@ -29,9 +29,9 @@ class Jammers:
 
     def __init__(self, positions, power_dbm, path_loss: LogDistance,
                  walls: Walls | None = None) -> None:
-        self._pos = _points("positions", positions)
+        self._pos = _points("positions", positions).copy()  # private: frozen below
         self._pos.setflags(write=False)
-        p = np.asarray(power_dbm, dtype=float).reshape(-1)
+        p = np.array(power_dbm, dtype=float).reshape(-1)
         if p.shape != (self._pos.shape[0],):
             raise ValueError(f"power_dbm: {p.size} values must be one per jammer "
                              f"({self._pos.shape[0]} positions)")
@@ -72,7 +72,7 @@ class Jammers:
     def _mean_dbm(self, points: np.ndarray) -> np.ndarray:
         """(n, j) power in dBm of every jammer, all taken as active (validated points)."""
         d = np.hypot(points[:, 0:1] - self._pos[:, 0], points[:, 1:2] - self._pos[:, 1])
-        out = self._power - self.path_loss._loss(d)
+        out = self.path_loss._rx(0.0, d) + self._power
         if self.walls is not None and len(self.walls):
             out -= self.walls._loss_block(points, self._pos)
         return out
@@ -89,7 +89,7 @@ class Jammers:
         if shadow_db is not None:
             sh = np.asarray(shadow_db, dtype=float)
             if sh.shape != out.shape:
-                raise ValueError(f"shadow_db: shape {sh.shape} must be {out.shape} (points, jammers)")
+                raise ValueError(f"shadow_db: shape {sh.shape} must be {out.shape} (n, j)")
             out = out - sh
         out[:, ~a] = -np.inf
         return out
@@ -140,7 +140,7 @@ class Jammers:
         if bounds is not None:
             x0, y0, x1, y1 = (float(v) for v in bounds)
             if not (x0 < x1 and y0 < y1):
-                raise ValueError(f"bounds: {bounds} must be (xmin, ymin, xmax, ymax) with min < max")
+                raise ValueError(f"bounds: {bounds} must be (xmin, ymin, xmax, ymax), min < max")
             box = shapely.box(x0, y0, x1, y1)
         budget = self._power[i] - t  # dB of loss the jammer can afford before dropping below t
         pl = self.path_loss

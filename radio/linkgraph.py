@@ -44,7 +44,8 @@ def link_metrics(graph: nx.Graph, a, b) -> dict:
     """
     for name, v in (("a", a), ("b", b)):
         if v not in graph:
-            raise ValueError(f"{name}: {v!r} must be a node of the graph ({graph.number_of_nodes()} nodes)")
+            raise ValueError(f"{name}: {v!r} must be a node of the graph "
+                             f"({graph.number_of_nodes()} nodes)")
     try:
         hops = nx.shortest_path_length(graph, a, b)
     except nx.NetworkXNoPath:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from radio.propagation import Dbm, Mw
+from radio.propagation import Dbm
 
 __all__ = ["NOISE_STATE_EDGES_DBM", "dbm_to_mw", "mw_to_dbm", "noise_dbm", "noise_state"]
 

@@ -67,6 +67,19 @@ class LogDistance:
             m /= self.reference_distance_m
         return self.reference_loss_db + self._slope * np.log10(m)
 
+    def _rx(self, tx_power_dbm: float, d: np.ndarray) -> np.ndarray:
+        """Mean received power ``(tx − PL(d0)) − 10 n log10(max(d, d0)/d0)`` in dBm, unchecked.
+
+        The hot path of every link budget: constants folded and in-place passes (4 numpy calls).
+        """
+        m = np.maximum(d, self.reference_distance_m)
+        if self.reference_distance_m != 1.0:
+            m /= self.reference_distance_m
+        out = np.log10(m)
+        out *= -self._slope
+        out += tx_power_dbm - self.reference_loss_db
+        return out
+
     def same_as(self, other: object) -> bool:
         """Whether `other` is a LogDistance with the same three parameters."""
         return isinstance(other, LogDistance) and (
@@ -114,7 +127,7 @@ class Shadowing:
         if mode not in SHADOWING_MODES:
             raise ValueError(f"mode: {mode!r} must be one of {', '.join(SHADOWING_MODES)}")
         self.mode = mode
-        self._pairs: np.ndarray | None = None  # per_link: (cap, cap) symmetric draws, NaN = not drawn
+        self._pairs: np.ndarray | None = None  # per_link: symmetric draws, NaN = not yet drawn
 
     def __repr__(self) -> str:
         return f"Shadowing(sigma_db={self.sigma_db}, mode={self.mode!r})"

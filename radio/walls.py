@@ -6,7 +6,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiLineString
 
-from radio.propagation import Db, Metres
+from radio.propagation import Metres
 
 __all__ = ["Walls"]
 
@@ -39,6 +39,30 @@ def _segment_point_sq(px, py, cx, cy, wx, wy, ww):
     return (qx - px) ** 2 + (qy - py) ** 2, qx, qy
 
 
+def _segments_cross(ax, ay, bx, by, cx, cy, ex, ey, sa, sb) -> np.ndarray:
+    """Whether closed segments a→b and c→e share a point; all arguments broadcast.
+
+    sa, sb = orient(c, e, a), orient(c, e, b) (the callers keep them per point). Standard
+    four-orientation test; when all four orientations are 0 (collinear) the bounding boxes
+    decide. Orientations are taken relative to a, so a shared end point gives an exact 0.
+    """
+    rx, ry = bx - ax, by - ay
+    o1 = rx * (cy - ay) - ry * (cx - ax)
+    o2 = rx * (ey - ay) - ry * (ex - ax)
+    p12 = o1 * o2
+    hit = (p12 <= 0) & (sa * sb <= 0)
+    # Collinear pairs are rare; the gate keeps the common path to the product test above.
+    if (p12 == 0).any():
+        col = (o1 == 0) & (o2 == 0) & (sa == 0) & (sb == 0)
+        if col.any():
+            lo_x = np.maximum(np.minimum(ax, bx), np.minimum(cx, ex))
+            hi_x = np.minimum(np.maximum(ax, bx), np.maximum(cx, ex))
+            lo_y = np.maximum(np.minimum(ay, by), np.minimum(cy, ey))
+            hi_y = np.minimum(np.maximum(ay, by), np.maximum(cy, ey))
+            hit = hit & (~col | ((lo_x <= hi_x) & (lo_y <= hi_y)))
+    return hit
+
+
 class Walls:
     """Straight wall segments, each with its own attenuation in dB.
 
@@ -50,24 +74,26 @@ class Walls:
     once per link, so a link through the shared corner of two segments of a polyline counts both.
 
     The test is a vectorised orientation (cross-product sign) test; it is exact for coordinates
-    whose products are exact in float64 (e.g. multiples of 1/1024 m below 10⁵ m) and agrees with
-    shapely (robust predicates) except for links within ~1e-12 m of a wall end.
+    whose products are exact in float64 (e.g. multiples of 1/1024 m below 10⁵ m), exact for end
+    points shared with a wall, and agrees with shapely's robust predicates except in
+    near-degenerate cases (a link passing within ~1e-12 m of a wall end point).
 
     segments: (k, 2, 2) float64 metres, ``segments[w] = [[x0, y0], [x1, y1]]``; k may be 0.
     attenuation_db: (k,) float64 dB, each finite and >= 0.
     """
 
-    __slots__ = ("_seg", "_att", "_cx", "_cy", "_ex", "_ey", "_wx", "_wy", "_ww", "_ends_rot", "_nw", "_geometry")
+    __slots__ = ("_seg", "_att", "_cx", "_cy", "_ex", "_ey", "_wx", "_wy", "_ww", "_ends_rot",
+                 "_nw", "_geometry")
 
     def __init__(self, segments, attenuation_db) -> None:
-        seg = np.asarray(segments, dtype=float)
+        seg = np.array(segments, dtype=float)  # a private copy: it is frozen below
         if seg.size == 0:
             seg = seg.reshape(0, 2, 2)
         if seg.ndim != 3 or seg.shape[1:] != (2, 2):
             raise ValueError(f"segments: shape {seg.shape} must be (k, 2, 2) metres")
         if not np.isfinite(seg).all():
             raise ValueError("segments: every coordinate must be finite")
-        att = np.asarray(attenuation_db, dtype=float).reshape(-1)
+        att = np.array(attenuation_db, dtype=float).reshape(-1)
         if att.shape != (seg.shape[0],):
             raise ValueError(f"attenuation_db: {att.size} values must be one per wall "
                              f"({seg.shape[0]} segments)")
@@ -126,24 +152,9 @@ class Walls:
         """Closed-segment intersection of links a→b with every wall: bool (..., k).
 
         ax..by: broadcastable link end coordinates with a trailing axis of 1; sa, sb: their
-        `_sides`, broadcastable to (..., k). Standard four-orientation test; the collinear case
-        (all four orientations 0) falls back to bounding-box overlap.
+        `_sides`, broadcastable to (..., k).
         """
-        rx, ry = bx - ax, by - ay
-        o1 = rx * (self._cy - ay) - ry * (self._cx - ax)
-        o2 = rx * (self._ey - ay) - ry * (self._ex - ax)
-        p12 = o1 * o2
-        hit = (p12 <= 0) & (sa * sb <= 0)
-        # Collinear pairs are rare; the gate keeps the common path to the product test above.
-        if (p12 == 0).any():
-            col = (o1 == 0) & (o2 == 0) & (sa == 0) & (sb == 0)
-            if col.any():
-                lo_x = np.maximum(np.minimum(ax, bx), np.minimum(self._cx, self._ex))
-                hi_x = np.minimum(np.maximum(ax, bx), np.maximum(self._cx, self._ex))
-                lo_y = np.maximum(np.minimum(ay, by), np.minimum(self._cy, self._ey))
-                hi_y = np.minimum(np.maximum(ay, by), np.maximum(self._cy, self._ey))
-                hit = hit & (~col | ((lo_x <= hi_x) & (lo_y <= hi_y)))
-        return hit
+        return _segments_cross(ax, ay, bx, by, self._cx, self._cy, self._ex, self._ey, sa, sb)
 
     def _rows(self, a: np.ndarray, u: np.ndarray, b: np.ndarray, sb: np.ndarray,
               a_in_b: np.ndarray | None = None) -> np.ndarray:
@@ -193,8 +204,14 @@ class Walls:
             out[s:s + rows] = self._rows(aa, b[None] - aa[:, None], b, sb)
         return out
 
-    def _loss_pairs(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """(p,) summed wall loss in dB of links a[i]→b[i] (validated, same length); O(p·k)."""
+    def _loss_pairs(self, a: np.ndarray, b: np.ndarray, sa: np.ndarray | None = None,
+                    sb: np.ndarray | None = None) -> np.ndarray:
+        """(p,) summed wall loss in dB of links a[i]→b[i] (validated, same length).
+
+        sa, sb: the ends' `_sides` (p, k) when the caller has them (gathered per device). Only
+        link-wall combinations whose ends are not strictly on one side of the wall's line get
+        the full test: for short links that is a few percent of them. O(p·k) + O(candidates).
+        """
         p, k = a.shape[0], len(self)
         if k == 0 or p == 0:
             return np.zeros(p)
@@ -202,9 +219,15 @@ class Walls:
         step = max(1, _CHUNK // k)
         for s in range(0, p, step):
             aa, bb = a[s:s + step], b[s:s + step]
-            hit = self._crossed(aa[:, 0:1], aa[:, 1:2], bb[:, 0:1], bb[:, 1:2],
-                                self._sides(aa), self._sides(bb))
-            out[s:s + step] = hit @ self._att
+            s_a = self._sides(aa) if sa is None else sa[s:s + step]
+            s_b = self._sides(bb) if sb is None else sb[s:s + step]
+            # Both ends strictly on one side of a wall's line: that wall is not crossed.
+            li, wi = np.nonzero(s_a * s_b <= 0)
+            hit = _segments_cross(aa[li, 0], aa[li, 1], bb[li, 0], bb[li, 1],
+                                  self._cx[wi], self._cy[wi], self._ex[wi], self._ey[wi],
+                                  s_a[li, wi], s_b[li, wi])
+            out[s:s + step] = np.bincount(li[hit], weights=self._att[wi[hit]],
+                                          minlength=aa.shape[0])
         return out
 
     def crossed(self, a, b) -> np.ndarray:
@@ -298,5 +321,5 @@ class Walls:
         return np.sqrt(np.where(hit, 0.0, d2)).min(axis=1)
 
     def buffered(self, radius: Metres):
-        """The walls grown by `radius` as one shapely geometry (e.g. for drawing collision zones)."""
+        """The walls grown by `radius` as one shapely geometry (e.g. to draw collision zones)."""
         return shapely.buffer(self.geometry, float(radius))

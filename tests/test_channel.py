@@ -203,8 +203,8 @@ def test_interference_cutoff(dense):
 
 def test_per_link_shadowing_is_symmetric_across_steps():
     """With per_link shadowing, A→B in one step and B→A in the next see the same draw."""
-    ch = _channel(_line(0, 12, 30), sigma=4.0)
-    ch.shadowing = Shadowing(4.0, "per_link")
+    ch = Channel(LogDistance(), None, None, shadowing=Shadowing(4.0, "per_link"))
+    ch.update(np.array(_line(0, 12, 30)))
     rng = np.random.default_rng(3)
     rows = []
     for s, t in ((0, 1), (1, 0)):
@@ -237,3 +237,55 @@ def test_empty_step():
     """A step with no transmission resolves to nothing taken."""
     rec = _channel(_line(0, 10)).begin_step(np.random.default_rng(0), []).resolve()
     assert rec.snir_db.shape == (0, 2) and rec.taken.tolist() == [-1, -1]
+
+
+@pytest.mark.parametrize("threshold", [10.0, -3.0])
+def test_reception_follows_the_rules_on_random_layouts(threshold):
+    """captured/taken/success equal a direct evaluation of DESIGN §4.5 on the step's rx powers."""
+    rng = np.random.default_rng(int(threshold) + 20)
+    walls = Walls(rng.uniform(0, 50, (8, 2, 2)), rng.uniform(1, 10, 8))
+    for n in (25, 60):  # per-device bookkeeping in Python (small n) and in numpy
+        ch = _channel(rng.uniform(0, 50, (n, 2)), walls=walls, sigma=3.0,
+                      snir_threshold_db=threshold)
+        st = ch.begin_step(rng, [])
+        senders = rng.choice(n, 6, replace=False)
+        targets = [BROADCAST if k % 3 == 0 else int((s + 1 + k) % n) for k, s in enumerate(senders)]
+        for s, t in zip(senders, targets):
+            st.start(int(s), t)
+        rec = st.resolve()
+        p = 10 ** (rec.rx_dbm / 10)
+        for j in range(n):
+            best = -1
+            for k in range(6):
+                other = FLOOR_MW + p[:, j].sum() - p[k, j]
+                snir = 10 * math.log10(p[k, j] / other) if p[k, j] > 0 else -np.inf
+                assert rec.snir_db[k, j] == pytest.approx(snir, abs=1e-9)
+                ok = j not in senders and rec.rx_dbm[k, j] >= -65 and snir >= threshold
+                if ok and (best < 0 or rec.rx_dbm[k, j] > rec.rx_dbm[best, j]):
+                    best = k
+            assert rec.captured[j] == best
+            mine = best >= 0 and targets[best] in (BROADCAST, j)
+            assert rec.taken[j] == (best if mine else -1)
+        for k, t in enumerate(targets):
+            took = np.flatnonzero(rec.taken == k)
+            assert rec.success[k] == (took.size > 0 if t == BROADCAST else t in took)
+            np.testing.assert_array_equal(rec.decoded_by(k), took)
+
+
+@pytest.mark.parametrize("dense", [1000, 0])
+def test_noise_is_floor_plus_jammers(dense):
+    """noise_dbm equals the floor plus Jammers.total_mw_at, whether or not the jammers share the
+    channel's walls (they are then computed separately)."""
+    rng = np.random.default_rng(12)
+    walls = Walls(rng.uniform(0, 60, (6, 2, 2)), [20.0] * 6)
+    pos = rng.uniform(0, 60, (30, 2))
+    for jam_walls in (walls, None):
+        jam = Jammers([[30, 30], [5, 50]], [5.0, 0.0], LogDistance(), jam_walls)
+        ch = _channel(pos, jammers=jam, walls=walls, dense_max_n=dense)
+        for active in ([True, False], [True, True]):
+            expected = 10 * np.log10(FLOOR_MW + jam.total_mw_at(pos, active))
+            np.testing.assert_allclose(ch.noise_dbm(active), expected, atol=1e-9)
+        pos2 = pos + rng.normal(0, 0.5, pos.shape) * (rng.random((30, 1)) < 0.5)
+        ch.update(pos2)
+        expected = 10 * np.log10(FLOOR_MW + jam.total_mw_at(pos2, [True, True]))
+        np.testing.assert_allclose(ch.noise_dbm([True, True]), expected, atol=1e-9)

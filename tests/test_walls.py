@@ -31,9 +31,11 @@ def test_touching_an_end_point_counts_once():
     """Through a wall's end point, ending on a wall, or overlapping it: the wall counts once."""
     w = Walls([[[0, 0], [0, 5]], [[3, 3], [6, 3]]], [7.0, 2.0])
     a = [[-1, -1], [-2, 2], [1, 3], [-1, 8]]
-    b = [[1, 1], [0, 2], [7, 3], [3, 3]]  # via (0,0); ends on wall 0; overlaps wall 1; ends at (3,3)
+    b = [[1, 1], [0, 2], [7, 3], [3, 3]]  # via (0,0); ends on wall 0; overlaps wall 1; ends (3,3)
     assert w.loss_pairs(a, b).tolist() == [7.0, 7.0, 2.0, 2.0]
+    assert w.loss_pairs(b, a).tolist() == [7.0, 7.0, 2.0, 2.0]  # either direction
     assert w.crossed(a, b).sum(axis=1).tolist() == [1, 1, 1, 1]
+    assert np.diag(w.loss_between(a, b)).tolist() == [7.0, 7.0, 2.0, 2.0]
 
 
 def test_no_walls():
@@ -63,10 +65,22 @@ def test_agrees_with_shapely_intersects(grid):
     walls = _random_links(rng, 30, grid)
     w = Walls(walls, np.ones(len(walls)))
     ours = w.crossed(links[:, 0], links[:, 1])
-    theirs = shapely.intersects(shapely.linestrings(links)[:, None], shapely.linestrings(walls)[None])
+    theirs = shapely.intersects(shapely.linestrings(links)[:, None],
+                                shapely.linestrings(walls)[None])
     assert ours.shape == theirs.shape and ours.size >= 60_000
     assert 0 < ours.sum() < ours.size
     np.testing.assert_array_equal(ours, theirs)
+    # The summed-loss kernels too: attenuation 2^w makes each sum spell out the walls crossed.
+    bits = Walls(walls, 2.0 ** np.arange(len(walls)))
+    decode = (bits.loss_pairs(links[:, 0], links[:, 1]).astype(np.int64)[:, None]
+              >> np.arange(len(walls))) & 1
+    np.testing.assert_array_equal(decode.astype(bool), theirs)
+    a, b = links[:60, 0], links[:70, 1]
+    between = bits.loss_between(a, b).astype(np.int64)[..., None] >> np.arange(len(walls)) & 1
+    every = shapely.linestrings(np.stack(np.broadcast_arrays(a[:, None], b[None]), axis=2))
+    expected = shapely.intersects(every[..., None], shapely.linestrings(walls))
+    zero_length = np.all(a[:, None] == b[None], axis=-1)
+    np.testing.assert_array_equal(between.astype(bool)[~zero_length], expected[~zero_length])
 
 
 def test_loss_forms_agree():
