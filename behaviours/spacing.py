@@ -26,7 +26,7 @@ class SpacingParams:
 def toward(pos: np.ndarray, target: np.ndarray, max_speed: float, dt: float) -> np.ndarray:
     """(k, 2) velocity toward ``target`` at up to ``max_speed``, arriving without overshoot."""
     vec = target - pos
-    d = np.linalg.norm(vec, axis=1, keepdims=True)
+    d = np.hypot(vec[:, 0:1], vec[:, 1:2])
     speed = np.minimum(max_speed, d / dt)
     return np.where(d > 1e-9, vec / np.maximum(d, 1e-12) * speed, 0.0)
 
@@ -39,8 +39,9 @@ def _ward_neighbours(obs: Observation, agents: np.ndarray, anchor: np.ndarray, a
     """
     A = obs.n_agents
     pos = obs.positions
-    d_anchor_self = np.linalg.norm(pos[agents] - anchor, axis=1)
-    d_anchor_dev = np.linalg.norm(pos[None, :, :] - anchor[:, None, :], axis=2)   # (k, n)
+    d_anchor_dev = np.hypot(pos[None, :, 0] - anchor[:, 0:1],
+                            pos[None, :, 1] - anchor[:, 1:2])                   # (k, n)
+    d_anchor_self = d_anchor_dev[np.arange(len(agents)), agents]
     cand = obs.nbr[agents].copy()
     n = pos.shape[0]
     cand[:, A:] &= np.arange(A, n)[None, :] == anchor_dev[:, None]

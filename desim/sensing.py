@@ -71,8 +71,9 @@ class Observation:
         dest = self.packet_dest[packets[has]]
         A = self.n_agents
         dpos = self.sink_pos_for(a, dest)
-        d_dev = np.linalg.norm(self.positions[None, :, :] - dpos[:, None, :], axis=2)
-        d_self = np.linalg.norm(self.positions[a] - dpos, axis=1)
+        P = self.positions
+        d_dev = np.hypot(P[None, :, 0] - dpos[:, 0:1], P[None, :, 1] - dpos[:, 1:2])   # (k, n)
+        d_self = d_dev[np.arange(len(a)), a]
         ok = self.nbr[a].copy()
         # Room for this packet: a free slot and under the per-destination reservation.
         by_dest = self.extra["by_dest"]
@@ -127,16 +128,16 @@ class Observation:
         return target, packet
 
     def sink_pos_for(self, agents: np.ndarray, dest: np.ndarray) -> np.ndarray:
-        """(k, 2) position agent ``agents[i]`` assumes for device ``dest[i]``."""
-        known = self.extra["known_pos"]              # (A, N, 2) assumed node positions
+        """(k, 2) position agent ``agents[i]`` assumes for device ``dest[i]``: a node it hears
+        is where it is (the sensing memory was refreshed with it this step), any other node
+        where it was last heard; an agent is where it is."""
+        known = self.extra["known_pos"]              # (A, N, 2), refreshed by `Sensing.observe`
+        A = self.n_agents
+        is_node = dest >= A
+        if is_node.all():
+            return known[agents, dest - A]
         pos = self.positions[dest].copy()
-        is_node = dest >= self.n_agents
-        if is_node.any():
-            ai = agents[is_node]
-            di = dest[is_node]
-            seen = self.nbr[ai, di]
-            assumed = known[ai, di - self.n_agents]
-            pos[is_node] = np.where(seen[:, None], self.positions[di], assumed)
+        pos[is_node] = known[agents[is_node], dest[is_node] - A]
         return pos
 
 
@@ -173,7 +174,8 @@ class Sensing:
         nbr_rx = np.full((A, n), -np.inf)
         nbr_rx[dst, src] = rx
         nbr_dist = np.full((A, n), np.inf)
-        nbr_dist[dst, src] = np.linalg.norm(positions[src] - positions[dst], axis=1)
+        d = positions[src] - positions[dst]
+        nbr_dist[dst, src] = np.hypot(d[:, 0], d[:, 1])
         return nbr, nbr_rx, nbr_dist
 
     def observe(self, step, positions, neighbours, fill, heads, packet_origin, packet_dest,

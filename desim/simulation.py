@@ -469,20 +469,20 @@ class Simulation:
     def _move(self) -> None:
         A = self.A
         v = np.asarray(self.velocity, float)
-        speed = np.linalg.norm(v, axis=1)
+        speed = np.hypot(v[:, 0], v[:, 1])
         over = speed > self.max_speed
         if over.any():
             v[over] *= (self.max_speed / speed[over])[:, None]
         # Dead band: a commanded move under 0.1 mm is no move, so agents at equilibrium keep
         # every position-dependent computation cached.
-        v[np.linalg.norm(v, axis=1) * self.dt < 1e-4] = 0.0
+        v[np.minimum(speed, self.max_speed) * self.dt < 1e-4] = 0.0
         pos = self.positions[:A]
         new = pos + v * self.dt
         w, h = self.arena
         r = self.radius
         new[:, 0] = np.clip(new[:, 0], r, w - r)
         new[:, 1] = np.clip(new[:, 1], r, h - r)
-        step_len = np.linalg.norm(new - pos, axis=1)
+        step_len = np.hypot(new[:, 0] - pos[:, 0], new[:, 1] - pos[:, 1])
         # Only agents whose LIDAR wall distance (sensed this step from the same positions) is
         # within reach of this move need the exact swept-disc test; most steps none do.
         wall_d = self._wall_d
@@ -497,7 +497,9 @@ class Simulation:
                 vb = v[blocked]
                 into = np.sum(vb * nrm, axis=1, keepdims=True)
                 vt = vb - np.maximum(into, 0.0) * nrm
-                alt = pos[blocked] + vt * self.dt
+                # ... and step 1 mm off it, so a slide at exactly the collision radius is not
+                # refused by the strict clearance test.
+                alt = pos[blocked] + vt * self.dt - 1e-3 * nrm
                 ok2 = self.walls.motion_clear(pos[blocked], alt, r)
                 new[blocked] = np.where(ok2[:, None], alt, pos[blocked])
         moved = np.any(new != pos)
