@@ -92,6 +92,13 @@ def observations(n: int, seed: int, agents_per_label: int = 20) -> tuple[np.ndar
     return np.round(flat, 1), np.tile(labels, steps)[:n]
 
 
+def distinct_rows(a: np.ndarray) -> np.ndarray:
+    """Distinct rows of a 2-D array (sorted as bytes: much faster than unique(axis=0))."""
+    a = np.ascontiguousarray(a)
+    view = a.view(np.dtype((np.void, a.dtype.itemsize * a.shape[1]))).ravel()
+    return a[np.unique(view, return_index=True)[1]]
+
+
 def peak_rss_reset() -> bool:
     """Reset the process's peak-RSS mark (Linux); False if not possible."""
     try:
@@ -122,14 +129,15 @@ def rss_mb() -> float:
 
 
 def speed(n_train: int, n_recall: int, seed: int) -> None:
+    print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at start")
     t = time.perf_counter()
     x, y = observations(n_train, seed)
     xr, _ = observations(n_recall, seed + 1)
     print(f"data: {n_train:,} training and {n_recall:,} recall observations generated in "
           f"{time.perf_counter() - t:.1f} s")
     for name, data in (("training", x), ("recall", xr)):
-        whole = len(np.unique(data, axis=0))
-        parts = [len(np.unique(data[:, list(p)], axis=0)) for p in rhgn.DEFAULT_PARTS]
+        whole = len(distinct_rows(data))
+        parts = [len(distinct_rows(data[:, list(p)])) for p in rhgn.DEFAULT_PARTS]
         print(f"  {name}: distinct observations {whole:,} ({whole / len(data):.1%}); distinct "
               f"network / packets / distance parts {parts[0]:,} / {parts[1]:,} / {parts[2]:,}")
 
@@ -162,33 +170,43 @@ def speed(n_train: int, n_recall: int, seed: int) -> None:
         near = rhgn.RHGN.load(path, mode="nearest", cache_size=0)
     print(f"model file: {size / 1e6:.1f} MB; save {save_s:.1f} s, load {load_s:.1f} s")
 
-    # One pattern per call, on distinct recall patterns: without a cache, then cached.
-    sample = np.unique(xr, axis=0)
+    # One pattern per call, on distinct recall patterns: without a cache, then cached. Each
+    # figure is the best of three runs: other processes on the machine only ever add time.
+    sample = distinct_rows(xr)
     sample = sample[np.random.default_rng(seed).permutation(len(sample))[:3000]]
-    t = time.perf_counter()
-    for row in sample:
-        uncached.predict_proba(row)
-    unc_us = (time.perf_counter() - t) / len(sample) * 1e6
-    model.clear_cache()
-    for row in sample:
-        model.predict_proba(row)
-    t = time.perf_counter()
-    for _ in range(3):
-        for row in sample:
-            model.predict_proba(row)
-    cac_us = (time.perf_counter() - t) / (3 * len(sample)) * 1e6
-    print(f"\nrecall, one pattern per call ({len(sample):,} distinct recall patterns):")
-    print(f"  uncached {unc_us:.1f} us; cached {cac_us:.2f} us (x{unc_us / cac_us:.0f} faster)")
 
+    stored = x[np.random.default_rng(seed).permutation(len(x))[:3000]]
+
+    def per_call(m: rhgn.RHGN, rows: np.ndarray) -> float:
+        t = time.perf_counter()
+        for row in rows:
+            m.predict_proba(row)
+        return (time.perf_counter() - t) / len(rows) * 1e6
+
+    unc_us = min(per_call(uncached, sample) for _ in range(3))
+    full_us = min(per_call(uncached, stored) for _ in range(3))
     model.clear_cache()
-    t = time.perf_counter()
-    proba, failed = model.predict_proba_many(xr)
-    cold_us = (time.perf_counter() - t) / len(xr) * 1e6
-    t = time.perf_counter()
-    model.predict_proba_many(xr)
-    warm_us = (time.perf_counter() - t) / len(xr) * 1e6
-    print(f"recall, batched over {len(xr):,} patterns: {cold_us:.2f} us per pattern with an "
-          f"empty cache, {warm_us:.2f} us cached (x{unc_us / warm_us:.0f} vs uncached single)")
+    per_call(model, sample)
+    cac_us = min(per_call(model, sample) for _ in range(3))
+    print(f"\nrecall, one pattern per call ({len(sample):,} distinct recall patterns, best of 3):")
+    print(f"  uncached {unc_us:.1f} us; cached {cac_us:.2f} us (x{unc_us / cac_us:.0f} faster)")
+    print(f"  uncached on training patterns (every GN position visited): {full_us:.1f} us")
+
+    cold = []
+    for _ in range(3):
+        model.clear_cache()
+        t = time.perf_counter()
+        proba, failed = model.predict_proba_many(xr)
+        cold.append((time.perf_counter() - t) / len(xr) * 1e6)
+    warm = []
+    for _ in range(3):
+        t = time.perf_counter()
+        model.predict_proba_many(xr)
+        warm.append((time.perf_counter() - t) / len(xr) * 1e6)
+    cold_us, warm_us = min(cold), min(warm)
+    print(f"recall, batched over {len(xr):,} patterns ({distinct_rows(xr).shape[0]:,} distinct): "
+          f"{cold_us:.2f} us per pattern from an empty cache, {warm_us:.2f} us cached "
+          f"(x{unc_us / warm_us:.0f} vs uncached single)")
     print(f"  predictions for {1 - failed.mean():.1%} of the recall patterns (exact mode)")
 
     few = sample[:300]
@@ -203,13 +221,16 @@ def speed(n_train: int, n_recall: int, seed: int) -> None:
           f"{near_us:.0f} us per uncached pattern")
 
 
-def perturb(proto: np.ndarray, m: int, pool: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """A copy of `proto` with m components replaced by another value of that component drawn
-    from `pool` (observations of all labels), so every replacement is a plausible value."""
+def perturb(proto: np.ndarray, m: int, columns: list[tuple[np.ndarray, np.ndarray]],
+            rng: np.random.Generator) -> np.ndarray:
+    """A copy of `proto` with m components replaced by another value of that component, drawn
+    with the frequencies it has in observations of all labels (`columns`: values and counts per
+    component), so every replacement is a plausible value."""
     out = proto.copy()
     for c in rng.choice(49, size=m, replace=False):
-        others = pool[pool[:, c] != out[c], c]
-        out[c] = others[rng.integers(len(others))] if len(others) else out[c] + 0.1
+        values, counts = columns[c]
+        weight = np.where(values == out[c], 0, counts).astype(float)
+        out[c] = rng.choice(values, p=weight / weight.sum()) if weight.sum() else out[c] + 0.1
     return out
 
 
@@ -218,11 +239,12 @@ def distortion(k_per_label: int, copies: int, seed: int) -> None:
     x, y = observations(400_000 if k_per_label > 20 else 60_000, seed + 7)
     protos, labels = [], []
     for name in LABELS:
-        rows = np.unique(x[y == name], axis=0)
+        rows = distinct_rows(x[y == name])
         pick = rows[rng.choice(len(rows), size=k_per_label, replace=False)]
         protos.append(pick)
         labels += [name] * k_per_label
     protos = np.concatenate(protos)
+    columns = [np.unique(x[:, c], return_counts=True) for c in range(49)]
     labels = np.array(labels)
     exact = rhgn.RHGN(LABELS).fit(protos, labels)
     nearest = rhgn.RHGN(LABELS, mode="nearest").fit(protos, labels)
@@ -242,7 +264,7 @@ def distortion(k_per_label: int, copies: int, seed: int) -> None:
         head += f" | {'1-NN skl':>8s} {'tree skl':>8s}"
     print(head)
     for m in (0, 1, 2, 4, 8):
-        tests = np.array([perturb(p, m, x, rng) for p in protos for _ in range(copies)])
+        tests = np.array([perturb(p, m, columns, rng) for p in protos for _ in range(copies)])
         truth = np.repeat(labels, copies)
         row = f"  {m:9d} |"
         pe, fe = exact.predict_proba_many(tests)

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .hgn import HGN, HGNStats, _unique_rows, quantise
+from .hgn import HGN, HGNStats, quantise
 from .modelfile import ModelFileError, read_model, write_model
 
 __all__ = ["DEFAULT_PARTS", "MODES", "RHGN", "RHGNStats"]
@@ -113,7 +113,7 @@ class RHGN:
 
     @property
     def mode(self) -> str:
-        """"exact" or "nearest"."""
+        """Recall mode of the parts: "exact" or "nearest"."""
         return self._mode
 
     @property
@@ -128,7 +128,8 @@ class RHGN:
 
         Values are floats on the 0.1 grid as the observation gives them (quantised to integer
         codes round(v * 10)). Duplicate patterns are stored once and counted by label.
-        Cost: O(n log n) per GN position, vectorised; about 20 s for a million observations.
+        Cost: O(n log n) per GN position, vectorised; the GN memory grows with the distinct
+        patterns, O(distinct * S**2) entries per part. If fit raises, the model is untrained.
         """
         x = np.asarray(patterns, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self._width:
@@ -268,6 +269,7 @@ class RHGN:
         tables = self._counts + [self._upper_counts]
         rows = sum(len(c) for c in tables)
         size = sum(p.bytes for p in parts) + upper.bytes + sum(2 * c.nbytes for c in tables)
+        size += 8 * sum(len(a) for a in self._argmax)  # argmax lists: pointers to small ints
         return RHGNStats(parts, upper, rows, size)
 
     # -- model files ------------------------------------------------------------------------
@@ -305,18 +307,22 @@ class RHGN:
         try:
             model = cls(header["labels"], header["parts"], header["mode"] if mode is None else mode,
                         cache_size)
+        except KeyError as err:
+            raise ModelFileError(f"{name}: header: missing {err}") from None
         except (ValueError, TypeError) as err:
             raise ModelFileError(f"{name}: header: {err}") from None
         k = len(model._labels)
         sources = [(f"part{i}", h, len(p)) for i, (h, p) in enumerate(zip(model._hgns,
                                                                           model._parts))]
         sources.append(("upper", model._upper, len(model._parts)))
+        expected = {f"{prefix}_{kind}" for prefix, *_ in sources for kind in ("patterns", "counts")}
+        if set(arrays) != expected:
+            missing, extra = sorted(expected - set(arrays)), sorted(set(arrays) - expected)
+            raise ModelFileError(f"{name}: arrays missing {missing} or unexpected {extra} for "
+                                 f"{len(model._parts)} parts")
         counts = []
         for prefix, hgn, size in sources:
-            patterns = arrays.get(f"{prefix}_patterns")
-            count = arrays.get(f"{prefix}_counts")
-            if patterns is None or count is None:
-                raise ModelFileError(f"{name}: {prefix}: arrays missing")
+            patterns, count = arrays[f"{prefix}_patterns"], arrays[f"{prefix}_counts"]
             if patterns.ndim != 2 or patterns.shape[1] != size:
                 raise ModelFileError(f"{name}: {prefix}_patterns: shape {patterns.shape} must "
                                      f"be (n, {size})")
@@ -331,13 +337,13 @@ class RHGN:
                                      f"indices in [0, {k})")
             if np.abs(patterns).max() >= 2**53:
                 raise ModelFileError(f"{name}: {prefix}_patterns: codes must be below 2**53")
-            if len(_unique_rows(patterns)[0]) != len(patterns):
-                raise ModelFileError(f"{name}: {prefix}_patterns: repeated patterns")
             try:
                 ids = hgn._store_codes(patterns)
             except ValueError as err:
                 raise ModelFileError(f"{name}: {prefix}_patterns: {err}") from None
-            assert (ids == np.arange(len(patterns))).all()  # distinct rows get ids in order
+            if len(hgn) != len(patterns):  # distinct rows get the ids 0, 1, ... in row order
+                raise ModelFileError(f"{name}: {prefix}_patterns: repeated patterns")
+            assert (ids == np.arange(len(patterns))).all()
             counts.append(count.astype(np.int64))
         model._counts = counts[:-1]
         model._upper_counts = counts[-1]

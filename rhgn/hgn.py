@@ -161,7 +161,7 @@ class HGN:
 
     def store(self, pattern: ArrayLike) -> PatternId:
         """Store one pattern (S floats on the 0.1 grid); return its id. O(S**2)."""
-        return int(self.store_many(np.asarray(pattern, dtype=np.float64)[None, :])[0])
+        return int(self._store_codes(quantise(self._check_row(pattern))[None, :])[0])
 
     def store_many(self, patterns: ArrayLike) -> np.ndarray:
         """Store patterns (m, S) floats in row order; return their ids, (m,) int64.
@@ -302,6 +302,9 @@ class HGN:
         """Nearest recall of one pattern given as S integer codes."""
         if self._n_patterns == 0:
             raise ValueError("nearest recall needs at least one stored pattern")
+        exact = self._recall_codes(q)
+        if exact is not None:  # every lookup hits, so nearest recall would walk the same path
+            return exact, 1.0
         index = self._nearest_index()
         qp = q + [_PAD] if self._width != self._size else q
         slots = []

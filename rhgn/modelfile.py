@@ -17,7 +17,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import zipfile
 from collections.abc import Mapping
 from typing import Any
 
@@ -84,7 +83,8 @@ def read_model(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, np.nd
             arrays = {key: z[key] for key in declared}
     except ModelFileError:
         raise
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as err:
+    except Exception as err:  # noqa: BLE001 - a damaged archive fails in zipfile, zlib or numpy's
+        # .npy parser with many exception types; this block only decodes the file.
         detail = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise ModelFileError(f"{name}: damaged or truncated ({detail})") from None
     for key, (dtype, shape) in declared.items():

@@ -1,0 +1,207 @@
+"""Tests for rhgn/composition.py: R-HGN training, tuples, the upper HGN and its fallback."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rhgn import DEFAULT_PARTS, RHGN
+
+LABELS = ["a", "b", "c"]
+PARTS = [[0, 1], [2, 3]]
+
+# Six training rows. By hand, with parts (0, 1) and (2, 3):
+#   part 0: (1,1) <- a a b: (2/3, 1/3, 0), argmax a;  (2,2) <- c b c: (0, 1/3, 2/3), argmax c
+#   part 1: (1,1) <- a a b: (2/3, 1/3, 0), argmax a;  (2,2) <- c c: (0, 0, 1), argmax c;
+#           (3,3) <- b: (0, 1, 0), argmax b
+#   upper:  (a,a) <- a a b: (2/3, 1/3, 0);  (c,c) <- c c: (0, 0, 1);  (c,b) <- b: (0, 1, 0)
+TRAIN = np.array([[1, 1, 1, 1], [1, 1, 1, 1], [1, 1, 1, 1],
+                  [2, 2, 2, 2], [2, 2, 3, 3], [2, 2, 2, 2]], dtype=float)
+TRAIN_LABELS = ["a", "a", "b", "c", "b", "c"]
+
+
+@pytest.fixture
+def model() -> RHGN:
+    return RHGN(LABELS, parts=PARTS).fit(TRAIN, TRAIN_LABELS)
+
+
+def test_duplicates_are_stored_once_and_counted(model):
+    """Distinct sub-patterns are stored once; one tuple per pattern id and upper pattern."""
+    st_ = model.stats()
+    assert [p.patterns for p in st_.parts] == [2, 3]
+    assert st_.upper.patterns == 3 and st_.tuples == 2 + 3 + 3
+
+
+def test_upper_hgn_gives_its_own_tuple(model):
+    """When the upper HGN recalls, the prediction is its tuple, not the parts' mean."""
+    assert np.allclose(model.predict_proba([1, 1, 1, 1]), [2 / 3, 1 / 3, 0])
+    # parts' mean would be (0, 1/6, 5/6); the upper tuple of (c, c) is (0, 0, 1)
+    assert np.allclose(model.predict_proba([2, 2, 2, 2]), [0, 0, 1])
+    # parts' mean would be (0, 2/3, 1/3); the upper tuple of (c, b) is (0, 1, 0)
+    assert np.allclose(model.predict_proba([2, 2, 3, 3]), [0, 1, 0])
+
+
+def test_failed_upper_recall_averages_the_parts(model):
+    """Parts recall (a) and (b) but (a, b) was never an upper pattern: mean of the two tuples."""
+    assert np.allclose(model.predict_proba([1, 1, 3, 3]), [1 / 3, 2 / 3, 0])
+
+
+def test_a_failed_part_leaves_the_mean_of_the_others(model):
+    """Part 1 never saw (9, 9): the prediction is part 0's tuple for (2, 2)."""
+    assert np.allclose(model.predict_proba([2, 2, 9, 9]), [0, 1 / 3, 2 / 3])
+
+
+def test_no_prediction_when_no_part_recalls(model):
+    """Nothing recalls: predict_proba gives None, predict_proba_many marks the row failed."""
+    assert model.predict_proba([9, 9, 9, 9]) is None
+    proba, failed = model.predict_proba_many([[9, 9, 9, 9], [1, 1, 1, 1]])
+    assert failed.tolist() == [True, False]
+    assert np.isnan(proba[0]).all() and np.allclose(proba[1], [2 / 3, 1 / 3, 0])
+
+
+def test_nearest_mode_always_predicts(model):
+    """Nearest mode reads 9 9 as the nearest seen 2 2 (part 0) and 3 3 (part 1): upper (c, b)."""
+    near = RHGN(LABELS, parts=PARTS, mode="nearest").fit(TRAIN, TRAIN_LABELS)
+    assert np.allclose(near.predict_proba([9, 9, 9, 9]), [0, 1, 0])
+    assert np.allclose(near.predict_proba([2, 2, 9, 9]), [0, 1, 0])
+    assert np.allclose(near.predict_proba([1, 1, 1.4, 1]), [2 / 3, 1 / 3, 0])
+    _, failed = near.predict_proba_many(np.array([[9, 9, 9, 9], [0, 5, 7, 1]], dtype=float))
+    assert not failed.any()
+
+
+def test_tuple_ties_go_to_the_first_label():
+    """A part whose counts tie feeds the upper HGN the first of the tied labels."""
+    m = RHGN(["x", "y"], parts=[[0], [1]]).fit([[1, 1], [1, 1], [2, 2]], ["y", "x", "x"])
+    # Both parts: (1) <- y x, a tie read as x; (2) <- x. So every row's upper pattern is (x, x),
+    # and its tuple pools y x x: (2/3, 1/3). Were the tie read as y, 1 1 would have the upper
+    # pattern (y, y) and the tuple (1/2, 1/2).
+    assert np.allclose(m.predict_proba([1, 1]), [2 / 3, 1 / 3])
+    assert np.allclose(m.predict_proba([2, 2]), [2 / 3, 1 / 3])
+    assert m.stats().upper.patterns == 1
+
+
+def _reference(train, labels, parts, names):
+    """Exact-mode R-HGN computed by counting, independently of the HGN."""
+    part_counts = [Counter() for _ in parts]
+    for row, lab in zip(train, labels):
+        for i, p in enumerate(parts):
+            part_counts[i][(tuple(row[p]), lab)] += 1
+
+    def tuple_of(i, sub):
+        c = np.array([part_counts[i][(sub, n)] for n in names], dtype=float)
+        return c / c.sum() if c.sum() else None
+
+    upper = Counter()
+    for row, lab in zip(train, labels):
+        key = tuple(int(np.argmax(tuple_of(i, tuple(row[p])))) for i, p in enumerate(parts))
+        upper[(key, lab)] += 1
+
+    def predict(row):
+        tuples = [tuple_of(i, tuple(row[p])) for i, p in enumerate(parts)]
+        found = [t for t in tuples if t is not None]
+        if len(found) == len(parts):
+            key = tuple(int(np.argmax(t)) for t in found)
+            c = np.array([upper[(key, n)] for n in names], dtype=float)
+            if c.sum():
+                return c / c.sum()
+        return np.mean(found, axis=0) if found else None
+
+    return predict
+
+
+@given(st.lists(st.tuples(st.lists(st.integers(0, 2), min_size=5, max_size=5),
+                          st.sampled_from(LABELS)), min_size=1, max_size=40),
+       st.lists(st.lists(st.integers(0, 3), min_size=5, max_size=5), max_size=10))
+@settings(max_examples=60, deadline=None)
+def test_predictions_equal_normalised_label_counts(rows, queries):
+    """Every prediction equals the one computed by counting labels directly (training rows and
+    unseen ones): tuples are the normalised counts, the upper HGN and the fallback as specified."""
+    parts = [[0, 1, 2], [3, 4]]
+    train = np.array([r for r, _ in rows], dtype=float)
+    labels = [lab for _, lab in rows]
+    model = RHGN(LABELS, parts=parts).fit(train, labels)
+    reference = _reference(train, labels, parts, LABELS)
+    for row in list(train) + [np.array(q, dtype=float) for q in queries]:
+        want, got = reference(row), model.predict_proba(row)
+        assert (want is None) == (got is None)
+        if want is not None:
+            assert np.allclose(got, want) and np.isclose(got.sum(), 1.0)
+
+
+def test_batch_predictions_equal_single_ones(model):
+    """predict_proba_many agrees row by row with predict_proba, repeats included."""
+    rng = np.random.default_rng(3)
+    queries = rng.integers(0, 4, size=(200, 4)).astype(float)
+    proba, failed = model.predict_proba_many(queries)
+    for row, p, f in zip(queries, proba, failed):
+        single = model.predict_proba(row)
+        assert f == (single is None)
+        if single is not None:
+            assert np.array_equal(p, single)
+
+
+def test_cache_is_exact(model):
+    """With and without the cache, predictions are identical; a cached tuple is read-only."""
+    plain = RHGN(LABELS, parts=PARTS, cache_size=0).fit(TRAIN, TRAIN_LABELS)
+    rng = np.random.default_rng(4)
+    queries = rng.integers(0, 4, size=(100, 4)).astype(float)
+    for row in np.concatenate([queries, queries]):
+        a, b = model.predict_proba(row), plain.predict_proba(row)
+        assert (a is None and b is None) or np.array_equal(a, b)
+    hit = model.predict_proba([1, 1, 1, 1])
+    assert hit is model.predict_proba([1, 1, 1, 1]) and not hit.flags.writeable
+
+
+def test_tiny_cache_still_gives_the_same_predictions():
+    """A cache emptied every other pattern changes no prediction."""
+    small = RHGN(LABELS, parts=PARTS, cache_size=2).fit(TRAIN, TRAIN_LABELS)
+    plain = RHGN(LABELS, parts=PARTS, cache_size=0).fit(TRAIN, TRAIN_LABELS)
+    queries = np.random.default_rng(5).integers(0, 4, size=(60, 4)).astype(float)
+    a, fa = small.predict_proba_many(queries)
+    b, fb = plain.predict_proba_many(queries)
+    assert np.array_equal(a, b, equal_nan=True) and np.array_equal(fa, fb)
+
+
+def test_default_parts_cover_the_49_component_observation():
+    """Default parts: network 0-20, packets 21-33, distance 34-48."""
+    assert [(p[0], p[-1], len(p)) for p in DEFAULT_PARTS] == [(0, 20, 21), (21, 33, 13),
+                                                              (34, 48, 15)]
+    rng = np.random.default_rng(6)
+    x = np.round(rng.integers(0, 3, size=(50, 49)) / 10, 1)
+    y = rng.choice(LABELS, size=50)
+    m = RHGN(LABELS).fit(x, y)
+    st_ = m.stats()
+    assert m.n_components == 49 and [p.size for p in st_.parts] == [21, 13, 15]
+    assert st_.upper.size == 3 and [len(p.gns) for p in st_.parts] == [11, 7, 8]
+    assert all(m.predict_proba(row) is not None for row in x)
+
+
+def test_invalid_arguments_are_refused():
+    """Labels, parts, mode, shapes and unknown training labels are checked."""
+    with pytest.raises(ValueError, match="distinct"):
+        RHGN(["a", "a"])
+    with pytest.raises(ValueError, match="mode"):
+        RHGN(LABELS, mode="fuzzy")
+    with pytest.raises(ValueError, match="parts"):
+        RHGN(LABELS, parts=[[0, 0]])
+    m = RHGN(LABELS, parts=PARTS)
+    with pytest.raises(ValueError, match="not trained"):
+        m.predict_proba([1, 1, 1, 1])
+    with pytest.raises(ValueError, match=r"must be \(n, 4\)"):
+        m.fit(np.zeros((3, 5)), ["a"] * 3)
+    with pytest.raises(ValueError, match="'d' is not one of"):
+        m.fit(np.zeros((2, 4)), ["a", "d"])
+    m.fit(TRAIN, TRAIN_LABELS)
+    with pytest.raises(ValueError, match=r"shape \(3,\) must be \(4,\)"):
+        m.predict_proba([1, 1, 1])
+
+
+def test_fit_starts_from_scratch(model):
+    """A second fit forgets the first training set."""
+    model.fit(np.array([[5, 5, 5, 5]], dtype=float), ["c"])
+    assert model.predict_proba([1, 1, 1, 1]) is None
+    assert np.allclose(model.predict_proba([5, 5, 5, 5]), [0, 0, 1])
