@@ -7,7 +7,7 @@ import numpy as np
 from desim.behaviour import Decision
 from desim.sensing import Observation
 
-from .spacing import SpacingParams, spacing_velocity
+from .spacing import SpacingParams, _ward_neighbours, spacing_velocity
 
 __all__ = ["MB2", "MB2Params"]
 
@@ -24,7 +24,7 @@ class MB2Params:
         rule so an agent leaves a wall once the wall is no longer between it and its goal.
     """
 
-    def __init__(self, keep_m: float = 1.5, radial_gain: float = 1.0,
+    def __init__(self, keep_m: float = 2.0, radial_gain: float = 1.0,
                  release_cos: float = -0.3) -> None:
         self.keep_m = keep_m
         self.radial_gain = radial_gain
@@ -108,6 +108,11 @@ class MB2:
             push = np.clip(p.radial_gain * (p.keep_m - wd[side]), 0.0, 1.0)
             v[side] = v[side] - push[:, None] * n[side] * obs.max_speed
 
+        # Near a wall, an agent linked both ways stays put: the chain's straightening pull would
+        # drag it into the wall's radio shadow and break the arc around the wall.
+        both = (_ward_neighbours(obs, agents, obs.sink_pos[agents], obs.sink[agents]) >= 0) & \
+            (_ward_neighbours(obs, agents, obs.source_pos[agents], obs.source[agents]) >= 0)
+        v = np.where((both & seen)[:, None], 0.0, v)
         self.orbit[agents] = orbit
         self.orbit_dist[agents] = odist
         self.last_pos[agents] = pos

@@ -5,7 +5,7 @@
 # an arc around the wall's end and connects the two nodes.
 name: env-1.2
 label: "1.2"
-description: source and sink 60 m apart behind a 50 m long 100 dB wall
+description: source and sink 60 m apart behind a 36 m long 100 dB wall
 steps: 50000
 arena: {width: 100, height: 100}
 swarm: {size: 8, start: {center: [15, 50], radius: 5}}
@@ -13,7 +13,7 @@ nodes:
   - {id: source, position: [20, 50]}
   - {id: sink, position: [80, 50]}
 walls:
-  - {start: [50, 25], end: [50, 75], attenuation_db: 100}
+  - {start: [50, 32], end: [50, 68], attenuation_db: 100}
 stages:
   - packets: 1000
     traffic: {source: {out: 100}, sink: {in: 100}}

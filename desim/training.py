@@ -1,0 +1,82 @@
+"""Training R-HGN from the MBs' observation patterns in the labelled designed environments."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import DesimError
+
+__all__ = ["TRAINING_ENVIRONMENTS", "train"]
+
+#: The environments R-HGN is trained on (the paper's six; 3.1 and 3.2 stay unseen).
+TRAINING_ENVIRONMENTS = ("1.1", "1.2", "1.3", "2.1", "2.2", "2.3")
+
+
+def _patterns(run_dir: Path, every: int) -> tuple[np.ndarray, str]:
+    from .patterns import PatternRecorder
+
+    rec = PatternRecorder.load(run_dir / "patterns.npz")
+    keep = rec.steps % every == 0
+    return rec.patterns()[keep], rec.label
+
+
+def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
+          workers: int | None = None, every: int = 10, mode: str = "exact",
+          client: Any = None, progress: bool = False) -> dict[str, Any]:
+    """Run MB-1..MB-3 on the six labelled designed environments over ``seeds`` seeds with
+    pattern recording (through the experiment runner, so it resumes), fit an `rhgn.RHGN` on
+    every ``every``-th step's patterns of every agent, and save it to ``model_path`` with the
+    environment → behaviour map (best MB by median fitness in these runs) beside it as
+    ``<model>.map.json``. Returns a small report (patterns used, map, model stats)."""
+    import rhgn
+
+    from .calibration import MBS, summarise
+    from .scenario import load_scenario
+    from .study import RunSpec
+    from .sweep import RunOptions, run_specs
+
+    specs = []
+    for env in TRAINING_ENVIRONMENTS:
+        path = os.path.join(scenario_dir, f"env-{env}.yaml")
+        if not os.path.exists(path):
+            raise DesimError(f"{path}: file not found (train needs the designed environments)")
+        sc = load_scenario(path)
+        specs += [RunSpec(sc, path, c, s, {}) for c in MBS for s in range(seeds)]
+    report = run_specs(specs, work_dir, workers=workers, client=client, progress=progress,
+                       options=RunOptions(record_patterns=True, trace_every=100),
+                       desc="training runs")
+    if report.failed:
+        first = next(iter(report.failed.items()))
+        raise DesimError(f"train: {len(report.failed)} runs failed, e.g. {first[0]}: {first[1]}")
+    runs = sorted(p.parent for p in Path(work_dir, "runs").glob("*/patterns.npz"))
+    pats, labels = [], []
+    for d in runs:
+        p, lab = _patterns(d, every)
+        if lab in TRAINING_ENVIRONMENTS:
+            pats.append(p)
+            labels.append(np.full(len(p), lab))
+    if not pats:
+        raise DesimError(f"train: no pattern files under {work_dir}/runs")
+    X = np.concatenate(pats)
+    y = np.concatenate(labels)
+    model = rhgn.RHGN(list(TRAINING_ENVIRONMENTS), mode=mode).fit(X, y)
+    Path(model_path).parent.mkdir(parents=True, exist_ok=True)
+    model.save(model_path)
+    table = summarise(report.summary)
+    bmap = {}
+    for env in TRAINING_ENVIRONMENTS:
+        rows = table[table.env == env]
+        if len(rows):
+            best = rows.sort_values("median", ascending=False).iloc[0].controller
+            bmap[env] = int(best[-1])
+    side = os.path.splitext(model_path)[0] + ".map.json"
+    with open(side, "w") as f:
+        json.dump({"map": bmap, "seeds": seeds, "every": every,
+                   "note": "environment -> behaviour by best median fitness of the MB runs"}, f,
+                  indent=2)
+    return {"patterns": int(len(X)), "runs": len(runs), "map": bmap, "stats": model.stats()}
