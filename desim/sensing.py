@@ -75,10 +75,11 @@ class Observation:
         d_dev = np.hypot(P[None, :, 0] - dpos[:, 0:1], P[None, :, 1] - dpos[:, 1:2])   # (k, n)
         d_self = d_dev[np.arange(len(a)), a]
         ok = self.nbr[a].copy()
-        # Room for this packet: a free slot and under the per-destination reservation.
-        by_dest = self.extra["by_dest"]
-        ok[:, :A] &= (self.fill[:A] < self.buffer)[None, :] & \
-            (by_dest[:A, dest - A].T < self.extra["per_dest"])
+        # Room for this packet under the buffer reservation (Traffic.room_for), per candidate.
+        room = self.extra["room_for"]
+        kk, jj = np.nonzero(ok[:, :A])
+        if len(kk):
+            ok[kk, jj] = room(jj, dest[kk])
         node_cols = np.arange(A, self.positions.shape[0])
         ok[:, A:] &= node_cols[None, :] == dest[:, None]
         if rule == "gradient":
@@ -180,7 +181,7 @@ class Sensing:
 
     def observe(self, step, positions, neighbours, fill, heads, packet_origin, packet_dest,
                 walls_sense, jam_sense, noise_dbm, buffer, max_speed, lidar_range,
-                queues, by_dest, per_dest) -> Observation:
+                queues, room_for) -> Observation:
         """Build the step's observation from its neighbour arrays (see `neighbours`)."""
         A = self.n_agents
         nbr, nbr_rx, nbr_dist = neighbours
@@ -201,7 +202,7 @@ class Sensing:
             head=heads, sink=self.sink.copy(), source=self.source.copy(),
             sink_pos=np.zeros((A, 2)), source_pos=np.zeros((A, 2)),
             packet_dest=packet_dest, extra={"known_pos": self.known_pos, "queues": queues,
-                                         "by_dest": by_dest, "per_dest": per_dest},
+                                         "room_for": room_for},
         )
         agents = np.arange(A)
         obs.sink_pos = obs.sink_pos_for(agents, obs.sink)

@@ -340,7 +340,7 @@ class Simulation:
             step, self.positions, nb, self.traffic.fill, heads,
             self.traffic.origins, self.traffic.dests, walls_sense, jam_sense,
             self.noise_dbm, self.buffer, self.max_speed, self.lidar_range,
-            self.traffic.queues, self.traffic.by_dest, self.traffic.per_dest,
+            self.traffic.queues, self.traffic.room_for,
         )
         obs.extra["stage"] = self.stage
         obs.extra["hops"] = self._hop_matrix
@@ -382,9 +382,10 @@ class Simulation:
                     self.channel.mean_rx_dbm[dev, dst] >= self.sensitivity:
                 out.append((dev, dst, pkt))
                 continue
-            col = dst - A
-            cand = obs.nbr[:, dev] & (self.traffic.fill[:A] < self.buffer) & \
-                (self.traffic.by_dest[:A, col] < self.traffic.per_dest)
+            cand = obs.nbr[:, dev].copy()
+            if cand.any():
+                idx = np.flatnonzero(cand)
+                cand[idx] = self.traffic.room_for(idx, np.full(len(idx), dst))
             if not cand.any():
                 continue
             idx = np.flatnonzero(cand)

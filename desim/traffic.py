@@ -60,7 +60,7 @@ class Traffic:
         self.fill = np.zeros(n, dtype=np.int64)
         #: (n, N) int: packets held by each device per destination node.
         self.by_dest = np.zeros((n, n_nodes), dtype=np.int64)
-        #: Most packets an agent holds for one destination: one slot stays free for the others.
+        #: Most packets an agent holds for one destination when it holds nothing else.
         self.per_dest = max(1, buffer - 1)
         # Packet table as growable numpy arrays: sensing reads origins/destinations of every
         # buffer head each step, and slicing an array is cheaper than converting a list.
@@ -128,17 +128,25 @@ class Traffic:
 
     # -- queues ---------------------------------------------------------------------------------
     def has_room(self, device: int, pkt: int) -> bool:
-        """Whether ``device`` can take ``pkt``: nodes always can; an agent needs a free slot and
-        fewer than ``buffer − 1`` packets already bound for that packet's destination.
-
-        The reservation keeps traffic in one direction from filling a relay completely: two full
-        neighbours each waiting for the other (data one way, acknowledgements the other) would
-        otherwise deadlock the chain for good.
-        """
+        """Whether ``device`` can take ``pkt``: nodes always can; an agent keeps one free slot for
+        every other destination of which it holds no packet (`room_for`)."""
         if device >= self.n_agents:
             return True
-        return bool(self.fill[device] < self.buffer
-                    and self.by_dest[device, self._dest[pkt] - self.n_agents] < self.per_dest)
+        return bool(self.room_for(np.array([device]), np.array([self._dest[pkt]]))[0])
+
+    def room_for(self, agents: np.ndarray, dests: np.ndarray) -> np.ndarray:
+        """(k,) bool: agent ``agents[i]`` can take a packet bound for device ``dests[i]``.
+
+        Rule: ``fill + 1 + R ≤ buffer``, R = the number of other destinations (network nodes) of
+        which the agent holds no packet. Traffic toward one destination can therefore never take
+        the last slot another destination needs: two full neighbours each waiting for the other
+        (data one way, acknowledgements the other) would otherwise deadlock a relay for good.
+        With two nodes this is "at most buffer − 1 packets for one destination".
+        """
+        held = self.by_dest[agents] > 0                             # (k, N)
+        col = dests - self.n_agents
+        others_empty = (~held).sum(axis=1) - (~held[np.arange(len(agents)), col]).astype(int)
+        return self.fill[agents] + 1 + others_empty <= self.buffer
 
     def head(self, device: int) -> int:
         """The packet at the head of ``device``'s queue, or −1."""

@@ -85,3 +85,18 @@ def test_conservation_check_detects_a_duplicate():
     t.fill[0] += 1
     with pytest.raises(AssertionError):
         t.check_conservation(3)
+
+
+def test_reservation_keeps_a_slot_for_every_unrepresented_destination():
+    """With three nodes and buffer 4, an agent holding only packets for node B accepts at most
+    2 of them (fill + 1 + 2 empty destinations ≤ 4), then still takes one for C and one for A."""
+    t = Traffic(n_agents=1, n_nodes=3, buffer=4)
+    A, B, C = 1, 2, 3
+    agent = np.array([0])
+    assert t.room_for(agent, np.array([B]))[0]          # 0 + 1 + 2 <= 4
+    t.fill[0], t.by_dest[0, B - 1] = 2, 2
+    assert not t.room_for(agent, np.array([B]))[0]      # 2 + 1 + 2 > 4
+    assert t.room_for(agent, np.array([C]))[0]          # 2 + 1 + 1 <= 4
+    t.fill[0], t.by_dest[0, C - 1] = 3, 1
+    assert t.room_for(agent, np.array([A]))[0]          # 3 + 1 + 0 <= 4
+    assert not t.room_for(agent, np.array([B]))[0]      # 3 + 1 + 1 > 4
