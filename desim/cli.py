@@ -116,6 +116,102 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+# ------------------------------------------------------------------------------------- sweep
+
+
+def _add_sweep(p: argparse.ArgumentParser) -> None:
+    p.add_argument("study", metavar="STUDY.yaml", help="study file (docs/experiments.md)")
+    p.add_argument("--out", metavar="DIR", help="experiment directory (default results/<study name>)")
+    p.add_argument("--workers", type=int, metavar="K",
+                   help="local worker processes (default: the usable cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on a Dask cluster instead, e.g. tcp://10.0.0.5:8786 (needs desim[dask])")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--trace-every", type=int, default=1, metavar="N",
+                   help="record agent traces every N steps (selections always; default 1)")
+    p.add_argument("--record-patterns", action="store_true",
+                   help="store every agent's 49-component pattern every step (patterns.npz)")
+    p.add_argument("--debug", action="store_true", help="check packet conservation every step")
+
+
+def _sweep_duration(seconds: float) -> str:
+    m, s = divmod(int(round(seconds)), 60)
+    h, m = divmod(m, 60)
+    return f"{h}h{m:02d}m{s:02d}s" if h else f"{m}m{s:02d}s" if m else f"{seconds:.1f} s"
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """Run a study's runs (skipping complete ones); 0 if all complete, 1 if any failed or was
+    lost, 2 for bad input, 130 if interrupted. Progress on stderr, the final line on stdout."""
+    from desim.study import load_study
+    from desim.sweep import RunOptions, SweepInterrupted, default_out, run_specs
+
+    if args.workers is not None and args.scheduler:
+        raise DesimError("--workers: the local pool is not used with --scheduler; give one of them")
+    if args.workers is not None and args.workers < 1:
+        raise DesimError(f"--workers: {args.workers} must be >= 1")
+    if args.trace_every < 1:
+        raise DesimError(f"--trace-every: {args.trace_every} must be >= 1")
+    study = load_study(args.study)
+    specs = study.expand()
+    out = args.out or str(default_out(study))
+    client = None
+    if args.scheduler:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise DesimError("--scheduler: Dask is not installed; pip install 'desim[dask]'") from None
+        try:
+            client = Client(args.scheduler, timeout=20)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise DesimError(f"--scheduler: cannot connect to {args.scheduler} ({exc})") from None
+    options = RunOptions(debug=args.debug, trace_every=args.trace_every, record_patterns=args.record_patterns)
+    interrupted = False
+    try:
+        report = run_specs(specs, out, workers=args.workers, client=client, progress=not args.no_progress,
+                           options=options, desc=study.study)
+    except SweepInterrupted as exc:
+        report, interrupted = exc.report, True
+    finally:
+        if client is not None:
+            client.close()
+    shown = sorted(report.failed.items())[:10]
+    for rid, error in shown:
+        print(f"failed: {rid}: {error}", file=sys.stderr)
+    if len(report.failed) > len(shown):
+        print(f"failed: ... and {len(report.failed) - len(shown)} more (see runs/*/error.json)", file=sys.stderr)
+    lost = f", {len(report.lost)} lost (worker died; sweep again to retry)" if report.lost else ""
+    state = f", {report.not_run} not run: interrupted after" if interrupted else " in"
+    print(f"{study.study}: {report.runs} runs: {len(report.done)} done, {len(report.failed)} failed, "
+          f"{len(report.skipped)} skipped{lost}{state} {_sweep_duration(report.seconds)}; "
+          f"summary: {report.out / 'summary.parquet'}", flush=True)
+    if interrupted:
+        return 130
+    return 0 if report.ok else 1
+
+
+# ---------------------------------------------------------------------------------- generate
+
+
+def _add_generate(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--count", type=int, default=50, metavar="N", help="environments to write (default 50)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="generator seed (default 0)")
+    p.add_argument("--out", default="scenarios/generated", metavar="DIR",
+                   help="directory for gen-000.yaml... and study.yaml (default scenarios/generated)")
+
+
+def _cmd_generate(args: argparse.Namespace) -> int:
+    """Write N generated scenario files and a study over them (experiment two)."""
+    from desim.generator import generate
+
+    if args.seed < 0:
+        raise DesimError(f"--seed: {args.seed} must be >= 0")
+    paths = generate(args.count, args.seed, args.out)
+    print(f"wrote {len(paths)} scenarios ({paths[0].name} to {paths[-1].name}) and "
+          f"{paths[0].parent / 'study.yaml'}")
+    return 0
+
+
 # >>> Add run, sweep, calibrate, generate, render here: write _add_<name>(parser) and
 # >>> _cmd_<name>(args) -> int above this line, then register them in _COMMANDS below.
 
@@ -123,9 +219,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 _COMMANDS: dict[str, tuple[str, _AddArgs, _Handler]] = {
     "validate": ("check scenario and study files; exit 2 if any is bad", _add_validate, _cmd_validate),
     "run": ("run one scenario and write its results", _add_run, _cmd_run),
-    # "sweep": (..., _add_sweep, _cmd_sweep),
+    "sweep": ("run a study's runs in worker processes or on a Dask cluster, resumably", _add_sweep, _cmd_sweep),
     # "calibrate": (..., _add_calibrate, _cmd_calibrate),
-    # "generate": (..., _add_generate, _cmd_generate),
+    "generate": ("write generated environments and their study (experiment two)", _add_generate, _cmd_generate),
     # "render": (..., _add_render, _cmd_render),
 }
 
