@@ -22,13 +22,16 @@ class MB3Params:
     memory_steps: the agent avoids the noise source until this many steps pass with no
         detection (paper: 500).
     retreat: speed of the retreat away from the source while detecting, fraction of max speed.
+    persist_steps: the energy must be heard on this many consecutive steps: a jammer is on every
+        step, a collision is not, so only runs of busy steps give false positives.
     """
 
     def __init__(self, detect_dbm: float = -78.0, memory_steps: int = 500,
-                 retreat: float = 1.0) -> None:
+                 retreat: float = 1.0, persist_steps: int = 50) -> None:
         self.detect_dbm = detect_dbm
         self.memory_steps = memory_steps
         self.retreat = retreat
+        self.persist_steps = persist_steps
 
 
 class MB3:
@@ -48,11 +51,15 @@ class MB3:
         self.p = params or MB3Params()
         self.spacing = spacing or SpacingParams()
         self.last_detect = np.full(n_agents, -10**9, np.int64)
+        self.streak = np.zeros(n_agents, np.int64)
         self.avoid_dir = np.zeros((n_agents, 2))
 
     def detecting(self, obs: Observation, agents: np.ndarray) -> np.ndarray:
-        """(k,) bool: the agent senses jamming this step (true or false positive)."""
-        return obs.extra["undecoded_dbm"][agents] >= self.p.detect_dbm
+        """(k,) bool: the agent senses jamming this step (true or false positive): undecodable
+        energy at or above ``detect_dbm`` on ``persist_steps`` consecutive steps."""
+        loud = obs.extra["undecoded_dbm"][agents] >= self.p.detect_dbm
+        self.streak[agents] = np.where(loud, self.streak[agents] + 1, 0)
+        return self.streak[agents] >= self.p.persist_steps
 
     def decide(self, obs: Observation, agents: np.ndarray) -> Decision:
         v = spacing_velocity(obs, agents, self.spacing, self.dt)

@@ -12,7 +12,8 @@ from typing import Any
 
 import pandas as pd
 
-__all__ = ["RunResult", "run_id", "write_run", "read_run", "write_atomic_text"]
+__all__ = ["RunResult", "run_id", "write_run", "read_run", "write_atomic_bytes",
+           "write_atomic_text"]
 
 
 def run_id(scenario_name: str, scenario_hash: str, controller: str, seed: int) -> str:
@@ -38,12 +39,17 @@ class RunResult:
 
 
 def write_atomic_text(path: Path, text: str) -> None:
+    """Write a text file so that readers see the old content or the new, never a part."""
+    write_atomic_bytes(path, text.encode())
+
+
+def write_atomic_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write a file so that readers see the old content or the new, never a part."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)

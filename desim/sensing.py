@@ -181,7 +181,7 @@ class Sensing:
 
     def observe(self, step, positions, neighbours, fill, heads, packet_origin, packet_dest,
                 walls_sense, jam_sense, noise_dbm, buffer, max_speed, lidar_range,
-                queues, room_for) -> Observation:
+                queues, room_for, by_dest) -> Observation:
         """Build the step's observation from its neighbour arrays (see `neighbours`)."""
         A = self.n_agents
         nbr, nbr_rx, nbr_dist = neighbours
@@ -194,12 +194,26 @@ class Sensing:
             hp = heads[has]
             self.sink[has] = packet_dest[hp]
             self.source[has] = packet_origin[hp]
+        # The pair an agent serves (spacing): the destination it holds most packets for, so an
+        # agent carrying mixed traffic does not swing between chains with every new head.
+        serve_sink = self.sink.copy()
+        serve_source = self.source.copy()
+        bd = by_dest[:A]
+        many = bd.max(axis=1) > 0
+        if many.any():
+            maj = np.argmax(bd, axis=1) + A
+            for a in np.flatnonzero(many & (maj != serve_sink)):
+                for pk in queues[a]:
+                    if packet_dest[pk] == maj[a]:
+                        serve_sink[a] = maj[a]
+                        serve_source[a] = packet_origin[pk]
+                        break
         obs = Observation(
             step=step, n_agents=A, buffer=buffer, max_speed=max_speed, lidar_range=lidar_range,
             positions=positions, nbr=nbr, nbr_dist=nbr_dist, nbr_rx=nbr_rx, fill=fill,
             wall_dist=walls_sense[0], wall_dir=walls_sense[1],
             jam_dbm=jam_sense[0], jam_dir=jam_sense[1], noise_dbm=noise_dbm,
-            head=heads, sink=self.sink.copy(), source=self.source.copy(),
+            head=heads, sink=serve_sink, source=serve_source,
             sink_pos=np.zeros((A, 2)), source_pos=np.zeros((A, 2)),
             packet_dest=packet_dest, extra={"known_pos": self.known_pos, "queues": queues,
                                          "room_for": room_for},

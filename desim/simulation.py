@@ -340,7 +340,7 @@ class Simulation:
             step, self.positions, nb, self.traffic.fill, heads,
             self.traffic.origins, self.traffic.dests, walls_sense, jam_sense,
             self.noise_dbm, self.buffer, self.max_speed, self.lidar_range,
-            self.traffic.queues, self.traffic.room_for,
+            self.traffic.queues, self.traffic.room_for, self.traffic.by_dest,
         )
         obs.extra["stage"] = self.stage
         obs.extra["hops"] = self._hop_matrix

@@ -90,7 +90,7 @@ class Traffic:
     def kind(self, pkt: int) -> int:
         return int(self._kind[pkt])
 
-    def _new(self, kind: int, origin: int, dest: int) -> int:
+    def _new(self, kind: int, origin: int, dest: int, first: bool = False) -> int:
         pkt = self.count
         if pkt == len(self._kind):
             # Amortised doubling keeps creation O(1).
@@ -101,7 +101,10 @@ class Traffic:
         self._origin[pkt] = origin
         self._dest[pkt] = dest
         self.count += 1
-        self.queues[origin].append(pkt)
+        if first:
+            self.queues[origin].appendleft(pkt)
+        else:
+            self.queues[origin].append(pkt)
         self.fill[origin] += 1
         self.by_dest[origin, dest - self.n_agents] += 1
         return pkt
@@ -171,7 +174,9 @@ class Traffic:
         if self._kind[pkt] == DATA:
             self.delivered_data += 1
             self.stage_data_left -= 1
-            self._new(ACK, dst, self._origin[pkt])
+            # The acknowledgement goes ahead of the node's own waiting data: a node with hundreds
+            # of packets to send would otherwise hold every acknowledgement until it is done.
+            self._new(ACK, dst, self._origin[pkt], first=True)
             self.created_acks += 1
         else:
             self.delivered_acks += 1

@@ -9,13 +9,15 @@ label: "2.2"
 description: nodes on a 100 m triangle, all-to-all traffic, jammer at the centre inactive
 steps: 50000
 arena: {width: 140, height: 130}
+# Calibrated (docs/behaviours.md): 8 agents can serve three 100 m pairs only with ~48 m links.
+radio: {sensitivity_dbm: -70, carrier_sense_dbm: -72}
 swarm: {size: 8, start: {center: [30, 30], radius: 5}}
 nodes:
   - {id: A, position: [20, 20]}
   - {id: B, position: [120, 20]}
   - {id: C, position: [70, 106.603]}
 jammers:
-  - {id: j1, position: [70, 48.868], power_dbm: 6}
+  - {id: j1, position: [70, 48.868], power_dbm: 3}
 stages:
   - packets: 1000
     # The paper's 33/33/33; percentages within 1 of 100 are accepted.
