@@ -140,6 +140,18 @@ def _sweep_duration(seconds: float) -> str:
     return f"{h}h{m:02d}m{s:02d}s" if h else f"{m}m{s:02d}s" if m else f"{seconds:.1f} s"
 
 
+def _client(address: str):
+    """A Dask ``distributed.Client`` for ``--scheduler ADDRESS``, or a one-line error."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise DesimError("--scheduler: Dask is not installed; pip install 'desim[dask]'") from None
+    try:
+        return Client(address, timeout=20)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise DesimError(f"--scheduler: cannot connect to {address} ({exc})") from None
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """Run a study's runs (skipping complete ones); 0 if all complete, 1 if any failed or was
     lost, 2 for bad input, 130 if interrupted. Progress on stderr, the final line on stdout."""
@@ -155,16 +167,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     study = load_study(args.study)
     specs = study.expand()
     out = args.out or str(default_out(study))
-    client = None
-    if args.scheduler:
-        try:
-            from distributed import Client
-        except ImportError:
-            raise DesimError("--scheduler: Dask is not installed; pip install 'desim[dask]'") from None
-        try:
-            client = Client(args.scheduler, timeout=20)
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise DesimError(f"--scheduler: cannot connect to {args.scheduler} ({exc})") from None
+    client = _client(args.scheduler) if args.scheduler else None
     options = RunOptions(debug=args.debug, trace_every=args.trace_every, record_patterns=args.record_patterns)
     interrupted = False
     try:
@@ -212,6 +215,127 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     return 0
 
 
+# ------------------------------------------------------------------------------------ render
+
+
+def _add_render(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file", metavar="FILE", help="scenario YAML file")
+    p.add_argument("--out", required=True, metavar="PNG", help="picture to write")
+    p.add_argument("--stage", type=int, help="shade the jammers active in this stage (default: any)")
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    """Draw a scenario (arena, walls by attenuation, nodes, jammer zones, start region)."""
+    import os
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from analysis import draw_environment
+    from desim.results import write_atomic_bytes
+    from desim.scenario import load_scenario, scenario_to_dict
+
+    sc = load_scenario(args.file)
+    if args.stage is not None and not 0 <= args.stage < len(sc.stages):
+        raise DesimError(f"--stage: {args.stage} is not a stage of {args.file} "
+                         f"(0..{len(sc.stages) - 1})")
+    data = scenario_to_dict(sc)
+    fig, ax = plt.subplots(figsize=(6, 6 * sc.arena.height / sc.arena.width + 0.4))
+    draw_environment(ax, data, stage=args.stage)
+    ax.set_title(f"{sc.name}" + (f" (label {sc.label})" if sc.label else ""), fontsize=10)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_aspect("equal")
+    fig.tight_layout()
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    out = os.path.abspath(args.out)
+    os.makedirs(os.path.dirname(out), exist_ok=True)
+    write_atomic_bytes(out, buf.getvalue())
+    print(f"{args.out}: written")
+    return 0
+
+
+# --------------------------------------------------------------------------------- calibrate
+
+
+def _add_calibrate(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seeds", type=int, default=20, help="seeds per environment and MB (default 20)")
+    p.add_argument("--workers", type=int, help="worker processes (default: the usable cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster instead")
+    p.add_argument("--scenarios", default="scenarios/designed", metavar="DIR",
+                   help="directory of env-1.1.yaml ... env-3.2.yaml (default scenarios/designed)")
+    p.add_argument("--out", default="results/calibration", metavar="DIR",
+                   help="experiment directory; re-running resumes (default results/calibration)")
+    p.add_argument("--report", metavar="MD", help="also write the table as Markdown here")
+    p.add_argument("--progress", action="store_true", help="show a progress bar")
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    """Run MB-1..MB-3 on the eight designed environments; print the table and PASS/FAIL per
+    expectation; exit 0 only if every expectation passes (1 otherwise)."""
+    import datetime
+    import shlex
+
+    from desim.calibration import render, run_calibration
+
+    if args.seeds < 1:
+        raise DesimError(f"--seeds: {args.seeds} must be >= 1")
+    client = _client(args.scheduler) if args.scheduler else None
+    table, best, checks, report = run_calibration(args.seeds, args.workers, args.scenarios,
+                                                  args.out, client=client, progress=args.progress)
+    cmd = "python -m desim " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
+        if sys.argv[1:2] == ["calibrate"] else f"python -m desim calibrate --seeds {args.seeds}"
+    text = render(table, best, checks, cmd, datetime.date.today().isoformat(),
+                  failed=len(report.failed))
+    print(text)
+    if args.report:
+        from pathlib import Path
+
+        from desim.results import write_atomic_text
+
+        Path(args.report).parent.mkdir(parents=True, exist_ok=True)
+        write_atomic_text(Path(args.report), text)
+    return 0 if all(c.passed for c in checks) and report.ok else 1
+
+
+# ------------------------------------------------------------------------------------- train
+
+
+def _add_train(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seeds", type=int, default=3, help="seeds per environment and MB (default 3)")
+    p.add_argument("--every", type=int, default=10,
+                   help="use every N-th step's patterns of every agent (default 10)")
+    p.add_argument("--workers", type=int, help="worker processes (default: the usable cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster instead")
+    p.add_argument("--scenarios", default="scenarios/designed", metavar="DIR")
+    p.add_argument("--work", default="results/training", metavar="DIR",
+                   help="experiment directory of the pattern-recording runs (resumable)")
+    p.add_argument("--mode", choices=["exact", "nearest"], default="exact")
+    p.add_argument("--model", default="behaviours/models/rhgn-designed.npz", metavar="PATH",
+                   help="model file to write (its behaviour map goes beside it)")
+    p.add_argument("--progress", action="store_true")
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    """Record the MBs' patterns in Env 1.1-2.3 and train an R-HGN model on them."""
+    from desim.training import train
+
+    if args.seeds < 1 or args.every < 1:
+        raise DesimError("--seeds and --every must be >= 1")
+    client = _client(args.scheduler) if args.scheduler else None
+    rep = train(args.seeds, args.scenarios, args.model, args.work, workers=args.workers,
+                every=args.every, mode=args.mode, client=client, progress=args.progress)
+    print(f"{args.model}: trained on {rep['patterns']} patterns from {rep['runs']} runs; "
+          f"behaviour map {rep['map']}")
+    return 0
+
+
 # >>> Add run, sweep, calibrate, generate, render here: write _add_<name>(parser) and
 # >>> _cmd_<name>(args) -> int above this line, then register them in _COMMANDS below.
 
@@ -220,9 +344,13 @@ _COMMANDS: dict[str, tuple[str, _AddArgs, _Handler]] = {
     "validate": ("check scenario and study files; exit 2 if any is bad", _add_validate, _cmd_validate),
     "run": ("run one scenario and write its results", _add_run, _cmd_run),
     "sweep": ("run a study's runs in worker processes or on a Dask cluster, resumably", _add_sweep, _cmd_sweep),
-    # "calibrate": (..., _add_calibrate, _cmd_calibrate),
+    "calibrate": ("check that each MB wins and fails where the paper says (designed environments)",
+                  _add_calibrate, _cmd_calibrate),
+    "train": ("record the MBs' patterns in Env 1.1-2.3 and train an R-HGN model",
+              _add_train, _cmd_train),
     "generate": ("write generated environments and their study (experiment two)", _add_generate, _cmd_generate),
-    # "render": (..., _add_render, _cmd_render),
+    "render": ("draw a scenario (walls, nodes, jammer zones, start region) to a PNG",
+               _add_render, _cmd_render),
 }
 
 

@@ -13,7 +13,7 @@ nodes:
   - {id: sink, position: [85, 50]}
 walls:
   - {polyline: [[32, 49.2], [32, 38], [8, 38], [8, 62], [32, 62], [32, 50.8]], attenuation_db: 100}
-  - {start: [58, 25], end: [58, 75], attenuation_db: 100}
+  - {start: [58, 32], end: [58, 68], attenuation_db: 100}
 stages:
   - packets: 1000
     traffic: {source: {out: 100}, sink: {in: 100}}
