@@ -15,7 +15,7 @@ nodes:
   - {id: B, position: [120, 20]}
   - {id: C, position: [70, 106.603]}
 jammers:
-  - {id: j1, position: [70, 48.868], power_dbm: 3}
+  - {id: j1, position: [70, 48.868], power_dbm: -1}
 stages:
   - packets: 1000
     traffic: {A: {out: 100}, B: {in: 50}, C: {in: 50}}

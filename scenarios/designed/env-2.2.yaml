@@ -17,7 +17,7 @@ nodes:
   - {id: B, position: [120, 20]}
   - {id: C, position: [70, 106.603]}
 jammers:
-  - {id: j1, position: [70, 48.868], power_dbm: 3}
+  - {id: j1, position: [70, 48.868], power_dbm: -1}
 stages:
   - packets: 1000
     # The paper's 33/33/33; percentages within 1 of 100 are accepted.

@@ -1,6 +1,6 @@
 # Env 3.2 — not in R-HGN's training set; spatially mixed.
 # Env 2.2's all-to-all traffic with the jammer moved to the midpoint of A and B and switched on
-# (1 dBm: its 44 m zone covers the A–B edge but no node, 50 m away). The A–C and C–B edges are best served
+# (−1 dBm: its 36 m zone covers the middle of the A–B edge but no node, 50 m away). The A–C and C–B edges are best served
 # by MB-1 (or MB-2); the A–B edge needs MB-3's avoidance.
 name: env-3.2
 label: "3.2"
@@ -15,7 +15,7 @@ nodes:
   - {id: B, position: [120, 20]}
   - {id: C, position: [70, 106.603]}
 jammers:
-  - {id: j1, position: [70, 20], power_dbm: 1}
+  - {id: j1, position: [70, 20], power_dbm: -1}
 stages:
   - packets: 1000
     traffic: {A: {out: 33, in: 33}, B: {out: 33, in: 33}, C: {out: 33, in: 33}}
