@@ -87,6 +87,7 @@ class RHGNController:
         self.sum = np.zeros((n, k))
         self.count = np.zeros(n, np.int64)
         self._offset = np.arange(n)
+        self._choice = np.full(n, -1, np.int16)
         self._step = 0
 
     def decide(self, obs: Observation) -> Decision:
@@ -125,12 +126,16 @@ class RHGNController:
             choice = np.argmax(self.sum[have], axis=1)
             self.active[have] = self.map[choice]
             self.selected[have] = True
+            self._choice[have] = choice
         self.sum[:] = 0.0
         self.count[:] = 0
 
     def prediction(self) -> np.ndarray:
+        """(A,) label index each agent would select now; on a selection step, the one it chose
+        (its collection has just been cleared)."""
         out = np.full(self.n, -1, np.int16)
         have = self.count > 0
         if have.any():
             out[have] = np.argmax(self.sum[have], axis=1)
+        out[self.selected] = self._choice[self.selected]
         return out

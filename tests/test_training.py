@@ -1,0 +1,49 @@
+"""R-HGN end to end: pattern-recording runs → trained model → an rhgn-controlled run."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import yaml
+
+import desim
+from desim.scenario import parse_scenario
+from desim.training import TRAINING_ENVIRONMENTS, train
+
+
+def _tiny_envs(tmp_path, small_dict):
+    d = tmp_path / "designed"
+    d.mkdir()
+    for i, label in enumerate(TRAINING_ENVIRONMENTS):
+        sc = dict(small_dict, name=f"env-{label}", label=label, steps=600)
+        # Environments differ in their node distance, so their patterns differ.
+        sc["nodes"] = [{"id": "source", "position": [10, 20]},
+                       {"id": "sink", "position": [22 + 4 * i, 20]}]
+        (d / f"env-{label}.yaml").write_text(yaml.safe_dump(sc))
+    return d
+
+
+def test_train_then_run_rhgn(tmp_path, small_dict):
+    """Training writes a model and its behaviour map; an rhgn run with that model records a
+    prediction (one of the six labels) for every agent once it has recalled something, and
+    every agent reselects at step 499."""
+    designed = _tiny_envs(tmp_path, small_dict)
+    model = tmp_path / "model.npz"
+    rep = train(1, str(designed), str(model), str(tmp_path / "work"), workers=1, every=5)
+    assert model.exists() and rep["patterns"] > 0 and rep["runs"] == 18
+    bmap = json.loads((tmp_path / "model.map.json").read_text())["map"]
+    assert set(bmap) == set(TRAINING_ENVIRONMENTS) and set(bmap.values()) <= {1, 2, 3}
+
+    sc_dict = yaml.safe_load((designed / "env-1.1.yaml").read_text())
+    sc_dict["rhgn"] = {"model": str(model)}
+    r = desim.run(parse_scenario(sc_dict, "rhgn.yaml"), "rhgn", seed=3, early_stop=False)
+    ag = r.traces["agents"]
+    assert r.summary["labels"] == list(TRAINING_ENVIRONMENTS)
+    predicted = ag["prediction"].notna()
+    assert predicted.mean() > 0.5
+    assert set(ag.loc[predicted, "prediction"].astype(str)) <= set(TRAINING_ENVIRONMENTS)
+    sel = ag[ag["selected"]]
+    assert set(sel["step"]) == {499} and len(sel) == small_dict["swarm"]["size"]
+    expected = np.array([bmap[str(p)] for p in sel["prediction"]])
+    assert np.array_equal(sel["behaviour"].to_numpy(), expected)
