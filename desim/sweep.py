@@ -1,0 +1,775 @@
+"""Experiment sweeps: many runs in worker processes or on a Dask cluster, resumable."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import math
+import multiprocessing
+import os
+import shutil
+import signal
+import sys
+import tempfile
+import threading
+import time
+import traceback
+import types
+import uuid
+from collections import Counter, deque
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+from desim.errors import DesimError
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from desim.study import RunSpec, Study
+
+__all__ = [
+    "RunOptions",
+    "RunOutcome",
+    "SweepInterrupted",
+    "SweepReport",
+    "default_out",
+    "default_workers",
+    "rebuild_summary",
+    "run_specs",
+    "summary_table",
+    "sweep",
+]
+
+RunId = str
+Status = Literal["done", "failed", "skipped", "lost"]
+
+#: How many times a run whose worker died (kill -9, out of memory) is started again within one
+#: sweep before it is reported as lost. Once: a second death points at the run itself.
+_RETRIES_AFTER_WORKER_DEATH = 1
+#: Seconds between a worker's checks that the sweep process that started it is still alive.
+_PARENT_POLL_S = 0.5
+#: Summary columns in docs/results.md order; grid columns follow, then anything unknown.
+_SUMMARY_COLUMNS = (
+    "run_id", "scenario", "label", "scenario_hash", "controller", "seed", "p", "p_s",
+    "acks_delivered", "T", "T_s", "fitness", "completed", "n_agents", "stages", "wall_seconds",
+    "sim_seconds", "version", "error",
+)
+_INT_COLUMNS = ("seed", "p", "p_s", "acks_delivered", "T", "T_s", "n_agents", "stages")
+#: summary.json / error.json keys that do not become columns: the label set is per-controller
+#: bookkeeping, a traceback is read from error.json when needed.
+_NOT_COLUMNS = frozenset({"labels", "grid", "traceback"})
+#: Grid keys whose value the summary already shows under the same name: an override of the
+#: scenario's ``label`` is the run's ``label``. (``seed``, by contrast, is the scenario seed in a
+#: grid but the run seed in a summary, so a grid over it becomes the column ``grid.seed``.)
+_SAME_AS_SUMMARY = frozenset({"label"})
+
+
+# --------------------------------------------------------------------------------------------
+# Public records
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How each run of a sweep is recorded; none of these changes a run's summary.
+
+    Anything that changes results (``steps``, radio parameters...) belongs in the scenario, where
+    it is part of the content hash and so of the run id: a resumed sweep can then never mix runs
+    made under different settings.
+
+    debug: check packet conservation every step (slower).
+    trace_every: record agent traces every N steps (selections always).
+    record_patterns: store every agent's 49-component pattern every step (patterns.npz).
+    """
+
+    debug: bool = False
+    trace_every: int = 1
+    record_patterns: bool = False
+
+    def __post_init__(self) -> None:
+        if isinstance(self.trace_every, bool) or not isinstance(self.trace_every, int) or self.trace_every < 1:
+            raise DesimError(f"trace_every: {self.trace_every!r} must be an integer >= 1")
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What became of one run: ``done`` (ran now), ``failed`` (raised; error.json written),
+    ``skipped`` (complete before this sweep) or ``lost`` (its worker died; nothing recorded, a
+    later sweep runs it). ``summary`` is the run's summary dict when known."""
+
+    run_id: RunId
+    status: Status
+    summary: Mapping[str, Any] | None = None
+    error: str | None = None
+
+
+@dataclass(frozen=True)
+class SweepReport:
+    """The result of `run_specs`: what happened to every run, and the rebuilt summary table.
+
+    ``runs`` counts the distinct runs asked for; ``failed`` maps run id to the one-line error. ``summary`` is the experiment directory's table
+    (every run on disk, docs/results.md), as written to ``summary.parquet``.
+    """
+
+    out: Path
+    runs: int
+    done: tuple[RunId, ...]
+    failed: Mapping[RunId, str]
+    skipped: tuple[RunId, ...]
+    lost: tuple[RunId, ...]
+    seconds: float
+    summary: pd.DataFrame = field(repr=False, compare=False)
+    interrupted: bool = False
+
+    @property
+    def not_run(self) -> int:
+        """Runs without an outcome: left over when the sweep was interrupted."""
+        return self.runs - len(self.done) - len(self.failed) - len(self.skipped) - len(self.lost)
+
+    @property
+    def ok(self) -> bool:
+        """True when every run is complete: none failed, none lost, not interrupted."""
+        return not self.failed and not self.lost and not self.interrupted
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a sweep. Workers are stopped, finished runs are kept and the summary table is
+    rebuilt; ``report`` says how far it got. A KeyboardInterrupt, so it stops a notebook cell."""
+
+    def __init__(self, report: SweepReport) -> None:
+        super().__init__("sweep interrupted")
+        self.report = report
+
+
+ProgressCallback = Callable[[RunOutcome], None]
+
+
+# --------------------------------------------------------------------------------------------
+# The worker side: one task = one run, written atomically
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Task:
+    """Everything a worker needs, as plain picklable data (no Scenario objects cross)."""
+
+    run_id: RunId
+    runs_dir: str  # absolute: Dask workers on other hosts resolve it on a shared filesystem
+    scenario: dict[str, Any]
+    scenario_hash: str
+    controller: str
+    seed: int
+    grid: dict[str, Any]
+    options: RunOptions
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc) if isinstance(exc, DesimError) else f"{type(exc).__name__}: {exc}"
+    return " ".join(text.split()) or type(exc).__name__
+
+
+def _execute(task: _Task) -> RunOutcome:
+    """Run one task in a worker and write its run directory (or its error.json) atomically.
+
+    Returns the summary dict, never the traces: they go straight to disk, so the parent's memory
+    does not grow with the sweep.
+    """
+    final = Path(task.runs_dir) / task.run_id
+    if (final / "summary.json").is_file():
+        # Another sweep (or an orphan of a killed one) finished it meanwhile.
+        return RunOutcome(task.run_id, "skipped", _read_json(final / "summary.json"))
+    try:
+        from desim.results import write_run
+        from desim.runner import run
+        from desim.scenario import parse_scenario
+
+        scenario = parse_scenario(task.scenario, source=task.run_id)
+        result = run(scenario, task.controller, task.seed, grid=task.grid, debug=task.options.debug,
+                     trace_every=task.options.trace_every,
+                     record_patterns=task.options.record_patterns)
+        write_run(result, task.runs_dir, name=task.run_id)
+    except Exception as exc:  # noqa: BLE001 - any failure of one run is recorded, the sweep goes on
+        message = _one_line(exc)
+        _write_error(task, message, traceback.format_exc())
+        return RunOutcome(task.run_id, "failed", error=message)
+    return RunOutcome(task.run_id, "done", result.summary)
+
+
+def _write_error(task: _Task, message: str, trace: str) -> None:
+    """Write ``<run_id>/error.json`` (the summary keys known before the run, plus the error)
+    through a temporary directory renamed into place, like a run directory."""
+    from desim.runner import version
+
+    sc = task.scenario
+    record = {
+        "scenario": sc.get("name"), "label": sc.get("label"),
+        "scenario_hash": task.scenario_hash, "controller": task.controller, "seed": task.seed,
+        "p": sum(int(s.get("packets", 0)) for s in sc.get("stages", [])), "T": sc.get("steps"),
+        "n_agents": (sc.get("swarm") or {}).get("size"), "stages": len(sc.get("stages", [])),
+        "grid": task.grid, "version": version(), "error": message, "traceback": trace,
+    }
+    runs = Path(task.runs_dir)
+    runs.mkdir(parents=True, exist_ok=True)
+    final = runs / task.run_id
+    tmp = Path(tempfile.mkdtemp(dir=runs, prefix=f".{task.run_id}.tmp-"))
+    try:
+        (tmp / "error.json").write_text(json.dumps(record, indent=2, sort_keys=True, default=str) + "\n")
+        if (final / "summary.json").is_file():
+            return  # a complete run wins over a failure recorded by a racing duplicate
+        if final.exists():  # an earlier failure of the same run: replace it
+            old = runs / f".{task.run_id}.old-{uuid.uuid4().hex[:8]}"
+            os.replace(final, old)
+            shutil.rmtree(old, ignore_errors=True)
+        try:
+            os.replace(tmp, final)
+        except OSError:
+            pass  # a racing writer put a directory there first; it is as good as ours
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _worker_init(parent_pid: int) -> None:
+    """Initializer of every pool worker.
+
+    Ctrl-C goes to the whole terminal process group; workers ignore it so that only the parent
+    decides (it stops them and keeps what is finished). A watchdog thread ends the worker when
+    its parent is gone (kill -9 of the sweep): an orphan would otherwise finish its run, then
+    wait forever on the pool's queue, holding CPU and racing the resumed sweep.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(_PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="desim-parent-watchdog", daemon=True).start()
+
+
+# --------------------------------------------------------------------------------------------
+# Backends: a local process pool or a Dask client, behind one small interface
+# --------------------------------------------------------------------------------------------
+
+
+class _PoolBackend:
+    """A ``concurrent.futures.ProcessPoolExecutor`` with the "spawn" start method.
+
+    Why spawn: the parent may run threads (tqdm's monitor, a Dask client's event loop in a
+    notebook), and fork() copies locks held by other threads, which can deadlock a child; spawn
+    starts clean interpreters that hold exactly what a Dask worker process holds, so a run's
+    result can depend on nothing but its task; and it is the one method available on Linux,
+    macOS and Windows alike. Its cost, importing desim once per worker (~2 s), is paid once
+    per worker, not per run: ``max_tasks_per_child`` is left unset because all of a run's state
+    lives on one Simulation object, so nothing accumulates in a worker between runs.
+    """
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self._ctx = multiprocessing.get_context("spawn")
+        self._pool = self._start()
+
+    def _start(self) -> cf.ProcessPoolExecutor:
+        return cf.ProcessPoolExecutor(self.workers, mp_context=self._ctx, initializer=_worker_init,
+                                      initargs=(os.getpid(),))
+
+    def window(self) -> int:
+        # Two tasks per worker keep every worker busy while the parent collects results.
+        return 2 * self.workers
+
+    def submit(self, task: _Task) -> cf.Future:
+        try:
+            return self._pool.submit(_execute, task)
+        except BrokenProcessPool:
+            # A worker died after the last wait: hand back a future that says so, and the
+            # task is queued again without counting against it.
+            fut: cf.Future = cf.Future()
+            fut.set_exception(_NotStarted("the pool broke before the run was started"))
+            return fut
+
+    def wait(self, futures: Sequence[Any]) -> set[Any]:
+        return cf.wait(futures, return_when=cf.FIRST_COMPLETED).done
+
+    def wait_all(self, futures: Sequence[Any]) -> None:
+        cf.wait(futures)
+
+    def outcome(self, future: cf.Future) -> RunOutcome | Exception:
+        """The worker's RunOutcome, or the exception that ended the task."""
+        exc = future.exception()
+        return future.result() if exc is None else exc
+
+    @staticmethod
+    def is_lost(exc: Exception) -> bool:
+        return isinstance(exc, BrokenProcessPool)
+
+    def restart(self) -> None:
+        """Replace a broken pool (a worker died; the executor has terminated the others)."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._pool = self._start()
+
+    def close(self, now: bool = False) -> None:
+        if now:
+            # No public way to stop running tasks before Python 3.14's terminate_workers().
+            stop = getattr(self._pool, "terminate_workers", None)
+            if stop is not None:
+                stop()
+            else:
+                for proc in list((getattr(self._pool, "_processes", None) or {}).values()):
+                    proc.terminate()
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+    @property
+    def quiescent(self) -> bool:
+        """After close(): no worker can still be writing into the run directory."""
+        return True
+
+
+class _DaskBackend:
+    """Tasks submitted to a ``distributed.Client``; the cluster's workers run ``_execute``.
+
+    The scheduler already restarts a task whose worker died (up to its ``allowed-failures``);
+    only a task that exhausted them (KilledWorker) or was cancelled comes back as lost.
+    """
+
+    def __init__(self, client: Any) -> None:
+        self.client = client
+        self._futures: list[Any] = []
+        self._stopped_early = False
+
+    def window(self) -> int:
+        # Re-read on each refill so workers that join mid-sweep are used at once.
+        threads = sum(self.client.nthreads().values())
+        return max(2, 2 * threads)
+
+    def submit(self, task: _Task) -> Any:
+        fut = self.client.submit(_execute, task, key=f"desim-{task.run_id}-{uuid.uuid4().hex[:8]}",
+                                 pure=False)
+        self._futures.append(fut)
+        return fut
+
+    def wait(self, futures: Sequence[Any]) -> set[Any]:
+        from distributed import wait
+
+        return set(wait(list(futures), return_when="FIRST_COMPLETED").done)
+
+    def wait_all(self, futures: Sequence[Any]) -> None:
+        from distributed import wait
+
+        wait(list(futures))
+
+    def outcome(self, future: Any) -> RunOutcome | Exception:
+        if future.status == "finished":
+            return future.result()
+        if future.status == "cancelled":
+            return _Cancelled("task was cancelled on the cluster")
+        try:
+            exc = future.exception()
+        except Exception as err:  # noqa: BLE001 - the future itself may be gone with its scheduler
+            return err
+        return exc if isinstance(exc, Exception) else RuntimeError(str(exc))
+
+    @staticmethod
+    def is_lost(exc: Exception) -> bool:
+        from distributed import KilledWorker
+
+        return isinstance(exc, (KilledWorker, _Cancelled, OSError))
+
+    def restart(self) -> None:
+        """Nothing to restart: the cluster manages its own workers."""
+
+    def close(self, now: bool = False) -> None:
+        if now:
+            self._stopped_early = True
+            pending = [f for f in self._futures if not f.done()]
+            if pending:
+                # Running tasks cannot be stopped on a Dask worker; they finish and write their
+                # run directory atomically, which a later sweep then skips.
+                self.client.cancel(pending)
+        self._futures.clear()
+
+    @property
+    def quiescent(self) -> bool:
+        return not self._stopped_early
+
+
+class _Cancelled(Exception):
+    """A Dask future came back cancelled."""
+
+
+class _NotStarted(BrokenProcessPool):
+    """A task that could not be submitted because the pool had just broken."""
+
+
+# --------------------------------------------------------------------------------------------
+# The experiment directory
+# --------------------------------------------------------------------------------------------
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise DesimError(f"{path}: unreadable ({exc}); remove that run directory and sweep again") from None
+
+
+def _remove_stale(out: Path) -> None:
+    """Remove what interrupted writers leave: ``runs/.<id>.tmp-*``, ``runs/.<id>.old-*`` and
+    temporary summary files. Only called while this sweep holds the directory's lock."""
+    runs = out / "runs"
+    if runs.is_dir():
+        for p in runs.iterdir():
+            if p.name.startswith(".") and (".tmp-" in p.name or ".old-" in p.name):
+                shutil.rmtree(p, ignore_errors=True)
+    for p in out.glob(".summary.*.tmp"):
+        p.unlink(missing_ok=True)
+
+
+@contextmanager
+def _locked(out: Path) -> Iterator[None]:
+    """Hold ``<out>/.sweep.lock`` exclusively for the sweep.
+
+    Two sweeps into one directory would delete each other's temporary directories. The lock is
+    an advisory flock, so the kernel drops it when its holder dies (kill -9 included) and a
+    resumed sweep never finds a stale lock.
+    """
+    try:
+        import fcntl
+    except ImportError:  # Windows: no flock; sweeps into one directory must not overlap
+        yield
+        return
+    path = out / ".sweep.lock"
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            raise DesimError(f"{out}: another sweep (pid {holder}) is writing to this directory; "
+                             f"wait for it or choose another --out") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)
+
+
+def _flat(value: Any) -> Any:
+    """A grid value as one table cell: lists and mappings become their JSON text."""
+    return json.dumps(value) if isinstance(value, (list, tuple, dict)) else value
+
+
+def summary_table(out: str | os.PathLike[str]) -> pd.DataFrame:
+    """The summary table of an experiment directory, rebuilt from ``<out>/runs/*/``.
+
+    One row per run directory: the keys of its summary.json (or error.json, for a failed run)
+    except ``labels``, ``grid`` and ``traceback``; ``run_id``; ``error`` (null for a complete
+    run); one column per grid key, named by the dotted key (``grid.<key>`` where it would clash
+    with a summary key of another meaning, e.g. ``seed``; a ``label`` override is the ``label``
+    column itself). Sorted by run id. Cost: one small JSON read per run.
+    """
+    import pandas as pd
+
+    runs = Path(out) / "runs"
+    rows: list[dict[str, Any]] = []
+    grid_cols: dict[str, None] = {}  # ordered set, first appearance first
+    if runs.is_dir():
+        for d in sorted(runs.iterdir()):
+            if d.name.startswith(".") or not d.is_dir():
+                continue
+            if (d / "summary.json").is_file():
+                rec = _read_json(d / "summary.json")
+                rec.setdefault("error", None)
+            elif (d / "error.json").is_file():
+                rec = _read_json(d / "error.json")
+            else:
+                continue
+            row = {"run_id": d.name, **{k: v for k, v in rec.items() if k not in _NOT_COLUMNS}}
+            for key, value in (rec.get("grid") or {}).items():
+                if key in _SAME_AS_SUMMARY:
+                    continue
+                col = f"grid.{key}" if key in _SUMMARY_COLUMNS or key in _NOT_COLUMNS else key
+                grid_cols[col] = None
+                row[col] = _flat(value)
+            rows.append(row)
+    known = [c for c in _SUMMARY_COLUMNS if any(c in r for r in rows)] if rows else list(_SUMMARY_COLUMNS)
+    extra = sorted({k for r in rows for k in r} - set(known) - set(grid_cols))
+    table = pd.DataFrame(rows, columns=[*known, *grid_cols, *extra])
+    for col in _INT_COLUMNS:
+        if col in table:
+            table[col] = table[col].astype("Int64")
+    if "completed" in table:
+        table["completed"] = table["completed"].astype("boolean")
+    for col in table.columns:
+        if table[col].dtype == object:
+            kinds = {type(v) for v in table[col] if v is not None and not (isinstance(v, float) and math.isnan(v))}
+            if len(kinds - {int, float}) and len(kinds) > 1:
+                # Parquet wants one type per column; mixed grid values are kept as text.
+                table[col] = table[col].map(lambda v: v if v is None else str(v))
+    return table.sort_values("run_id", kind="stable").reset_index(drop=True)
+
+
+def rebuild_summary(out: str | os.PathLike[str]) -> pd.DataFrame:
+    """Rebuild ``<out>/summary.parquet`` and ``<out>/summary.csv`` from the run directories,
+    each written atomically; return the table (see `summary_table`)."""
+    from desim.results import write_atomic_text
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    table = summary_table(out)
+    fd, tmp = tempfile.mkstemp(dir=out, prefix=".summary.parquet.", suffix=".tmp")
+    os.close(fd)
+    try:
+        table.to_parquet(tmp, index=False)
+        os.replace(tmp, out / "summary.parquet")
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    write_atomic_text(out / "summary.csv", table.to_csv(index=False))
+    return table
+
+
+# --------------------------------------------------------------------------------------------
+# Running a list of specs
+# --------------------------------------------------------------------------------------------
+
+
+def default_workers() -> int:
+    """Worker processes by default: the cores this process may use."""
+    counter = getattr(os, "process_cpu_count", None)  # Python 3.13+
+    if counter is not None:
+        return max(1, counter() or 1)
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
+
+
+def _tasks(specs: Sequence[RunSpec], runs_dir: Path, options: RunOptions) -> list[_Task]:
+    """One task per distinct run id, in spec order (a duplicate spec is the same run)."""
+    from desim.results import run_id
+    from desim.scenario import scenario_hash, scenario_to_dict
+
+    # Specs of one grid point share one Scenario object: hash and dump it once, not per run.
+    cache: dict[int, tuple[str, dict[str, Any]]] = {}
+    tasks: dict[str, _Task] = {}
+    for spec in specs:
+        key = id(spec.scenario)
+        if key not in cache:
+            cache[key] = (scenario_hash(spec.scenario), scenario_to_dict(spec.scenario))
+        digest, data = cache[key]
+        rid = run_id(spec.scenario.name, digest, spec.controller, spec.seed)
+        if rid not in tasks:
+            tasks[rid] = _Task(rid, str(runs_dir), data, digest, spec.controller, int(spec.seed),
+                               dict(spec.grid), options)
+    return list(tasks.values())
+
+
+def _bar(enabled: bool, total: int, desc: str, skipped: int) -> Any:
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=total, desc=desc, unit="run", dynamic_ncols=True, mininterval=0.5, file=sys.stderr)
+    bar.set_postfix(failed=0, skipped=skipped, refresh=False)
+    return bar
+
+
+def run_specs(
+    specs: Sequence[RunSpec],
+    out: str | os.PathLike[str],
+    workers: int | None = None,
+    client: Any = None,
+    progress: bool | ProgressCallback = False,
+    *,
+    options: RunOptions | None = None,
+    desc: str = "runs",
+) -> SweepReport:
+    """Run every spec not already complete in ``<out>/runs/`` and rebuild the summary table.
+
+    A run is identified by (scenario content hash, controller, seed): its directory
+    ``<out>/runs/<run_id>/`` is written atomically by the worker that ran it; a directory with a
+    summary.json is complete and skipped, so calling this again resumes an interrupted sweep.
+    A run that raises writes error.json and the others go on (a later call retries it). A run
+    whose worker process died is started once more on a fresh pool, then reported as lost.
+
+    workers: local worker processes (default: the usable cores); ignored with ``client``.
+    client: a ``distributed.Client``; its workers must import desim and see ``out`` at the same
+        path (a shared filesystem). Results are the same bit for bit as with the local pool.
+    progress: True for a tqdm bar on stderr (with ETA), or a callable given each RunOutcome.
+    options: how runs are recorded (RunOptions); it does not enter run ids.
+    desc: label of the progress bar.
+
+    Raises DesimError for bad arguments or a directory another sweep holds; SweepInterrupted
+    (a KeyboardInterrupt) on Ctrl-C, after stopping the workers and rebuilding the summary.
+    Cost in the parent: O(runs) small records; traces never leave the workers.
+    """
+    if client is None:
+        workers = default_workers() if workers is None else workers
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise DesimError(f"workers: {workers!r} must be an integer >= 1")
+    options = options or RunOptions()
+    out = Path(out).absolute()
+    if out.exists() and not out.is_dir():
+        raise DesimError(f"{out}: exists and is not a directory; choose another --out")
+    runs_dir = out / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    with _locked(out):
+        _remove_stale(out)
+        tasks = _tasks(specs, runs_dir, options)
+        complete = {t.run_id for t in tasks if (runs_dir / t.run_id / "summary.json").is_file()}
+        skipped = [t.run_id for t in tasks if t.run_id in complete]
+        todo = [t for t in tasks if t.run_id not in complete]
+        state = _State(skipped=list(skipped))
+        callback = progress if callable(progress) else None
+        bar = _bar(progress is True, len(todo), desc, len(skipped))
+        if callback is not None:
+            for rid in skipped:
+                callback(RunOutcome(rid, "skipped"))
+        backend: _PoolBackend | _DaskBackend | None = None
+        interrupted = False
+        try:
+            if todo:
+                backend = _DaskBackend(client) if client is not None else _PoolBackend(min(workers, len(todo)))
+                _drive(backend, todo, runs_dir, state, lambda o: _report(o, bar, callback, state))
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            if backend is not None:
+                backend.close(now=interrupted)
+            if bar is not None:
+                bar.close()
+        if backend is None or backend.quiescent:
+            _remove_stale(out)
+        table = rebuild_summary(out)
+    report = SweepReport(out, len(tasks), tuple(state.done), dict(state.failed), tuple(state.skipped),
+                         tuple(state.lost), time.perf_counter() - t0, table, interrupted)
+    if interrupted:
+        raise SweepInterrupted(report)
+    return report
+
+
+@dataclass
+class _State:
+    """Mutable bookkeeping of one run_specs call (kept off the module, per convention)."""
+
+    done: list[RunId] = field(default_factory=list)
+    failed: dict[RunId, str] = field(default_factory=dict)
+    skipped: list[RunId] = field(default_factory=list)
+    lost: list[RunId] = field(default_factory=list)
+
+
+def _report(outcome: RunOutcome, bar: Any, callback: ProgressCallback | None, state: _State) -> None:
+    if outcome.status == "failed":
+        state.failed[outcome.run_id] = outcome.error or "failed"
+    elif outcome.status == "lost":
+        state.lost.append(outcome.run_id)
+    elif outcome.status == "skipped":  # completed by a racing sweep after this one started
+        state.skipped.append(outcome.run_id)
+    else:
+        state.done.append(outcome.run_id)
+    if bar is not None:
+        bar.update(1)
+        bar.set_postfix(failed=len(state.failed), skipped=len(state.skipped), refresh=False)
+    if callback is not None:
+        callback(outcome)
+
+
+def _drive(backend: _PoolBackend | _DaskBackend, todo: list[_Task], runs_dir: Path, state: _State,
+           report: Callable[[RunOutcome], None]) -> None:
+    """Keep a bounded window of tasks in flight until every task has an outcome."""
+    queue: deque[_Task] = deque(todo)
+    deaths: Counter[RunId] = Counter()
+    inflight: dict[Any, _Task] = {}
+
+    def settle(fut: Any) -> bool:
+        """Report one finished future; True when its worker died (the pool may be broken)."""
+        task = inflight.pop(fut)
+        got = backend.outcome(fut)
+        if isinstance(got, RunOutcome):
+            report(got)
+            return False
+        if not backend.is_lost(got):
+            # The task itself raised outside the run (e.g. error.json could not be written).
+            report(RunOutcome(task.run_id, "failed", error=_one_line(got)))
+            return False
+        done = runs_dir / task.run_id / "summary.json"
+        if isinstance(got, _NotStarted):
+            queue.appendleft(task)
+        elif done.is_file():  # it finished writing just before its worker was killed
+            report(RunOutcome(task.run_id, "done", _read_json(done)))
+        elif deaths[task.run_id] < _RETRIES_AFTER_WORKER_DEATH:
+            deaths[task.run_id] += 1
+            queue.appendleft(task)
+        else:
+            report(RunOutcome(task.run_id, "lost", error="its worker process died"))
+        return True
+
+    while queue or inflight:
+        room = backend.window() - len(inflight)
+        while queue and room > 0:
+            task = queue.popleft()
+            inflight[backend.submit(task)] = task
+            room -= 1
+        broken = False
+        for fut in backend.wait(list(inflight)):
+            broken |= settle(fut)
+        if broken and isinstance(backend, _PoolBackend):
+            # A dead worker breaks the whole pool: every other future fails promptly too.
+            backend.wait_all(list(inflight))
+            for fut in list(inflight):
+                settle(fut)
+            backend.restart()
+
+
+# --------------------------------------------------------------------------------------------
+# Studies
+# --------------------------------------------------------------------------------------------
+
+
+def default_out(study: Study) -> Path:
+    """Where a study's results go unless told otherwise: ``results/<study name>``."""
+    return Path("results") / study.study
+
+
+def sweep(
+    study: Study | str | os.PathLike[str],
+    workers: int | None = None,
+    client: Any = None,
+    out: str | os.PathLike[str] | None = None,
+    progress: bool | ProgressCallback = False,
+    *,
+    options: RunOptions | None = None,
+) -> pd.DataFrame:
+    """Run a study (a path to a study file, or a `Study`) and return its summary table.
+
+    Every run of ``study.expand()`` not already complete in ``out`` (default
+    ``results/<study name>``) is run in worker processes, or on a Dask cluster with ``client``;
+    see `run_specs`. The table is the experiment directory's ``summary.parquet``: one row per
+    run, sorted by run id, grid values as columns, ``error`` non-null for failed runs. Counts
+    are in ``table.attrs["sweep"]`` (done, failed, skipped, lost).
+    """
+    from desim.study import Study, load_study
+
+    if not isinstance(study, Study):
+        study = load_study(study)
+    report = run_specs(study.expand(), out if out is not None else default_out(study), workers,
+                       client, progress, options=options, desc=study.study)
+    table = report.summary
+    table.attrs["sweep"] = {"done": len(report.done), "failed": len(report.failed),
+                            "skipped": len(report.skipped), "lost": len(report.lost)}
+    return table
+
+
+class _CallableModule(types.ModuleType):
+    """``desim.sweep`` names both this module and its function: importing the module (as the
+    command line does) rebinds the package attribute to the module, so the module forwards calls
+    to `sweep` and ``desim.sweep(study)`` works whichever was touched first."""
+
+    def __call__(self, *args: Any, **kwargs: Any) -> pd.DataFrame:
+        return sweep(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
