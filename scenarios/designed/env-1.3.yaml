@@ -1,11 +1,11 @@
 # Env 1.3 — designed to defeat MB-2.
 # The source and the swarm start inside a small room of thick (100 dB) walls whose only opening,
-# 1.6 m wide, faces the sink. MB-1 and MB-3 head for the sink, slide along the wall into the
-# opening and relay through it. MB-2's wall reaction holds it 1.5 m from every wall, so it orbits
+# 1.6 m wide, is at the apex of a funnel facing the sink. MB-1 and MB-3 head for the sink, slide
+# along the funnel's oblique walls into the opening and relay through it. MB-2's wall reaction holds it 1.5 m from every wall, so it orbits
 # inside the room and cannot pass an opening narrower than twice that.
 name: env-1.3
 label: "1.3"
-description: source and swarm in a 24 m room of 100 dB walls with a 1.6 m opening toward the sink
+description: source and swarm in a 100 dB walled room whose funnel ends in a 1.6 m opening toward the sink
 steps: 50000
 arena: {width: 100, height: 100}
 swarm: {size: 8, start: {center: [16, 50], radius: 4}}
@@ -13,7 +13,8 @@ nodes:
   - {id: source, position: [20, 50]}
   - {id: sink, position: [80, 50]}
 walls:
-  - {polyline: [[32, 49.2], [32, 38], [8, 38], [8, 62], [32, 62], [32, 50.8]], attenuation_db: 100}
+  - {polyline: [[34, 49.2], [28, 42], [28, 38], [8, 38], [8, 62], [28, 62], [28, 58], [34, 50.8]],
+     attenuation_db: 100}
 stages:
   - packets: 1000
     traffic: {source: {out: 100}, sink: {in: 100}}

@@ -12,7 +12,8 @@ nodes:
   - {id: source, position: [20, 50]}
   - {id: sink, position: [85, 50]}
 walls:
-  - {polyline: [[32, 49.2], [32, 38], [8, 38], [8, 62], [32, 62], [32, 50.8]], attenuation_db: 100}
+  - {polyline: [[34, 49.2], [28, 42], [28, 38], [8, 38], [8, 62], [28, 62], [28, 58], [34, 50.8]],
+     attenuation_db: 100}
   - {start: [58, 32], end: [58, 68], attenuation_db: 100}
 stages:
   - packets: 1000
