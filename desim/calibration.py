@@ -13,6 +13,12 @@ from .errors import DesimError
 
 __all__ = ["ENVIRONMENTS", "MBS", "Check", "calibration_specs", "evaluate", "render"]
 
+
+def _mb(name: str | None) -> str:
+    """``mb2`` → ``MB-2``."""
+    return f"MB-{name[-1]}" if name else "none"
+
+
 #: The eight designed environments, in the paper's order.
 ENVIRONMENTS = ("1.1", "1.2", "1.3", "2.1", "2.2", "2.3", "3.1", "3.2")
 MBS = ("mb1", "mb2", "mb3")
@@ -82,24 +88,24 @@ def evaluate(table: pd.DataFrame) -> tuple[dict[str, str], list[Check]]:
 
     for env, want in _BEST.items():
         got = best.get(env)
-        checks.append(Check(f"Env {env}: best MB is {' or '.join(sorted(w.upper() for w in want))}",
-                            got in want, f"best {got.upper() if got else 'none'}"))
+        checks.append(Check(f"Env {env}: best MB is {' or '.join(sorted(_mb(w) for w in want))}",
+                            got in want, f"best {_mb(got)}"))
     for c in ("mb1", "mb3"):
-        checks.append(Check(f"Env 1.2: {c.upper()} median < 0", m("1.2", c) < 0,
+        checks.append(Check(f"Env 1.2: {_mb(c)} median < 0", m("1.2", c) < 0,
                             f"median {m('1.2', c):.3f}"))
     checks.append(Check("Env 1.3: MB-2 median < 0", m("1.3", "mb2") < 0,
                         f"median {m('1.3', 'mb2'):.3f}"))
     worst = min(MBS, key=lambda c: m("1.1", c) if not np.isnan(m("1.1", c)) else np.inf)
-    checks.append(Check("Env 1.1: MB-2 is the worst MB", worst == "mb2", f"worst {worst.upper()}"))
+    checks.append(Check("Env 1.1: MB-2 is the worst MB", worst == "mb2", f"worst {_mb(worst)}"))
     checks.append(Check("Env 2.3: MB-3 median above MB-1's and MB-2's",
                         m("2.3", "mb3") > max(m("2.3", "mb1"), m("2.3", "mb2")),
                         f"MB-3 {m('2.3', 'mb3'):.3f}, MB-1 {m('2.3', 'mb1'):.3f}, "
                         f"MB-2 {m('2.3', 'mb2'):.3f}"))
     for c in MBS:
-        checks.append(Check(f"Env 3.1: {c.upper()} median <= 0", m("3.1", c) <= 0,
+        checks.append(Check(f"Env 3.1: {_mb(c)} median <= 0", m("3.1", c) <= 0,
                             f"median {m('3.1', c):.3f}"))
         rate = float(comp.get(("3.1", c), np.nan))
-        checks.append(Check(f"Env 3.1: {c.upper()} completes in <= 10% of seeds", rate <= 0.10,
+        checks.append(Check(f"Env 3.1: {_mb(c)} completes in <= 10% of seeds", rate <= 0.10,
                             f"completed {rate:.0%}"))
     return best, checks
 
@@ -123,7 +129,7 @@ def render(table: pd.DataFrame, best: dict[str, str], checks: list[Check],
                 continue
             r = row.iloc[0]
             cells.append(f"{r['median']:.3f} [{r.q1:.3f}, {r.q3:.3f}] ({r.completed:.0%}, n={r.n})")
-        lines.append(f"| {env} | {' | '.join(cells)} | {best.get(env, '—').upper()} |")
+        lines.append(f"| {env} | {' | '.join(cells)} | {_mb(best.get(env))} |")
     lines += ["", "| expectation | result | measured |", "|---|---|---|"]
     for ch in checks:
         lines.append(f"| {ch.name} | {'PASS' if ch.passed else 'FAIL'} | {ch.detail} |")

@@ -34,16 +34,17 @@ def run(
     record_patterns: bool = False,
     grid: dict | None = None,
     progress: Callable[[int, int], None] | None = None,
+    scenario_dir: str | None = None,
 ) -> RunResult:
     """Run ``scenario`` (a `Scenario` or a path to a YAML file) and return its `RunResult`.
 
     ``controller`` defaults to the scenario's ``controller`` key. Same scenario, controller and
     seed give identical results. ``record_patterns`` stores every agent's 49-component pattern
-    every step in ``result.patterns``.
+    every step in ``result.patterns``. ``scenario_dir`` resolves a relative ``rhgn.model``
+    (default: the scenario file's directory when ``scenario`` is a path).
     """
     from .scenario import load_scenario, scenario_hash, scenario_to_dict
 
-    scenario_dir = None
     if isinstance(scenario, (str, os.PathLike)):
         scenario_dir = os.path.dirname(os.path.abspath(scenario))
         scenario = load_scenario(scenario)

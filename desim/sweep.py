@@ -165,6 +165,7 @@ class _Task:
     seed: int
     grid: dict[str, Any]
     options: RunOptions
+    scenario_dir: str | None = None  # resolves a relative rhgn.model as `desim run FILE` does
 
 
 def _one_line(exc: BaseException) -> str:
@@ -190,7 +191,8 @@ def _execute(task: _Task) -> RunOutcome:
         scenario = parse_scenario(task.scenario, source=task.run_id)
         result = run(scenario, task.controller, task.seed, grid=task.grid, debug=task.options.debug,
                      trace_every=task.options.trace_every,
-                     record_patterns=task.options.record_patterns)
+                     record_patterns=task.options.record_patterns,
+                     scenario_dir=task.scenario_dir)
         write_run(result, task.runs_dir, name=task.run_id)
     except Exception as exc:  # noqa: BLE001 - any failure of one run is recorded, the sweep goes on
         message = _one_line(exc)
@@ -561,8 +563,10 @@ def _tasks(specs: Sequence[RunSpec], runs_dir: Path, options: RunOptions) -> lis
         digest, data = cache[key]
         rid = run_id(spec.scenario.name, digest, spec.controller, spec.seed)
         if rid not in tasks:
+            where = os.path.dirname(os.path.abspath(spec.scenario_path)) \
+                if spec.scenario_path else None
             tasks[rid] = _Task(rid, str(runs_dir), data, digest, spec.controller, int(spec.seed),
-                               dict(spec.grid), options)
+                               dict(spec.grid), options, where)
     return list(tasks.values())
 
 

@@ -1,0 +1,48 @@
+"""The calibration check's expectations, on hand-made summary tables."""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from desim.calibration import ENVIRONMENTS, MBS, evaluate, summarise
+
+
+def _summary(medians: dict[tuple[str, str], float], completed: float = 0.0) -> pd.DataFrame:
+    rows = []
+    for (env, c), f in medians.items():
+        for seed in range(3):
+            rows.append({"label": env, "controller": c, "seed": seed, "fitness": f,
+                         "completed": seed < completed * 3})
+    return pd.DataFrame(rows)
+
+
+def _paper_like() -> dict[tuple[str, str], float]:
+    m = {(e, c): 0.1 for e in ENVIRONMENTS for c in MBS}
+    m.update({("1.1", "mb1"): 0.6, ("1.1", "mb2"): 0.0, ("1.1", "mb3"): 0.5,
+              ("1.2", "mb1"): -1.0, ("1.2", "mb2"): 0.7, ("1.2", "mb3"): -1.0,
+              ("1.3", "mb1"): 0.5, ("1.3", "mb2"): -1.0, ("1.3", "mb3"): 0.4,
+              ("2.1", "mb1"): 0.4, ("2.2", "mb1"): 0.3, ("2.3", "mb3"): 0.3,
+              ("3.1", "mb1"): -1.0, ("3.1", "mb2"): -1.0, ("3.1", "mb3"): -1.0})
+    return m
+
+
+def test_a_table_shaped_like_the_paper_passes_every_check():
+    """Medians with the paper's winners and failures pass all expectations."""
+    table = summarise(_summary(_paper_like()))
+    best, checks = evaluate(table)
+    assert best["1.2"] == "mb2" and best["2.3"] == "mb3"
+    assert all(c.passed for c in checks), [c for c in checks if not c.passed]
+
+
+def test_a_wrong_winner_and_a_completed_env_3_1_fail():
+    """MB-2 beating MB-1 in Env 1.1 and MB-1 completing Env 3.1 each fail their check."""
+    m = _paper_like()
+    m[("1.1", "mb2")] = 0.9
+    table = summarise(_summary(m))
+    table.loc[(table.env == "3.1") & (table.controller == "mb1"), "completed"] = 0.5
+    _, checks = evaluate(table)
+    failed = {c.name for c in checks if not c.passed}
+    assert "Env 1.1: best MB is MB-1" in failed
+    assert "Env 1.1: MB-2 is the worst MB" in failed
+    assert "Env 3.1: MB-1 completes in <= 10% of seeds" in failed
+    assert len(failed) == 3
