@@ -7,7 +7,7 @@ import numpy as np
 from desim.behaviour import Decision
 from desim.sensing import Observation
 
-from .spacing import SpacingParams, _ward_neighbours, spacing_velocity
+from .spacing import SpacingParams, spacing_velocity
 
 __all__ = ["MB2", "MB2Params"]
 
@@ -69,7 +69,8 @@ class MB2:
         target, packet = obs.greedy_forward(agents, rule="gradient")
         # The chain rule of MB-1 (toward the midpoint of source-ward and sink-ward neighbours,
         # the front toward the sink) sets where the agent wants to go; walls then take over.
-        v = spacing_velocity(obs, agents, self.spacing, self.dt)
+        linked: list = []
+        v = spacing_velocity(obs, agents, self.spacing, self.dt, linked)
         speed = np.linalg.norm(v, axis=1, keepdims=True)
         gdir = np.where(speed > 1e-9, v / np.maximum(speed, 1e-12), 0.0)
         goal_dev = obs.sink[agents]
@@ -110,9 +111,7 @@ class MB2:
 
         # Near a wall, an agent linked both ways stays put: the chain's straightening pull would
         # drag it into the wall's radio shadow and break the arc around the wall.
-        both = (_ward_neighbours(obs, agents, obs.sink_pos[agents], obs.sink[agents]) >= 0) & \
-            (_ward_neighbours(obs, agents, obs.source_pos[agents], obs.source[agents]) >= 0)
-        v = np.where((both & seen)[:, None], 0.0, v)
+        v = np.where((linked[0] & seen)[:, None], 0.0, v)
         self.orbit[agents] = orbit
         self.orbit_dist[agents] = odist
         self.last_pos[agents] = pos

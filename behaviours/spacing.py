@@ -53,13 +53,16 @@ def _ward_neighbours(obs: Observation, agents: np.ndarray, anchor: np.ndarray, a
 
 
 def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams,
-                     dt: float) -> np.ndarray:
+                     dt: float, linked: list | None = None) -> np.ndarray:
     """MB-1's spacing force for ``agents`` ((k,) indices) → (k, 2) m/s.
 
     Each agent moves to the midpoint of its source-ward and sink-ward neighbours; one that lacks
     a sink-ward neighbour heads for the sink (the chain's front stretches toward it), one that
     lacks a source-ward neighbour heads back for the source. Agents within ``separation_m`` of
     each other are pushed apart. Cost O(k·n).
+
+    ``linked``: a list that, when given, receives the (k,) bool "has both a source-ward and a
+    sink-ward neighbour" (MB-2 needs it; passing it back saves a second neighbour search).
     """
     pos = obs.positions
     me = pos[agents]
@@ -68,6 +71,8 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
     sw = _ward_neighbours(obs, agents, snk_pos, obs.sink[agents])
     rw = _ward_neighbours(obs, agents, src_pos, obs.source[agents])
     has_s, has_r = sw >= 0, rw >= 0
+    if linked is not None:
+        linked.append(has_s & has_r)
     target = np.where(has_r[:, None], snk_pos, src_pos)       # lacks sink-ward → go to sink
     both = has_s & has_r
     target = np.where(both[:, None], 0.5 * (pos[np.maximum(sw, 0)] + pos[np.maximum(rw, 0)]),
