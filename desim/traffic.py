@@ -60,8 +60,6 @@ class Traffic:
         self.fill = np.zeros(n, dtype=np.int64)
         #: (n, N) int: packets held by each device per destination node.
         self.by_dest = np.zeros((n, n_nodes), dtype=np.int64)
-        #: Most packets an agent holds for one destination when it holds nothing else.
-        self.per_dest = max(1, buffer - 1)
         # Packet table as growable numpy arrays: sensing reads origins/destinations of every
         # buffer head each step, and slicing an array is cheaper than converting a list.
         self.count = 0
