@@ -98,11 +98,17 @@ class Observation:
     def greedy_forward(self, agents: np.ndarray, depth: int = 10,
                        rule: str = "geographic") -> tuple[np.ndarray, np.ndarray]:
         """(target (k,), packet (k,)): each agent forwards its head packet to its greedy next hop;
-        when the head has none, the first of its first ``depth`` packets bound for another
-        destination is tried (so an acknowledgement is not stuck behind data that cannot move).
-        -1 where nothing can go. The next hop depends only on the destination, so at most two
-        `next_hops` evaluations are made whatever the buffer holds."""
-        k = len(agents)
+        when the head has none, the first packet of each other destination among its first
+        ``depth`` packets is tried in queue order, until one has a next hop (so an
+        acknowledgement is not stuck behind data that cannot move). -1 where nothing can go.
+
+        Trying every destination is what keeps relays free of buffer deadlock: under the
+        reservation of `Traffic.room_for` an agent always takes a packet for a destination it
+        holds none of, so the holder of destination d's packets that is nearest d can always
+        pass one on (every hop nearer d holds none, or is d); an agent that gave up after one
+        alternative could wait forever on two full neighbours with a movable third class in
+        its own buffer. The next hop depends only on the destination, so at most one
+        `next_hops` evaluation is made per destination whatever the buffer holds."""
         heads = self.head[agents]
         target = self.next_hops(agents, heads, rule)
         packet = np.where(target >= 0, heads, -1)
@@ -110,22 +116,32 @@ class Observation:
         if len(stuck):
             queues = self.extra["queues"]
             dests = self.packet_dest
-            alt = np.full(len(stuck), -1, np.int64)
-            for i, a_i in enumerate(stuck):
+            # alts[i]: agent stuck[i]'s first packet of each destination other than its head's.
+            alts = []
+            for a_i in stuck:
                 q = queues[agents[a_i]]
-                d0 = dests[q[0]]
+                seen = {int(dests[q[0]])}
+                mine = []
                 for j, pk in enumerate(q):
                     if j >= depth:
                         break
-                    if dests[pk] != d0:
-                        alt[i] = pk
-                        break
-            has = alt >= 0
-            if has.any():
-                hop = self.next_hops(agents[stuck[has]], alt[has], rule)
-                sel = stuck[has]
-                target[sel] = hop
-                packet[sel] = np.where(hop >= 0, alt[has], -1)
+                    d = int(dests[pk])
+                    if d not in seen:
+                        seen.add(d)
+                        mine.append(pk)
+                alts.append(mine)
+            rnd = 0
+            while True:
+                sel = [i for i, mine in enumerate(alts)
+                       if rnd < len(mine) and target[stuck[i]] < 0]
+                if not sel:
+                    break
+                rows = stuck[sel]
+                alt = np.array([alts[i][rnd] for i in sel], np.int64)
+                hop = self.next_hops(agents[rows], alt, rule)
+                target[rows] = hop
+                packet[rows] = np.where(hop >= 0, alt, -1)
+                rnd += 1
         return target, packet
 
     def sink_pos_for(self, agents: np.ndarray, dest: np.ndarray) -> np.ndarray:
