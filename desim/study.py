@@ -17,22 +17,24 @@ from pydantic_core import PydanticCustomError
 # key is checked against the same schema and reads the same way as a key in a scenario file.
 from desim.scenario import (
     Scenario,
-    ScenarioError,
-    _did_you_mean,
     _form_error,
     _Frozen,
-    _first_error,
-    _is_model,
-    _located,
-    _model_keys,
     _Name,
-    _schema_child,
-    _show,
-    _unwrap,
     load_scenario,
     parse_scenario,
     read_mapping,
     scenario_to_dict,
+)
+from desim.scenario_errors import (
+    ScenarioError,
+    _did_you_mean,
+    _first_error,
+    _is_model,
+    _located,
+    _model_keys,
+    _schema_child,
+    _show,
+    _unwrap,
 )
 
 __all__ = ["RunSpec", "Study", "StudyError", "apply_overrides", "load_study", "parse_study"]

@@ -1,4 +1,5 @@
-"""Tests of desim/scenario.py: schema, defaults, one-line errors, canonical form and hash."""
+"""Tests of desim/scenario.py and desim/scenario_errors.py: schema, defaults, one-line errors,
+canonical form and hash."""
 
 from __future__ import annotations
 
