@@ -1,4 +1,11 @@
-"""Experiment sweeps: many runs in worker processes or on a Dask cluster, resumable."""
+"""Experiment sweeps: many runs in worker processes or on a Dask cluster, resumable.
+
+`run_specs` keeps a bounded window of runs in flight on a back end; each run writes its own
+directory under ``<out>/runs/`` atomically, so calling it again resumes an interrupted sweep;
+then the summary table is rebuilt from those directories. The back end is a local pool of
+spawned worker processes (here) or a Dask client (desim.sweep_dask, imported only when a
+client is given).
+"""
 
 from __future__ import annotations
 
@@ -22,7 +29,7 @@ from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 from desim.errors import DesimError
 
@@ -257,6 +264,42 @@ def _worker_init(parent_pid: int) -> None:
 # --------------------------------------------------------------------------------------------
 
 
+class _Backend(Protocol):
+    """What `_drive` asks of a back end: `_PoolBackend` below, or `desim.sweep_dask.DaskBackend`.
+
+    Futures are the back end's own; ``outcome`` gives a finished one's RunOutcome or the exception
+    that ended its task, and ``is_lost`` tells whether that exception means the worker died.
+    """
+
+    def window(self) -> int:
+        """How many tasks to keep in flight (asked before each refill)."""
+
+    def submit(self, task: _Task) -> Any:
+        """Start one task; return its future."""
+
+    def wait(self, futures: Sequence[Any]) -> set[Any]:
+        """The futures that are done, once at least one is."""
+
+    def wait_all(self, futures: Sequence[Any]) -> None:
+        """Return when every future is done."""
+
+    def outcome(self, future: Any) -> RunOutcome | Exception:
+        """The worker's RunOutcome, or the exception that ended the task."""
+
+    def is_lost(self, exc: Exception) -> bool:
+        """True if ``exc`` means the task's worker died (the task may be started again)."""
+
+    def restart(self) -> None:
+        """Replace workers after a death, where the back end needs it."""
+
+    def close(self, now: bool = False) -> None:
+        """Shut down; with ``now`` stop or cancel what has not finished."""
+
+    @property
+    def quiescent(self) -> bool:
+        """After close(): no worker can still be writing into the run directory."""
+
+
 class _PoolBackend:
     """A ``concurrent.futures.ProcessPoolExecutor`` with the "spawn" start method.
 
@@ -327,78 +370,6 @@ class _PoolBackend:
     def quiescent(self) -> bool:
         """After close(): no worker can still be writing into the run directory."""
         return True
-
-
-class _DaskBackend:
-    """Tasks submitted to a ``distributed.Client``; the cluster's workers run ``_execute``.
-
-    The scheduler already restarts a task whose worker died (up to its ``allowed-failures``);
-    only a task that exhausted them (KilledWorker) or was cancelled comes back as lost.
-    """
-
-    def __init__(self, client: Any) -> None:
-        self.client = client
-        self._futures: list[Any] = []
-        self._stopped_early = False
-
-    def window(self) -> int:
-        # Re-read on each refill so workers that join mid-sweep are used at once.
-        threads = sum(self.client.nthreads().values())
-        return max(2, 2 * threads)
-
-    def submit(self, task: _Task) -> Any:
-        fut = self.client.submit(_execute, task, key=f"desim-{task.run_id}-{uuid.uuid4().hex[:8]}",
-                                 pure=False)
-        self._futures.append(fut)
-        return fut
-
-    def wait(self, futures: Sequence[Any]) -> set[Any]:
-        from distributed import wait
-
-        return set(wait(list(futures), return_when="FIRST_COMPLETED").done)
-
-    def wait_all(self, futures: Sequence[Any]) -> None:
-        from distributed import wait
-
-        wait(list(futures))
-
-    def outcome(self, future: Any) -> RunOutcome | Exception:
-        if future.status == "finished":
-            return future.result()
-        if future.status == "cancelled":
-            return _Cancelled("task was cancelled on the cluster")
-        try:
-            exc = future.exception()
-        except Exception as err:  # noqa: BLE001 - the future itself may be gone with its scheduler
-            return err
-        return exc if isinstance(exc, Exception) else RuntimeError(str(exc))
-
-    @staticmethod
-    def is_lost(exc: Exception) -> bool:
-        from distributed import KilledWorker
-
-        return isinstance(exc, (KilledWorker, _Cancelled, OSError))
-
-    def restart(self) -> None:
-        """Nothing to restart: the cluster manages its own workers."""
-
-    def close(self, now: bool = False) -> None:
-        if now:
-            self._stopped_early = True
-            pending = [f for f in self._futures if not f.done()]
-            if pending:
-                # Running tasks cannot be stopped on a Dask worker; they finish and write their
-                # run directory atomically, which a later sweep then skips.
-                self.client.cancel(pending)
-        self._futures.clear()
-
-    @property
-    def quiescent(self) -> bool:
-        return not self._stopped_early
-
-
-class _Cancelled(Exception):
-    """A Dask future came back cancelled."""
 
 
 class _NotStarted(BrokenProcessPool):
@@ -632,11 +603,16 @@ def run_specs(
         if callback is not None:
             for rid in skipped:
                 callback(RunOutcome(rid, "skipped"))
-        backend: _PoolBackend | _DaskBackend | None = None
+        backend: _Backend | None = None
         interrupted = False
         try:
             if todo:
-                backend = _DaskBackend(client) if client is not None else _PoolBackend(min(workers, len(todo)))
+                if client is not None:
+                    from desim.sweep_dask import DaskBackend
+
+                    backend = DaskBackend(client)
+                else:
+                    backend = _PoolBackend(min(workers, len(todo)))
                 _drive(backend, todo, runs_dir, state, lambda o: _report(o, bar, callback, state))
         except KeyboardInterrupt:
             interrupted = True
@@ -681,7 +657,7 @@ def _report(outcome: RunOutcome, bar: Any, callback: ProgressCallback | None, st
         callback(outcome)
 
 
-def _drive(backend: _PoolBackend | _DaskBackend, todo: list[_Task], runs_dir: Path, state: _State,
+def _drive(backend: _Backend, todo: list[_Task], runs_dir: Path, state: _State,
            report: Callable[[RunOutcome], None]) -> None:
     """Keep a bounded window of tasks in flight until every task has an outcome."""
     queue: deque[_Task] = deque(todo)

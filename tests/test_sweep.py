@@ -1,4 +1,5 @@
-"""Tests of desim/sweep.py and ``python -m desim sweep``: studies in worker processes or on Dask."""
+"""Tests of desim/sweep.py, desim/sweep_dask.py and ``python -m desim sweep``: studies in worker
+processes or on Dask."""
 
 from __future__ import annotations
 
