@@ -51,6 +51,20 @@ class Observation:
         (each device advertising its hops to each node), exact in the steady state."""
         return self.extra["hops"]()
 
+    # -- forwarding --------------------------------------------------------------------------
+    # The next-hop searches run as plain Python over lists: with ~10 devices a few hundred
+    # comparisons cost less than the numpy calls that would build (k, n) arrays for them. Every
+    # float they compare is computed by the same numpy ufunc on the same operands as an
+    # array-wide formulation would (distances by np.hypot), so the choices are identical.
+
+    def lists(self) -> "_StepLists":
+        """This observation's arrays as plain lists (built on first use, then shared by the
+        behaviours and the kernel within the step)."""
+        f = self.extra.get("_lists")
+        if f is None:
+            f = self.extra["_lists"] = _StepLists(self)
+        return f
+
     def next_hops(self, agents: np.ndarray, packets: np.ndarray,
                   rule: str = "geographic") -> np.ndarray:
         """(k,) next hop of packet ``packets[i]`` held by ``agents[i]``, or -1.
@@ -60,40 +74,13 @@ class Observation:
         hops to the destination, fewer than the agent's own (ties: the closer to the
         destination), which finds a way around a wall where distance alone does not. Either way
         the hop must have room; network nodes are hops only for packets addressed to them.
-        Entries with packet -1 get -1. Cost O(k·n).
+        Ties go to the lower device index. Entries with packet -1 get -1. Cost O(k·n).
         """
-        k = len(agents)
-        out = np.full(k, -1, np.int64)
-        has = packets >= 0
-        if not has.any():
-            return out
-        a = agents[has]
-        dest = self.packet_dest[packets[has]]
-        A = self.n_agents
-        dpos = self.sink_pos_for(a, dest)
-        P = self.positions
-        d_dev = np.hypot(P[None, :, 0] - dpos[:, 0:1], P[None, :, 1] - dpos[:, 1:2])   # (k, n)
-        d_self = d_dev[np.arange(len(a)), a]
-        ok = self.nbr[a].copy()
-        # Room for this packet under the buffer reservation (Traffic.room_for), per candidate.
-        room = self.extra["room_for"]
-        kk, jj = np.nonzero(ok[:, :A])
-        if len(kk):
-            ok[kk, jj] = room(jj, dest[kk])
-        node_cols = np.arange(A, self.positions.shape[0])
-        ok[:, A:] &= node_cols[None, :] == dest[:, None]
-        if rule == "gradient":
-            hops = self.hops_to_nodes()[:, dest - A].T          # (k, n)
-            mine = hops[np.arange(len(a)), a]
-            # Fewest hops first, distance to the destination breaking ties (below one hop).
-            score = hops + np.minimum(d_dev, 1e6) * 1e-7
-            score = np.where(ok & (hops < mine[:, None]), score, np.inf)
-        else:
-            score = np.where(ok & (d_dev < d_self[:, None]), d_dev, np.inf)
-        best = np.argmin(score, axis=1)
-        found = np.isfinite(score[np.arange(len(a)), best])
-        out[np.flatnonzero(has)] = np.where(found, best, -1)
-        return out
+        f = self.lists()
+        dest = self.packet_dest
+        return np.array([f.next_hop(a, int(dest[p]), rule) if p >= 0 else -1
+                         for a, p in zip(np.asarray(agents).tolist(),
+                                         np.asarray(packets).tolist())], np.int64)
 
     def greedy_forward(self, agents: np.ndarray, depth: int = 10,
                        rule: str = "geographic") -> tuple[np.ndarray, np.ndarray]:
@@ -101,32 +88,32 @@ class Observation:
         when the head has none, the first of its first ``depth`` packets bound for another
         destination is tried (so an acknowledgement is not stuck behind data that cannot move).
         -1 where nothing can go. The next hop depends only on the destination, so at most two
-        `next_hops` evaluations are made whatever the buffer holds."""
-        k = len(agents)
-        heads = self.head[agents]
-        target = self.next_hops(agents, heads, rule)
-        packet = np.where(target >= 0, heads, -1)
-        stuck = np.flatnonzero((target < 0) & (heads >= 0))
-        if len(stuck):
-            queues = self.extra["queues"]
-            dests = self.packet_dest
-            alt = np.full(len(stuck), -1, np.int64)
-            for i, a_i in enumerate(stuck):
-                q = queues[agents[a_i]]
-                d0 = dests[q[0]]
-                for j, pk in enumerate(q):
-                    if j >= depth:
-                        break
-                    if dests[pk] != d0:
-                        alt[i] = pk
-                        break
-            has = alt >= 0
-            if has.any():
-                hop = self.next_hops(agents[stuck[has]], alt[has], rule)
-                sel = stuck[has]
-                target[sel] = hop
-                packet[sel] = np.where(hop >= 0, alt[has], -1)
-        return target, packet
+        next-hop searches are made per agent whatever the buffer holds."""
+        f = self.lists()
+        queues = self.extra["queues"]
+        dests = self.packet_dest
+        heads = self.head
+        target, packet = [], []
+        for a in np.asarray(agents).tolist():
+            h = int(heads[a])
+            t = pk = -1
+            if h >= 0:
+                d0 = int(dests[h])
+                t = f.next_hop(a, d0, rule)
+                if t >= 0:
+                    pk = h
+                else:
+                    for j, alt in enumerate(queues[a]):
+                        if j >= depth:
+                            break
+                        d = int(dests[alt])
+                        if d != d0:
+                            t = f.next_hop(a, d, rule)
+                            pk = alt if t >= 0 else -1
+                            break
+            target.append(t)
+            packet.append(pk)
+        return np.array(target, np.int64), np.array(packet, np.int64)
 
     def sink_pos_for(self, agents: np.ndarray, dest: np.ndarray) -> np.ndarray:
         """(k, 2) position agent ``agents[i]`` assumes for device ``dest[i]``: a node it hears
@@ -140,6 +127,106 @@ class Observation:
         pos = self.positions[dest].copy()
         pos[is_node] = known[agents[is_node], dest[is_node] - A]
         return pos
+
+
+class _StepLists:
+    """One observation's arrays as plain lists, each built on first use, for the per-agent
+    searches (`Observation.next_hops`, the behaviours' neighbour choices): neighbour rows and
+    distances, positions, the distance of every device from each agent's assumed position of
+    each node, buffer room per (agent, node) and hop counts to the nodes."""
+
+    __slots__ = ("obs", "A", "_nbr", "_nbr_dist", "_pos", "_dist", "_room", "_hops")
+
+    def __init__(self, obs: "Observation") -> None:
+        self.obs = obs
+        self.A = obs.n_agents
+        self._nbr = self._nbr_dist = self._pos = self._dist = self._room = self._hops = None
+
+    @property
+    def nbr(self) -> list:
+        """nbr[a][j]: `Observation.nbr`."""
+        if self._nbr is None:
+            self._nbr = np.asarray(self.obs.nbr, bool).tolist()
+        return self._nbr
+
+    @property
+    def nbr_dist(self) -> list:
+        """nbr_dist[a][j]: `Observation.nbr_dist`."""
+        if self._nbr_dist is None:
+            self._nbr_dist = np.asarray(self.obs.nbr_dist, float).tolist()
+        return self._nbr_dist
+
+    @property
+    def pos(self) -> list:
+        """pos[j] = [x, y]: `Observation.positions`."""
+        if self._pos is None:
+            self._pos = np.asarray(self.obs.positions, float).tolist()
+        return self._pos
+
+    @property
+    def dist(self) -> list:
+        """dist[a][c][j]: device j to where agent a assumes node A + c is (`sink_pos_for`)."""
+        if self._dist is None:
+            P = self.obs.positions
+            known = self.obs.extra["known_pos"]                     # (A, N, 2)
+            self._dist = np.hypot(P[None, None, :, 0] - known[:, :, 0, None],
+                                  P[None, None, :, 1] - known[:, :, 1, None]).tolist()
+        return self._dist
+
+    @property
+    def room(self) -> list:
+        """room[j][c]: agent j can take a packet bound for node A + c (`Traffic.room_for`)."""
+        if self._room is None:
+            self._room = _room_table(self.obs, self.A, self.obs.extra["known_pos"].shape[1])
+        return self._room
+
+    @property
+    def hops(self) -> list:
+        """hops[c][j]: `Observation.hops_to_nodes` transposed."""
+        if self._hops is None:
+            self._hops = np.asarray(self.obs.hops_to_nodes()).T.tolist()
+        return self._hops
+
+    def next_hop(self, a: int, dest: int, rule: str) -> int:
+        """Device index of agent a's next hop for a packet bound for node ``dest``, or -1
+        (packets are always addressed to network nodes). See `Observation.next_hops`."""
+        A = self.A
+        col = dest - A
+        dd = self.dist[a][col]
+        nb = self.nbr[a]
+        room = self.room
+        best = -1
+        if rule == "gradient":
+            hops = self.hops[col]
+            mine = hops[a]
+            bv = np.inf
+            for j in range(A):
+                if nb[j] and hops[j] < mine and room[j][col]:
+                    # Fewest hops first, distance to the destination breaking ties.
+                    v = hops[j] + min(dd[j], 1e6) * 1e-7
+                    if v < bv:
+                        best, bv = j, v
+            if nb[dest] and hops[dest] < mine and hops[dest] + min(dd[dest], 1e6) * 1e-7 < bv:
+                best = dest
+            return best
+        bv = dd[a]                                 # a hop must be closer than the agent
+        for j in range(A):
+            if nb[j] and dd[j] < bv and room[j][col]:
+                best, bv = j, dd[j]
+        if nb[dest] and dd[dest] < bv:
+            best = dest
+        return best
+
+
+def _room_table(obs: "Observation", A: int, N: int) -> list:
+    """room[j][c]: agent j can take a packet bound for node A + c (`Traffic.room_for`)."""
+    table = obs.extra.get("room_table")
+    if table is not None:
+        return table()
+    room_for = obs.extra["room_for"]
+    ag = np.repeat(np.arange(A), N)
+    return np.asarray(room_for(ag, np.tile(np.arange(A, A + N), A)), bool).reshape(A, N).tolist()
+
 
 
 class Sensing:
@@ -181,8 +268,11 @@ class Sensing:
 
     def observe(self, step, positions, neighbours, fill, heads, packet_origin, packet_dest,
                 walls_sense, jam_sense, noise_dbm, buffer, max_speed, lidar_range,
-                queues, room_for, by_dest) -> Observation:
-        """Build the step's observation from its neighbour arrays (see `neighbours`)."""
+                queues, room_for, by_dest, room_table=None) -> Observation:
+        """Build the step's observation from its neighbour arrays (see `neighbours`).
+
+        ``room_for``: `Traffic.room_for`; ``room_table``: optionally `Traffic.room_table`, the
+        same answers for every (agent, node) at once (the next-hop searches read it)."""
         A = self.n_agents
         nbr, nbr_rx, nbr_dist = neighbours
         node_seen = nbr[:, A:]
@@ -216,7 +306,7 @@ class Sensing:
             head=heads, sink=serve_sink, source=serve_source,
             sink_pos=np.zeros((A, 2)), source_pos=np.zeros((A, 2)),
             packet_dest=packet_dest, extra={"known_pos": self.known_pos, "queues": queues,
-                                         "room_for": room_for},
+                                         "room_for": room_for, "room_table": room_table},
         )
         agents = np.arange(A)
         obs.sink_pos = obs.sink_pos_for(agents, obs.sink)

@@ -73,6 +73,7 @@ class Traffic:
         self.stage_data_left = 0
         self.stage_acks_left = 0
         self.stage = -1
+        self._room: list[list[bool]] | None = None   # room_table, until the next queue change
 
     # -- packet table ---------------------------------------------------------------------------
     @property
@@ -105,6 +106,7 @@ class Traffic:
             self.queues[origin].append(pkt)
         self.fill[origin] += 1
         self.by_dest[origin, dest - self.n_agents] += 1
+        self._room = None
         return pkt
 
     # -- stages ---------------------------------------------------------------------------------
@@ -149,6 +151,22 @@ class Traffic:
         others_empty = (~held).sum(axis=1) - (~held[np.arange(len(agents)), col]).astype(int)
         return self.fill[agents] + 1 + others_empty <= self.buffer
 
+    def room_table(self) -> list[list[bool]]:
+        """``room[j][c]``: agent j can take a packet bound for node ``n_agents + c``, for every
+        agent and node (`room_for` of all pairs, as plain lists for per-step searches). O(A·N),
+        kept until a queue changes. Read-only."""
+        if self._room is not None:
+            return self._room
+        N, buf = self.n_nodes, self.buffer
+        out = []
+        for f, bd in zip(self.fill[: self.n_agents].tolist(),
+                         self.by_dest[: self.n_agents].tolist()):
+            held = [x > 0 for x in bd]
+            empty = N - sum(held)                   # destinations of which it holds nothing
+            out.append([f + 1 + empty - (not h) <= buf for h in held])
+        self._room = out
+        return out
+
     def head(self, device: int) -> int:
         """The packet at the head of ``device``'s queue, or −1."""
         q = self.queues[device]
@@ -161,6 +179,7 @@ class Traffic:
         destination emit an acknowledgement addressed to the packet's origin.
         """
         self.queues[src].remove(pkt)
+        self._room = None
         self.fill[src] -= 1
         col = self._dest[pkt] - self.n_agents
         self.by_dest[src, col] -= 1
