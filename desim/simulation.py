@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any, Callable
 
@@ -318,18 +319,32 @@ class Simulation:
 
     def _hop_matrix(self) -> np.ndarray:
         """(n, N) hops from every device to every node over the beacon graph; cached with the
-        geometry (recomputed only after something moved)."""
+        geometry (recomputed only after something moved). A breadth-first search from each node
+        over the reversed links (the graph has ~10 vertices: plain Python beats building a
+        sparse matrix); hop counts are small integers, exact as float64, inf where no route."""
         if self._hops is None:
-            from scipy.sparse import csr_matrix
-            from scipy.sparse.csgraph import shortest_path
-
             src, dst, _ = self._links
-            relay = src < self.A                   # network nodes do not forward
-            g = csr_matrix((np.ones(int(relay.sum())), (src[relay], dst[relay])),
-                           shape=(self.n, self.n))
-            # Hops *to* node d = shortest paths from d on the reversed graph.
-            d = shortest_path(g.T, unweighted=True, indices=np.arange(self.A, self.n))
-            self._hops = d.T
+            A, n = self.A, self.n
+            into: list[list[int]] = [[] for _ in range(n)]   # into[v]: relays u with a link u → v
+            for u, v in zip(src.tolist(), dst.tolist()):
+                if u < A:                                  # network nodes do not forward
+                    into[v].append(u)
+            hops = np.full((n, self.N), np.inf)
+            for c in range(self.N):
+                seen = {A + c: 0}
+                frontier, h = [A + c], 0
+                while frontier:
+                    h += 1
+                    nxt = []
+                    for v in frontier:
+                        for u in into[v]:
+                            if u not in seen:
+                                seen[u] = h
+                                nxt.append(u)
+                    frontier = nxt
+                for u, k in seen.items():
+                    hops[u, c] = k
+            self._hops = hops
         return self._hops
 
     def _sense(self, step: int) -> Observation:
@@ -341,6 +356,7 @@ class Simulation:
             self.traffic.origins, self.traffic.dests, walls_sense, jam_sense,
             self.noise_dbm, self.buffer, self.max_speed, self.lidar_range,
             self.traffic.queues, self.traffic.room_for, self.traffic.by_dest,
+            self.traffic.room_table,
         )
         obs.extra["stage"] = self.stage
         obs.extra["hops"] = self._hop_matrix
@@ -369,28 +385,38 @@ class Simulation:
 
     def _node_intents(self, obs: Observation) -> list[tuple[int, int, int]]:
         """Each node with waiting packets hands its head packet to the agent in range with room
-        that is closest to the packet's destination (or straight to the destination node)."""
+        that is closest to the packet's destination (or straight to the destination node).
+        Plain Python over the step's lists (ties: the lower agent index)."""
         A = self.A
         out = []
         dests = self.traffic.dests
+        fwd = obs.lists()                    # neighbour rows and room table of this step
+        rx = self.channel.mean_rx_dbm
+        pos = None
         for dev in range(A, self.n):
             pkt = self.traffic.head(dev)
             if pkt < 0:
                 continue
             dst = int(dests[pkt])
-            if np.isfinite(self.channel.mean_rx_dbm[dev, dst]) and \
-                    self.channel.mean_rx_dbm[dev, dst] >= self.sensitivity:
+            r = rx.item(dev, dst)
+            if r >= self.sensitivity:            # -inf (out of range) never is
                 out.append((dev, dst, pkt))
                 continue
-            cand = obs.nbr[:, dev].copy()
-            if cand.any():
-                idx = np.flatnonzero(cand)
-                cand[idx] = self.traffic.room_for(idx, np.full(len(idx), dst))
-            if not cand.any():
+            col = dst - A
+            cand = [a for a in range(A) if fwd.nbr[a][dev] and fwd.room[a][col]]
+            if not cand:
                 continue
-            idx = np.flatnonzero(cand)
-            d = np.linalg.norm(self.positions[idx] - self.positions[dst], axis=1)
-            out.append((dev, int(idx[np.argmin(d)]), pkt))
+            if pos is None:
+                pos = self.positions.tolist()
+            tx, ty = pos[dst]
+            # |p_a − p_dst| as np.linalg.norm computes it: sqrt(dx² + dy²), summed in that order.
+            best, bd = -1, math.inf
+            for a in cand:
+                dx, dy = pos[a][0] - tx, pos[a][1] - ty
+                d = math.sqrt(dx * dx + dy * dy)
+                if d < bd:
+                    best, bd = a, d
+            out.append((dev, best, pkt))
         return out
 
     def _contend(self, step: int, intents: list[tuple[int, int, int]]):
