@@ -31,25 +31,18 @@ def toward(pos: np.ndarray, target: np.ndarray, max_speed: float, dt: float) -> 
     return np.where(d > 1e-9, vec / np.maximum(d, 1e-12) * speed, 0.0)
 
 
-def _ward_neighbours(obs: Observation, agents: np.ndarray, anchor: np.ndarray, anchor_dev: np.ndarray):
-    """Index of the closest neighbour that is closer to ``anchor`` than the agent, or -1.
-
-    Candidates are swarm neighbours plus the anchor device itself (the packet's origin or
-    destination node) when it is a neighbour; other network nodes do not relay.
-    """
-    A = obs.n_agents
-    pos = obs.positions
-    d_anchor_dev = np.hypot(pos[None, :, 0] - anchor[:, 0:1],
-                            pos[None, :, 1] - anchor[:, 1:2])                   # (k, n)
-    d_anchor_self = d_anchor_dev[np.arange(len(agents)), agents]
-    cand = obs.nbr[agents].copy()
-    n = pos.shape[0]
-    cand[:, A:] &= np.arange(A, n)[None, :] == anchor_dev[:, None]
-    cand &= d_anchor_dev < d_anchor_self[:, None]
-    d = np.where(cand, obs.nbr_dist[agents], np.inf)
-    best = np.argmin(d, axis=1)
-    ok = np.isfinite(d[np.arange(len(agents)), best])
-    return np.where(ok, best, -1)
+def _ward(nb: list, nd: list, d_anchor: list, a: int, anchor_dev: int, A: int) -> int:
+    """Index of agent a's closest neighbour that is closer to the anchor than a itself, or -1
+    (ties: the lower index). Candidates are swarm neighbours plus the anchor device itself (the
+    packet's origin or destination node) when it is a neighbour; other network nodes do not
+    relay. ``nb``, ``nd``: a's neighbour flags and distances; ``d_anchor``: every device's
+    distance to the anchor."""
+    mine = d_anchor[a]
+    best, bv = -1, np.inf
+    for j in range(len(nb)):
+        if nb[j] and d_anchor[j] < mine and nd[j] < bv and (j < A or j == anchor_dev):
+            best, bv = j, nd[j]
+    return best
 
 
 def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams,
@@ -63,29 +56,64 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
 
     ``linked``: a list that, when given, receives the (k,) bool "has both a source-ward and a
     sink-ward neighbour" (MB-2 needs it; passing it back saves a second neighbour search).
+
+    The neighbour choices run as plain Python over the step's lists (a handful of agents);
+    distances and the step toward the target use the numpy ufuncs of an array formulation on
+    the same operands, so the velocities are the same to the last bit.
     """
+    agents = np.asarray(agents)
+    k = agents.shape[0]
     pos = obs.positions
-    me = pos[agents]
-    src_pos = obs.source_pos[agents]
-    snk_pos = obs.sink_pos[agents]
-    sw = _ward_neighbours(obs, agents, snk_pos, obs.sink[agents])
-    rw = _ward_neighbours(obs, agents, src_pos, obs.source[agents])
-    has_s, has_r = sw >= 0, rw >= 0
-    if linked is not None:
-        linked.append(has_s & has_r)
-    target = np.where(has_r[:, None], snk_pos, src_pos)       # lacks sink-ward → go to sink
-    both = has_s & has_r
-    target = np.where(both[:, None], 0.5 * (pos[np.maximum(sw, 0)] + pos[np.maximum(rw, 0)]),
-                      target)
-    v = toward(me, target, obs.max_speed, dt)
-    # Separation among swarm neighbours.
     A = obs.n_agents
-    d = obs.nbr_dist[agents, :A]
-    close = d < params.separation_m
-    if close.any():
+    L = obs.lists()
+    P = L.pos
+    snk_pos = obs.sink_pos[agents]
+    src_pos = obs.source_pos[agents]
+    anchors = np.concatenate([snk_pos, src_pos])                      # (2k, 2)
+    d_anchor = np.hypot(pos[None, :, 0] - anchors[:, 0:1],
+                        pos[None, :, 1] - anchors[:, 1:2]).tolist()   # (2k, n)
+    snk_l, src_l = snk_pos.tolist(), src_pos.tolist()
+    sinks, sources = obs.sink[agents].tolist(), obs.source[agents].tolist()
+    nbr, nbr_dist = L.nbr, L.nbr_dist
+    sep = params.separation_m
+    both_l, vx, vy, close = [], [], [], False
+    for i, a in enumerate(agents.tolist()):
+        nb, nd = nbr[a], nbr_dist[a]
+        sw = _ward(nb, nd, d_anchor[i], a, sinks[i], A)
+        rw = _ward(nb, nd, d_anchor[k + i], a, sources[i], A)
+        both = sw >= 0 and rw >= 0
+        both_l.append(both)
+        if both:
+            (x1, y1), (x2, y2) = P[sw], P[rw]
+            tx, ty = 0.5 * (x1 + x2), 0.5 * (y1 + y2)
+        elif rw >= 0:                                   # lacks sink-ward → go to the sink
+            tx, ty = snk_l[i]
+        else:
+            tx, ty = src_l[i]
+        vx.append(tx - P[a][0])
+        vy.append(ty - P[a][1])
+        close = close or any(x < sep for x in nd[:A])
+    if linked is not None:
+        linked.append(np.array(both_l, bool))
+    # toward(): at up to max speed, arriving without overshoot.
+    d = np.hypot(np.array(vx), np.array(vy)).tolist()
+    vmax = obs.max_speed
+    out = []
+    for x, y, di in zip(vx, vy, d):
+        if di > 1e-9:
+            m, speed = max(di, 1e-12), min(vmax, di / dt)
+            out.append((x / m * speed, y / m * speed))
+        else:
+            out.append((0.0, 0.0))
+    v = np.array(out, float).reshape(k, 2)
+    if close:
+        # Separation among swarm neighbours (rare: agents closer than separation_m).
+        me = pos[agents]
+        dd = obs.nbr_dist[agents, :A]
+        c = dd < sep
         diff = me[:, None, :] - pos[None, :A, :]
         with np.errstate(invalid="ignore"):
-            w = np.where(close, (1.0 - d / params.separation_m) / np.maximum(d, 1e-6), 0.0)
+            w = np.where(c, (1.0 - dd / sep) / np.maximum(dd, 1e-6), 0.0)
         v = v + obs.max_speed * np.sum(diff * w[:, :, None], axis=1)
     return v
 
