@@ -35,12 +35,12 @@ def _ward(nb: list, nd: list, d_anchor: list, a: int, anchor_dev: int, A: int) -
     """Index of agent a's closest neighbour that is closer to the anchor than a itself, or -1
     (ties: the lower index). Candidates are swarm neighbours plus the anchor device itself (the
     packet's origin or destination node) when it is a neighbour; other network nodes do not
-    relay. ``nb``, ``nd``: a's neighbour flags and distances; ``d_anchor``: every device's
-    distance to the anchor."""
+    relay. ``nb``: a's neighbours, ascending; ``nd``: its distances to every device;
+    ``d_anchor``: every device's distance to the anchor."""
     mine = d_anchor[a]
     best, bv = -1, np.inf
-    for j in range(len(nb)):
-        if nb[j] and d_anchor[j] < mine and nd[j] < bv and (j < A or j == anchor_dev):
+    for j in nb:
+        if d_anchor[j] < mine and nd[j] < bv and (j < A or j == anchor_dev):
             best, bv = j, nd[j]
     return best
 
@@ -92,7 +92,7 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
             tx, ty = src_l[i]
         vx.append(tx - P[a][0])
         vy.append(ty - P[a][1])
-        close = close or any(x < sep for x in nd[:A])
+        close = close or any(nd[j] < sep for j in nb if j < A)
     if linked is not None:
         linked.append(np.array(both_l, bool))
     # toward(): at up to max speed, arriving without overshoot.

@@ -144,9 +144,14 @@ class _StepLists:
 
     @property
     def nbr(self) -> list:
-        """nbr[a][j]: `Observation.nbr`."""
+        """nbr[a]: the devices agent a decoded (`Observation.nbr`), ascending; searches over
+        them in this order and keeping the first strict minimum break ties as np.argmin does."""
         if self._nbr is None:
-            self._nbr = np.asarray(self.obs.nbr, bool).tolist()
+            out: list[list[int]] = [[] for _ in range(self.A)]
+            ai, jj = np.nonzero(self.obs.nbr)
+            for a, j in zip(ai.tolist(), jj.tolist()):
+                out[a].append(j)
+            self._nbr = out
         return self._nbr
 
     @property
@@ -193,28 +198,24 @@ class _StepLists:
         A = self.A
         col = dest - A
         dd = self.dist[a][col]
-        nb = self.nbr[a]
         room = self.room
         best = -1
+        # Candidates: neighbouring agents with room, and the destination node itself.
         if rule == "gradient":
             hops = self.hops[col]
             mine = hops[a]
             bv = np.inf
-            for j in range(A):
-                if nb[j] and hops[j] < mine and room[j][col]:
+            for j in self.nbr[a]:
+                if hops[j] < mine and (room[j][col] if j < A else j == dest):
                     # Fewest hops first, distance to the destination breaking ties.
                     v = hops[j] + min(dd[j], 1e6) * 1e-7
                     if v < bv:
                         best, bv = j, v
-            if nb[dest] and hops[dest] < mine and hops[dest] + min(dd[dest], 1e6) * 1e-7 < bv:
-                best = dest
             return best
         bv = dd[a]                                 # a hop must be closer than the agent
-        for j in range(A):
-            if nb[j] and dd[j] < bv and room[j][col]:
+        for j in self.nbr[a]:
+            if dd[j] < bv and (room[j][col] if j < A else j == dest):
                 best, bv = j, dd[j]
-        if nb[dest] and dd[dest] < bv:
-            best = dest
         return best
 
 
@@ -279,25 +280,32 @@ class Sensing:
         if node_seen.any():
             ai, ni = np.nonzero(node_seen)
             self.known_pos[ai, ni] = positions[A + ni]
-        has = heads >= 0
-        if has.any():
-            hp = heads[has]
-            self.sink[has] = packet_dest[hp]
-            self.source[has] = packet_origin[hp]
+        # Per agent in plain Python (a handful): the handled packet's pair, then the pair served.
+        dest_of, origin_of = packet_dest, packet_origin
+        sink = self.sink.tolist()
+        source = self.source.tolist()
+        for a, h in enumerate(np.asarray(heads).tolist()):
+            if h >= 0:
+                sink[a] = int(dest_of[h])
+                source[a] = int(origin_of[h])
+        self.sink[:] = sink
+        self.source[:] = source
         # The pair an agent serves (spacing): the destination it holds most packets for, so an
         # agent carrying mixed traffic does not swing between chains with every new head.
-        serve_sink = self.sink.copy()
-        serve_source = self.source.copy()
-        bd = by_dest[:A]
-        many = bd.max(axis=1) > 0
-        if many.any():
-            maj = np.argmax(bd, axis=1) + A
-            for a in np.flatnonzero(many & (maj != serve_sink)):
+        serve_sink, serve_source = sink, source             # the memory keeps its own copy
+        for a, row in enumerate(by_dest[:A].tolist()):
+            top = max(row)
+            if top <= 0:
+                continue
+            maj = row.index(top) + A                        # first on ties, as argmax
+            if maj != serve_sink[a]:
                 for pk in queues[a]:
-                    if packet_dest[pk] == maj[a]:
-                        serve_sink[a] = maj[a]
-                        serve_source[a] = packet_origin[pk]
+                    if dest_of[pk] == maj:
+                        serve_sink[a] = maj
+                        serve_source[a] = int(origin_of[pk])
                         break
+        serve_sink = np.array(serve_sink, np.int64)
+        serve_source = np.array(serve_source, np.int64)
         obs = Observation(
             step=step, n_agents=A, buffer=buffer, max_speed=max_speed, lidar_range=lidar_range,
             positions=positions, nbr=nbr, nbr_dist=nbr_dist, nbr_rx=nbr_rx, fill=fill,

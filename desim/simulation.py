@@ -403,7 +403,7 @@ class Simulation:
                 out.append((dev, dst, pkt))
                 continue
             col = dst - A
-            cand = [a for a in range(A) if fwd.nbr[a][dev] and fwd.room[a][col]]
+            cand = [a for a in range(A) if dev in fwd.nbr[a] and fwd.room[a][col]]
             if not cand:
                 continue
             if pos is None:
