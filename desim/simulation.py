@@ -134,6 +134,8 @@ class Simulation:
         self.velocity = np.zeros((A, 2))
         self._pos_version = 0
         self._geom_key = None
+        self._base_key = None          # (channel generation, jammers) of _base_mw
+        self._base_mw = np.zeros(A)    # floor + active jammers at each agent, mW (via dBm)
 
         # -- traffic ----------------------------------------------------------------------------
         self.traffic = Traffic(A, N, self.buffer)
@@ -427,21 +429,25 @@ class Simulation:
         if not intents:
             return
         rng = self.streams.mac
-        senders = np.array([i[0] for i in intents])
-        slots = rng.integers(0, self.cw[senders])
+        senders = [i[0] for i in intents]
+        slots = rng.integers(0, self.cw[senders]).tolist()
+        groups: dict[int, list[tuple[int, int, int]]] = {}
+        for s, it in zip(slots, intents):
+            groups.setdefault(s, []).append(it)
         env = self.env
-        for s in np.unique(slots):
+        cw = self.cw
+        for s in sorted(groups):
             yield env.timeout(step + _CONTEND + s * self._slot_dt - env.now)
-            group = [intents[i] for i in np.flatnonzero(slots == s)]
+            group = groups[s]
             # Same-slot senders sense before any of them starts: they collide, as in CSMA.
             clear = [ch.clear_to_send(g[0]) for g in group]
             for g, ok in zip(group, clear):
                 if ok:
                     ch.start(g[0], g[1])
                     self._started.append(g)
-                    self.cw[g[0]] = self.backoff_base
+                    cw[g[0]] = self.backoff_base
                 else:
-                    self.cw[g[0]] = min(self.cw[g[0]] * 2, 4 * self.backoff_base)
+                    cw[g[0]] = min(cw[g[0]] * 2, 4 * self.backoff_base)
 
     def _receive(self, intents) -> None:
         ch = self._step_channel
@@ -463,60 +469,108 @@ class Simulation:
         """What each agent heard this step, sensed at the next: total noise (floor + jammers +
         other transmissions, DESIGN §4.3) and the part of it above the floor that it could not
         decode (jammers, collisions, overheard weaker packets) with the direction of the
-        strongest undecoded transmission — MB-3's jamming detector and its false positives."""
+        strongest undecoded transmission — MB-3's jamming detector and its false positives.
+
+        Per agent in plain Python over the m transmissions (a few): sums run in transmission
+        order as numpy's column sum does, dB conversions stay numpy ufuncs."""
         A = self.A
-        base_mw = 10.0 ** (self.channel.noise_dbm(self.active_jammers)[:A] / 10.0)
+        key = (self.channel._gen, self.active_jammers.tobytes())
+        if self._base_key != key:
+            self._base_mw = 10.0 ** (self.channel.noise_dbm(self.active_jammers)[:A] / 10.0)
+            self._base_key = key
+        base_mw = self._base_mw
+        floor_mw = 10.0 ** (self.noise_floor / 10.0)
         m = len(rec.senders)
         if m == 0:
             total = base_mw
-            undecoded = base_mw - 10.0 ** (self.noise_floor / 10.0)
+            undecoded = base_mw - floor_mw
             loud = np.zeros((A, 2))
         else:
-            rx_mw = 10.0 ** (rec.rx_dbm[:, :A] / 10.0)
-            own = rec.senders < A
-            rx_mw[np.flatnonzero(own), rec.senders[own]] = 0.0   # a sender does not hear itself
-            total = base_mw + rx_mw.sum(axis=0)
-            cap = rec.captured[:A]
-            got = cap >= 0
-            decoded_mw = np.zeros(A)
-            decoded_mw[got] = rx_mw[cap[got], np.flatnonzero(got)]
-            undecoded = total - decoded_mw - 10.0 ** (self.noise_floor / 10.0)
-            masked = rx_mw.copy()
-            masked[cap[got], np.flatnonzero(got)] = 0.0
-            best = masked.argmax(axis=0)
-            heard = masked[best, np.arange(A)] > 0
-            vec = self.positions[rec.senders[best]] - self.positions[:A]
-            norm = np.linalg.norm(vec, axis=1, keepdims=True)
-            loud = np.where(heard[:, None] & (norm > 0), vec / np.maximum(norm, 1e-12), 0.0)
+            rows = rec.rx_mw[:, :A].tolist()
+            senders = rec.senders.tolist()
+            for k, s in enumerate(senders):
+                if s < A:
+                    rows[k][s] = 0.0                       # a sender does not hear itself
+            cap = rec.captured[:A].tolist()
+            base = base_mw.tolist()
+            pos = self.positions.tolist()
+            total, undecoded, loud = [], [], []
+            for j in range(A):
+                col = [r[j] for r in rows]
+                acc = col[0]
+                for x in col[1:]:
+                    acc += x
+                tot = base[j] + acc
+                c = cap[j]
+                decoded = 0.0
+                if c >= 0:
+                    decoded = col[c]
+                    col[c] = 0.0
+                total.append(tot)
+                undecoded.append(tot - decoded - floor_mw)
+                # The strongest transmission it did not decode (first on ties), if any.
+                best = max(range(m), key=col.__getitem__)
+                lx = ly = 0.0
+                if col[best] > 0:
+                    sx, sy = pos[senders[best]]
+                    vx, vy = sx - pos[j][0], sy - pos[j][1]
+                    norm = math.sqrt(vx * vx + vy * vy)
+                    if norm > 0:
+                        d = max(norm, 1e-12)
+                        lx, ly = vx / d, vy / d
+                loud.append((lx, ly))
+            total = np.array(total)
+            undecoded = np.array(undecoded)
+            loud = np.array(loud)
         with np.errstate(divide="ignore"):
             self.noise_dbm = 10.0 * np.log10(total)
             self.undecoded_dbm = 10.0 * np.log10(np.maximum(undecoded, 0.0))
         self.loud_dir = loud
 
     def _move(self) -> None:
+        """Clip each commanded velocity to max speed, step, stay in the arena and stop at walls.
+        Per agent in plain Python (lengths by np.hypot, as an array formulation would); the
+        rare agents near a wall take the exact swept-disc test on arrays."""
         A = self.A
         v = np.asarray(self.velocity, float)
-        speed = np.hypot(v[:, 0], v[:, 1])
-        over = speed > self.max_speed
-        if over.any():
-            v[over] *= (self.max_speed / speed[over])[:, None]
-        # Dead band: a commanded move under 0.1 mm is no move, so agents at equilibrium keep
-        # every position-dependent computation cached.
-        v[np.minimum(speed, self.max_speed) * self.dt < 1e-4] = 0.0
-        pos = self.positions[:A]
-        new = pos + v * self.dt
+        speed = np.hypot(v[:, 0], v[:, 1]).tolist()
+        vmax, dt, r = self.max_speed, self.dt, self.radius
         w, h = self.arena
-        r = self.radius
-        new[:, 0] = np.clip(new[:, 0], r, w - r)
-        new[:, 1] = np.clip(new[:, 1], r, h - r)
-        step_len = np.hypot(new[:, 0] - pos[:, 0], new[:, 1] - pos[:, 1])
+        vel = v.tolist()
+        pos = self.positions[:A].tolist()
+        new, step_x, step_y = [], [], []
+        for (vx, vy), sp, (px, py) in zip(vel, speed, pos):
+            if sp > vmax:
+                f = vmax / sp
+                vx, vy = vx * f, vy * f
+            # Dead band: a commanded move under 0.1 mm is no move, so agents at equilibrium
+            # keep every position-dependent computation cached.
+            if min(sp, vmax) * dt < 1e-4:
+                vx = vy = 0.0
+            nx = min(max(px + vx * dt, r), w - r)
+            ny = min(max(py + vy * dt, r), h - r)
+            new.append([nx, ny])
+            step_x.append(nx - px)
+            step_y.append(ny - py)
+        if new == pos:              # nobody moves: no wall test, positions unchanged
+            return
+        step_len = np.hypot(step_x, step_y).tolist()
         # Only agents whose LIDAR wall distance (sensed this step from the same positions) is
         # within reach of this move need the exact swept-disc test; most steps none do.
-        wall_d = self._wall_d
-        near = (step_len > 0) & (wall_d <= r + step_len + 1e-6)
-        if near.any() and self.has_walls:
-            idx = np.flatnonzero(near)
-            ok = self.walls.motion_clear(pos[idx], new[idx], r)
+        wall_d = self._wall_d.tolist()
+        near = [a for a in range(A) if step_len[a] > 0 and wall_d[a] <= r + step_len[a] + 1e-6]
+        new_arr = np.array(new, float).reshape(A, 2)
+        if near and self.has_walls:
+            # The velocities as clipped above (speed limit and dead band), as arrays.
+            v = v.copy()
+            sp = np.asarray(speed)
+            over = sp > vmax
+            if over.any():
+                v[over] *= (vmax / sp[over])[:, None]
+            v[np.minimum(sp, vmax) * dt < 1e-4] = 0.0
+            p0 = self.positions[:A]
+            idx = np.array(near)
+            ok = self.walls.motion_clear(p0[idx], new_arr[idx], r)
             blocked = idx[~ok]
             if len(blocked):
                 # Slide along the wall: drop the velocity component toward the closest wall.
@@ -526,12 +580,11 @@ class Simulation:
                 vt = vb - np.maximum(into, 0.0) * nrm
                 # ... and step 1 mm off it, so a slide at exactly the collision radius is not
                 # refused by the strict clearance test.
-                alt = pos[blocked] + vt * self.dt - 1e-3 * nrm
-                ok2 = self.walls.motion_clear(pos[blocked], alt, r)
-                new[blocked] = np.where(ok2[:, None], alt, pos[blocked])
-        moved = np.any(new != pos)
-        if moved:
-            self.positions[:A] = new
+                alt = p0[blocked] + vt * dt - 1e-3 * nrm
+                ok2 = self.walls.motion_clear(p0[blocked], alt, r)
+                new_arr[blocked] = np.where(ok2[:, None], alt, p0[blocked])
+        if np.any(new_arr != self.positions[:A]):
+            self.positions[:A] = new_arr
             self._pos_version += 1
 
     def _periodic(self, step: int, obs: Observation) -> None:

@@ -438,7 +438,8 @@ class Reception:
     Decodable at j: j does not transmit this step (half duplex), rx >= sensitivity and
     SNIR >= threshold."""
 
-    __slots__ = ("senders", "targets", "rx_dbm", "snir_db", "captured", "taken", "_success")
+    __slots__ = ("senders", "targets", "rx_dbm", "snir_db", "captured", "taken", "_success",
+                 "_rx_mw")
 
     def __init__(self, senders: list[int], targets: list[int], rx_dbm: np.ndarray,
                  base_mw: np.ndarray, others: np.ndarray | None, sensitivity_dbm: Dbm,
@@ -450,12 +451,13 @@ class Reception:
         self.targets = tx[:m]
         self.rx_dbm = rx_dbm
         self._success = None
+        self._rx_mw = None
         if m == 0:
             self.snir_db = np.empty((0, n))
             self.captured = np.full(n, -1, dtype=np.intp)
             self.taken = self.captured.copy()
             return
-        interference = base_mw if others is None else base_mw + others @ (10.0 ** (rx_dbm / 10.0))
+        interference = base_mw if others is None else base_mw + others @ self.rx_mw
         # rx − 10·log10(I) is 10·log10(P / I) without a log of 0 where k does not reach j.
         self.snir_db = rx_dbm - 10.0 * np.log10(interference)
         ok = (rx_dbm >= sensitivity_dbm) & (self.snir_db >= snir_threshold_db)
@@ -474,6 +476,15 @@ class Reception:
         else:
             tgt = tx[captured]
             self.taken = np.where((tgt == BROADCAST) | (tgt == np.arange(n)), captured, -1)
+
+    @property
+    def rx_mw(self) -> np.ndarray:
+        """(m, n) received power in mW, ``10^(rx_dbm/10)`` (0 where k does not reach j); computed
+        once (the interference sum and the receivers' noise both need it). Read-only."""
+        if self._rx_mw is None:
+            self._rx_mw = 10.0 ** (self.rx_dbm / 10.0)
+            self._rx_mw.setflags(write=False)
+        return self._rx_mw
 
     @property
     def success(self) -> np.ndarray:
