@@ -294,9 +294,12 @@ class Simulation:
             return self._geom
         A = self.A
         self.channel.update(self.positions)
-        links = self.channel.beacon_links(self.active_jammers)
-        nb = self.sensing.neighbours(self.positions, links)
-        self._links = links
+        if self.channel.dense:
+            nb = self.channel.beacon_matrix(self.active_jammers, A)
+            self._links = None                   # the link list only if hop counts are asked
+        else:
+            self._links = self.channel.beacon_links(self.active_jammers)
+            nb = self.sensing.neighbours(self.positions, self._links)
         self._hops = None
         pos = self.positions[:A]
         wd, wdir = self.walls.distance_to_nearest(pos)
@@ -305,10 +308,9 @@ class Simulation:
         wd = np.where(far, np.inf, wd)
         wdir = np.where(far[:, None], 0.0, wdir)
         if len(self.jammer_ids) and self.active_jammers.any():
-            jmw = self.jammers.total_mw_at(pos, self.active_jammers)
+            jmw, idx = self.jammers.sensed(pos, self.active_jammers)
             with np.errstate(divide="ignore"):
                 jdbm = 10.0 * np.log10(jmw)
-            idx, _ = self.jammers.strongest(pos, self.active_jammers)
             vec = self.jammers.positions[np.maximum(idx, 0)] - pos
             norm = np.linalg.norm(vec, axis=1, keepdims=True)
             jdir = np.where((idx[:, None] >= 0) & (norm > 0), vec / np.maximum(norm, 1e-12), 0.0)
@@ -325,6 +327,8 @@ class Simulation:
         over the reversed links (the graph has ~10 vertices: plain Python beats building a
         sparse matrix); hop counts are small integers, exact as float64, inf where no route."""
         if self._hops is None:
+            if self._links is None:
+                self._links = self.channel.beacon_links(self.active_jammers)
             src, dst, _ = self._links
             A, n = self.A, self.n
             into: list[list[int]] = [[] for _ in range(n)]   # into[v]: relays u with a link u → v

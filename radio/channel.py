@@ -126,7 +126,11 @@ class Channel:
                 return
         self._n = n
         self._gen += 1
+        # With no jammer active the noise is the floor everywhere, whatever moved: keep that one.
+        quiet = self._noise.get(bytes(len(self.jammers)))
         self._noise.clear()
+        if quiet is not None and quiet[0].shape[0] == n:
+            self._noise[bytes(len(self.jammers))] = quiet
         self._dense_rx = None
         self._dense = n <= self.dense_max_n
         if self._dense:
@@ -289,6 +293,26 @@ class Channel:
         rx = np.concatenate([v[fwd], v[rev]])
         order = np.argsort(src * self.n + dst)
         return src[order], dst[order], rx[order]
+
+    def beacon_matrix(self, active_jammers, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The beacon links received by devices 0..k−1 as (k, n) matrices: (decoded, rx_dbm,
+        distance), entry [r, s] for receiver r and sender s; rx_dbm −inf and distance inf where
+        r does not decode s. The same links as `beacon_links`; dense form only (n ≤ dense_max_n),
+        where it saves building and scattering the link list."""
+        self._need_positions()
+        if not self._dense:
+            raise RuntimeError("Channel.beacon_matrix: only for the dense form (n <= dense_max_n)")
+        need = self._noise_mw_dbm(active_jammers)[2]
+        b = self._budget[:, :k]                    # (n, k): sender s at receiver r
+        ok = np.ascontiguousarray((b >= need[:k]).T)
+        # _dist is symmetric to the bit (|p_s − p_r| by hypot either way round).
+        return ok, np.where(ok, b.T, -np.inf), np.where(ok, self._dist[:k], np.inf)
+
+    @property
+    def dense(self) -> bool:
+        """Whether the channel keeps the dense (n, n) form (n ≤ dense_max_n)."""
+        self._need_positions()
+        return self._dense
 
     def begin_step(self, rng: np.random.Generator, active_jammers) -> StepChannel:
         """Open one simulation step's channel: carrier sense, transmissions, then resolve().
