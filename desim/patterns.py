@@ -93,6 +93,8 @@ _HAS_COLS = _cols([f"{k}_{r}_has_packet" for k, r in _SELECTIONS[:6]])
 _FULL_COLS = _cols([f"{k}_{r}_full" for k, r in _SELECTIONS[:6]])
 _DIST_COLS = _cols([f"{k}_{r}_distance" for k, r in _SELECTIONS])
 _RX_COLS = _cols([f"{k}_{r}_rx" for k, r in _SELECTIONS[:6]])
+_NBR_COLS = np.concatenate([_HAS_COLS, _FULL_COLS, _DIST_COLS, _RX_COLS])
+_NBR_COLS.setflags(write=False)
 _WINDOW_COLS = _cols([f"{q}_{w}" for w in WINDOWS for q in (
     "unique_sinks", "sink_changes", "unique_sources", "source_changes")])
 # Metres and dBm: rounded to 0.1, non-finite (no referent) → SENTINEL.
@@ -151,10 +153,9 @@ class PatternBuilder:
 
     def _network(self, obs: Observation, out: np.ndarray) -> None:
         A = self.n_agents
-        ar = np.arange(A)
-        nbr = obs.nbr
         # An agent never counts itself, whatever the link list held.
-        out[:, _COL["neighbourhood_size"]] = nbr.sum(axis=1) - nbr[ar, ar]
+        out[:, _COL["neighbourhood_size"]] = [len(js) - (a in js)
+                                              for a, js in enumerate(obs.lists().nbr)]
         ids = np.concatenate([obs.sink, obs.source]).astype(np.int64) - A
         out[:, _COL["sink_id"]] = ids[:A]
         out[:, _COL["source_id"]] = ids[A:]
@@ -179,6 +180,18 @@ class PatternBuilder:
             self._counts = np.concatenate(
                 [self._counts, np.zeros(self._counts.shape[:2] + (grow,), np.int32)], axis=2)
         t = self._t
+        if t >= _RING:
+            # Steady state: when no index changed now and every window's leaving step holds the
+            # same indices with no change, the counts gain and lose the same entries: only the
+            # ring moves on (the usual step; the full update below gives the same state).
+            slots = (t - self._windows) % _RING
+            if (np.array_equal(ids, self._last) and not self._ring_chg[slots].any()
+                    and (self._ring_id[slots] == ids).all()):
+                slot = t % _RING
+                self._ring_id[slot] = ids
+                self._ring_chg[slot] = 0
+                self._t = t + 1
+                return
         rows = np.arange(ids.size)
         chg = (ids != self._last).astype(np.int32) if t else np.zeros(ids.size, np.int32)
         # Add first, remove after: an index that both enters and leaves never touches zero.
@@ -203,76 +216,70 @@ class PatternBuilder:
     # -- packets and distance parts -----------------------------------------------------------
 
     def _neighbours(self, obs: Observation, out: np.ndarray) -> None:
+        """The packets and distance parts: for each agent, the closest neighbour of each of the
+        seven selections (ties: the lower device index) and its packets, distance and signal.
+
+        Plain Python over each agent's neighbours (a few per agent), in the arithmetic the
+        array formulation used: squared distances as x·x sums, the ±45° test as dot products,
+        so every comparison and value is the same to the last bit."""
         A = self.n_agents
-        n = obs.positions.shape[0]
-        pos = np.asarray(obs.positions, float)
-        # Separate x / y vectors: 1-D gathers and products are several times faster than (k, 2).
-        px, py = np.ascontiguousarray(pos[:, 0]), np.ascontiguousarray(pos[:, 1])
+        L = obs.lists()
+        P = L.pos
+        nbr, nbr_dist = L.nbr, L.nbr_dist
+        nbr_rx = np.asarray(obs.nbr_rx, float).tolist()
+        fill = np.asarray(obs.fill).tolist()
+        buffer = obs.buffer
         sink = np.asarray(obs.sink_pos, float)
         src = np.asarray(obs.source_pos, float)
-        fill = np.asarray(obs.fill)
-
-        # Work on the E neighbour pairs only (usually far fewer than A·n); flatnonzero gives them
-        # grouped by agent in device order, which the per-agent minimum below relies on.
-        flat = np.flatnonzero(np.asarray(obs.nbr, bool))
-        ai, j = np.divmod(flat, n)
-        keep = j != ai                              # an agent is never its own neighbour
-        if not keep.all():
-            flat, ai, j = flat[keep], ai[keep], j[keep]
-        de = np.asarray(obs.nbr_dist, float).ravel()[flat]
-        is_node = j >= A
-        swarm = ~is_node
-        ax, ay = px[ai], py[ai]
-        jx, jy = px[j], py[j]
-        skx, sky = sink[ai, 0], sink[ai, 1]
-        sox, soy = src[ai, 0], src[ai, 1]
-        sinkward = (jx - skx) ** 2 + (jy - sky) ** 2 < (ax - skx) ** 2 + (ay - sky) ** 2
-        sourceward = (jx - sox) ** 2 + (jy - soy) ** 2 < (ax - sox) ** 2 + (ay - soy) ** 2
-        # Roughly sink-ward: angle between u = neighbour − agent and v = sink − agent at most 45°,
-        # tested as dot ≥ 0 and 2·dot² ≥ |u|²|v|² (exact on the edge, no arccos); undefined, so
-        # not rough, when u or v is zero.
-        ux, uy, vx, vy = jx - ax, jy - ay, skx - ax, sky - ay
-        dot = ux * vx + uy * vy
-        uu, vv = ux * ux + uy * uy, vx * vx + vy * vy
-        rough = (dot >= 0) & (2 * dot * dot >= uu * vv * (1 - _ANGLE_RTOL)) & (uu > 0) & (vv > 0)
-
-        # One row per selection, in _SELECTIONS order: closest pair of each agent in each row.
-        masks = np.stack([swarm, swarm & sinkward, swarm & sourceward,
-                          is_node, is_node & sinkward, is_node & sourceward, swarm & rough])
-        sel = np.full((len(_SELECTIONS), A), -1, np.int64)
-        if flat.size:
-            # Per-agent minimum by a segmented reduce over the agent-grouped pairs (O(E), no
-            # sort), then the first pair reaching it, so equal distances go to the lower device.
-            new = np.empty(flat.size, bool)
-            new[0] = True
-            np.not_equal(ai[1:], ai[:-1], out=new[1:])
-            starts = np.flatnonzero(new)
-            seg = np.cumsum(new) - 1
-            dm = np.where(masks, de, np.inf)
-            best = np.minimum.reduceat(dm, starts, axis=1)
-            c, e = np.nonzero(masks & (dm == best[:, seg]))
-            key = c * A + ai[e]                     # nondecreasing: row-major nonzero
-            first = np.empty(key.size, bool)
-            if key.size:
-                first[0] = True
-                np.not_equal(key[1:], key[:-1], out=first[1:])
-            sel.ravel()[key[first]] = e[first]
-        found = sel >= 0
-        s0 = np.where(found, sel, 0)                # a safe gather index, masked out below
-        if flat.size:
-            jj = j[s0]
-            dist = np.where(found, de[s0], np.inf)
-            rx = np.where(found, np.asarray(obs.nbr_rx, float).ravel()[flat[s0]], np.inf)
-        else:
-            jj = np.zeros_like(s0)
-            dist = rx = np.full(sel.shape, np.inf)
-        has = fill[jj] >= 1
-        full = (fill[jj] >= obs.buffer) & (jj < A)  # a network node is never full
-        flags = slice(0, 6)                         # the rough selection has no flag / rx columns
-        out[:, _HAS_COLS] = np.where(found[flags], has[flags], SENTINEL).T
-        out[:, _FULL_COLS] = np.where(found[flags], full[flags], SENTINEL).T
-        out[:, _DIST_COLS] = dist.T
-        out[:, _RX_COLS] = rx[flags].T
+        inf = np.inf
+        rtol = 1 - _ANGLE_RTOL
+        rows = []
+        for a, ((ax, ay), (skx, sky), (sox, soy)) in enumerate(zip(P[:A], sink.tolist(),
+                                                                    src.tolist())):
+            da, ra = nbr_dist[a], nbr_rx[a]
+            self_sink = (ax - skx) * (ax - skx) + (ay - sky) * (ay - sky)
+            self_src = (ax - sox) * (ax - sox) + (ay - soy) * (ay - soy)
+            vx, vy = skx - ax, sky - ay
+            vv = vx * vx + vy * vy
+            best = [-1] * 7                         # device per selection (_SELECTIONS order)
+            bd = [inf] * 7
+            for j in nbr[a]:
+                if j == a:                          # an agent is never its own neighbour
+                    continue
+                d = da[j]
+                jx, jy = P[j]
+                sinkward = (jx - skx) * (jx - skx) + (jy - sky) * (jy - sky) < self_sink
+                sourceward = (jx - sox) * (jx - sox) + (jy - soy) * (jy - soy) < self_src
+                # The first candidate is taken even at an infinite distance, as a minimum is.
+                base = 3 if j >= A else 0           # swarm selections 0-2, node 3-5
+                if d < bd[base] or best[base] < 0:
+                    best[base], bd[base] = j, d
+                if sinkward and (d < bd[base + 1] or best[base + 1] < 0):
+                    best[base + 1], bd[base + 1] = j, d
+                if sourceward and (d < bd[base + 2] or best[base + 2] < 0):
+                    best[base + 2], bd[base + 2] = j, d
+                if j < A and (d < bd[6] or best[6] < 0):
+                    # Roughly sink-ward: angle between u = neighbour − agent and v = sink −
+                    # agent at most 45°, as dot ≥ 0 and 2·dot² ≥ |u|²|v|² (no arccos);
+                    # undefined, so not rough, when u or v is zero.
+                    ux, uy = jx - ax, jy - ay
+                    dot = ux * vx + uy * vy
+                    uu = ux * ux + uy * uy
+                    if dot >= 0 and 2 * dot * dot >= uu * vv * rtol and uu > 0 and vv > 0:
+                        best[6], bd[6] = j, d
+            has, full, rx = [], [], []
+            for c in range(6):
+                j = best[c]
+                if j < 0:
+                    has.append(SENTINEL)
+                    full.append(SENTINEL)
+                    rx.append(inf)
+                else:
+                    has.append(1.0 if fill[j] >= 1 else 0.0)
+                    full.append(1.0 if fill[j] >= buffer and j < A else 0.0)   # a node never is
+                    rx.append(ra[j])
+            rows.append(has + full + bd + rx)
+        out[:, _NBR_COLS] = np.array(rows, np.float64).reshape(A, len(_NBR_COLS))
 
         out[:, _COL["packets_held"]] = fill[:A]
         out[:, _COL["source_sink_distance"]] = np.hypot(sink[:, 0] - src[:, 0],
