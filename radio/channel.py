@@ -126,7 +126,11 @@ class Channel:
                 return
         self._n = n
         self._gen += 1
+        # With no jammer active the noise is the floor everywhere, whatever moved: keep that one.
+        quiet = self._noise.get(bytes(len(self.jammers)))
         self._noise.clear()
+        if quiet is not None and quiet[0].shape[0] == n:
+            self._noise[bytes(len(self.jammers))] = quiet
         self._dense_rx = None
         self._dense = n <= self.dense_max_n
         if self._dense:
@@ -290,6 +294,26 @@ class Channel:
         order = np.argsort(src * self.n + dst)
         return src[order], dst[order], rx[order]
 
+    def beacon_matrix(self, active_jammers, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The beacon links received by devices 0..k−1 as (k, n) matrices: (decoded, rx_dbm,
+        distance), entry [r, s] for receiver r and sender s; rx_dbm −inf and distance inf where
+        r does not decode s. The same links as `beacon_links`; dense form only (n ≤ dense_max_n),
+        where it saves building and scattering the link list."""
+        self._need_positions()
+        if not self._dense:
+            raise RuntimeError("Channel.beacon_matrix: only for the dense form (n <= dense_max_n)")
+        need = self._noise_mw_dbm(active_jammers)[2]
+        b = self._budget[:, :k]                    # (n, k): sender s at receiver r
+        ok = np.ascontiguousarray((b >= need[:k]).T)
+        # _dist is symmetric to the bit (|p_s − p_r| by hypot either way round).
+        return ok, np.where(ok, b.T, -np.inf), np.where(ok, self._dist[:k], np.inf)
+
+    @property
+    def dense(self) -> bool:
+        """Whether the channel keeps the dense (n, n) form (n ≤ dense_max_n)."""
+        self._need_positions()
+        return self._dense
+
     def begin_step(self, rng: np.random.Generator, active_jammers) -> StepChannel:
         """Open one simulation step's channel: carrier sense, transmissions, then resolve().
 
@@ -438,7 +462,8 @@ class Reception:
     Decodable at j: j does not transmit this step (half duplex), rx >= sensitivity and
     SNIR >= threshold."""
 
-    __slots__ = ("senders", "targets", "rx_dbm", "snir_db", "captured", "taken", "_success")
+    __slots__ = ("senders", "targets", "rx_dbm", "snir_db", "captured", "taken", "_success",
+                 "_rx_mw")
 
     def __init__(self, senders: list[int], targets: list[int], rx_dbm: np.ndarray,
                  base_mw: np.ndarray, others: np.ndarray | None, sensitivity_dbm: Dbm,
@@ -450,12 +475,13 @@ class Reception:
         self.targets = tx[:m]
         self.rx_dbm = rx_dbm
         self._success = None
+        self._rx_mw = None
         if m == 0:
             self.snir_db = np.empty((0, n))
             self.captured = np.full(n, -1, dtype=np.intp)
             self.taken = self.captured.copy()
             return
-        interference = base_mw if others is None else base_mw + others @ (10.0 ** (rx_dbm / 10.0))
+        interference = base_mw if others is None else base_mw + others @ self.rx_mw
         # rx − 10·log10(I) is 10·log10(P / I) without a log of 0 where k does not reach j.
         self.snir_db = rx_dbm - 10.0 * np.log10(interference)
         ok = (rx_dbm >= sensitivity_dbm) & (self.snir_db >= snir_threshold_db)
@@ -474,6 +500,15 @@ class Reception:
         else:
             tgt = tx[captured]
             self.taken = np.where((tgt == BROADCAST) | (tgt == np.arange(n)), captured, -1)
+
+    @property
+    def rx_mw(self) -> np.ndarray:
+        """(m, n) received power in mW, ``10^(rx_dbm/10)`` (0 where k does not reach j); computed
+        once (the interference sum and the receivers' noise both need it). Read-only."""
+        if self._rx_mw is None:
+            self._rx_mw = 10.0 ** (self.rx_dbm / 10.0)
+            self._rx_mw.setflags(write=False)
+        return self._rx_mw
 
     @property
     def success(self) -> np.ndarray:
