@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from desim.calibration import ENVIRONMENTS, MBS, evaluate, summarise
+from desim.calibration import ENVIRONMENTS, MBS, evaluate, render, summarise
 
 
 def _summary(medians: dict[tuple[str, str], float], completed: float = 0.0) -> pd.DataFrame:
@@ -30,7 +30,7 @@ def test_a_table_shaped_like_the_paper_passes_every_check():
     """Medians with the paper's winners and failures pass all expectations."""
     table = summarise(_summary(_paper_like()))
     best, checks = evaluate(table)
-    assert best["1.2"] == "mb2" and best["2.3"] == "mb3"
+    assert best["1.2"] == ("mb2",) and best["2.3"] == ("mb3",)
     assert all(c.passed for c in checks), [c for c in checks if not c.passed]
 
 
@@ -46,3 +46,24 @@ def test_a_wrong_winner_and_a_completed_env_3_1_fail():
     assert "Env 1.1: MB-2 is the worst MB" in failed
     assert "Env 3.1: MB-1 completes in <= 10% of seeds" in failed
     assert len(failed) == 3
+
+
+def test_equal_medians_are_a_tie_that_meets_best_when_it_holds_a_wanted_mb():
+    """MB-3 runs identical to MB-1's (no detection) tie with it: Env 2.2 passes, the report says
+    so; a tie that holds no wanted MB still fails."""
+    m = _paper_like()
+    m[("2.2", "mb3")] = m[("2.2", "mb1")]
+    table = summarise(_summary(m))
+    best, checks = evaluate(table)
+    assert best["2.2"] == ("mb1", "mb3")
+    by = {c.name: c for c in checks}
+    assert by["Env 2.2: best MB is MB-1 or MB-2"].passed
+    assert by["Env 2.2: best MB is MB-1 or MB-2"].detail == "best MB-1 = MB-3"
+    assert "| MB-1 = MB-3 |" in render(table, best, checks, "cmd", "today")
+    m[("2.3", "mb1")] = m[("2.3", "mb3")] = 0.2
+    m[("2.3", "mb2")] = 0.2
+    m[("2.1", "mb2")] = m[("2.1", "mb3")] = 0.9
+    best, checks = evaluate(summarise(_summary(m)))
+    by = {c.name: c for c in checks}
+    assert best["2.1"] == ("mb2", "mb3") and not by["Env 2.1: best MB is MB-1"].passed
+    assert not by["Env 2.3: MB-3 median above MB-1's and MB-2's"].passed

@@ -10,7 +10,7 @@ description: nodes on a 100 m triangle, all-to-all traffic, jammer at the centre
 steps: 50000
 arena: {width: 140, height: 130}
 # Calibrated (docs/behaviours.md): 8 agents can serve three 100 m pairs only with ~48 m links.
-radio: {sensitivity_dbm: -70, carrier_sense_dbm: -72}
+radio: {sensitivity_dbm: -70, carrier_sense_dbm: -80}
 swarm: {size: 8, start: {center: [30, 30], radius: 5}}
 nodes:
   - {id: A, position: [20, 20]}
