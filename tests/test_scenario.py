@@ -375,6 +375,8 @@ def _mutated(draw: st.DrawFn) -> dict[str, Any]:
             parent[key]  # the place may have gone in an earlier mutation
         except (KeyError, IndexError, TypeError):
             continue
+        if not isinstance(parent, (dict, list)):
+            continue  # an earlier mutation made a container a string: nothing to edit in it
         action = draw(st.sampled_from(["delete", "change", "add"]))
         if action == "delete":
             del parent[key]
