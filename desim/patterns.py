@@ -11,6 +11,7 @@ import numpy as np
 
 from radio import noise_state
 
+from ._kernels import pattern_selections
 from .errors import DesimError
 from .sensing import Observation
 
@@ -153,9 +154,10 @@ class PatternBuilder:
 
     def _network(self, obs: Observation, out: np.ndarray) -> None:
         A = self.n_agents
+        ar = np.arange(A)
+        nbr = obs.nbr
         # An agent never counts itself, whatever the link list held.
-        out[:, _COL["neighbourhood_size"]] = [len(js) - (a in js)
-                                              for a, js in enumerate(obs.lists().nbr)]
+        out[:, _COL["neighbourhood_size"]] = nbr.sum(axis=1) - nbr[ar, ar]
         ids = np.concatenate([obs.sink, obs.source]).astype(np.int64) - A
         out[:, _COL["sink_id"]] = ids[:A]
         out[:, _COL["source_id"]] = ids[A:]
@@ -217,70 +219,17 @@ class PatternBuilder:
 
     def _neighbours(self, obs: Observation, out: np.ndarray) -> None:
         """The packets and distance parts: for each agent, the closest neighbour of each of the
-        seven selections (ties: the lower device index) and its packets, distance and signal.
-
-        Plain Python over each agent's neighbours (a few per agent), in the arithmetic the
-        array formulation used: squared distances as x·x sums, the ±45° test as dot products,
-        so every comparison and value is the same to the last bit."""
+        seven selections (ties: the lower device index) and its packets, distance and signal,
+        compiled (`desim._kernels.pattern_selections`): squared distances as x·x sums, the ±45°
+        test as dot products (exact on the edge, no arccos)."""
         A = self.n_agents
-        L = obs.lists()
-        P = L.pos
-        nbr, nbr_dist = L.nbr, L.nbr_dist
-        nbr_rx = np.asarray(obs.nbr_rx, float).tolist()
-        fill = np.asarray(obs.fill).tolist()
-        buffer = obs.buffer
-        sink = np.asarray(obs.sink_pos, float)
-        src = np.asarray(obs.source_pos, float)
-        inf = np.inf
-        rtol = 1 - _ANGLE_RTOL
-        rows = []
-        for a, ((ax, ay), (skx, sky), (sox, soy)) in enumerate(zip(P[:A], sink.tolist(),
-                                                                    src.tolist())):
-            da, ra = nbr_dist[a], nbr_rx[a]
-            self_sink = (ax - skx) * (ax - skx) + (ay - sky) * (ay - sky)
-            self_src = (ax - sox) * (ax - sox) + (ay - soy) * (ay - soy)
-            vx, vy = skx - ax, sky - ay
-            vv = vx * vx + vy * vy
-            best = [-1] * 7                         # device per selection (_SELECTIONS order)
-            bd = [inf] * 7
-            for j in nbr[a]:
-                if j == a:                          # an agent is never its own neighbour
-                    continue
-                d = da[j]
-                jx, jy = P[j]
-                sinkward = (jx - skx) * (jx - skx) + (jy - sky) * (jy - sky) < self_sink
-                sourceward = (jx - sox) * (jx - sox) + (jy - soy) * (jy - soy) < self_src
-                # The first candidate is taken even at an infinite distance, as a minimum is.
-                base = 3 if j >= A else 0           # swarm selections 0-2, node 3-5
-                if d < bd[base] or best[base] < 0:
-                    best[base], bd[base] = j, d
-                if sinkward and (d < bd[base + 1] or best[base + 1] < 0):
-                    best[base + 1], bd[base + 1] = j, d
-                if sourceward and (d < bd[base + 2] or best[base + 2] < 0):
-                    best[base + 2], bd[base + 2] = j, d
-                if j < A and (d < bd[6] or best[6] < 0):
-                    # Roughly sink-ward: angle between u = neighbour − agent and v = sink −
-                    # agent at most 45°, as dot ≥ 0 and 2·dot² ≥ |u|²|v|² (no arccos);
-                    # undefined, so not rough, when u or v is zero.
-                    ux, uy = jx - ax, jy - ay
-                    dot = ux * vx + uy * vy
-                    uu = ux * ux + uy * uy
-                    if dot >= 0 and 2 * dot * dot >= uu * vv * rtol and uu > 0 and vv > 0:
-                        best[6], bd[6] = j, d
-            has, full, rx = [], [], []
-            for c in range(6):
-                j = best[c]
-                if j < 0:
-                    has.append(SENTINEL)
-                    full.append(SENTINEL)
-                    rx.append(inf)
-                else:
-                    has.append(1.0 if fill[j] >= 1 else 0.0)
-                    full.append(1.0 if fill[j] >= buffer and j < A else 0.0)   # a node never is
-                    rx.append(ra[j])
-            rows.append(has + full + bd + rx)
-        out[:, _NBR_COLS] = np.array(rows, np.float64).reshape(A, len(_NBR_COLS))
-
+        sink = np.ascontiguousarray(obs.sink_pos, float)
+        src = np.ascontiguousarray(obs.source_pos, float)
+        fill = np.ascontiguousarray(obs.fill, np.int64)
+        out[:, _NBR_COLS] = pattern_selections(
+            np.ascontiguousarray(obs.positions, float), np.ascontiguousarray(obs.nbr, bool),
+            np.ascontiguousarray(obs.nbr_dist, float), np.ascontiguousarray(obs.nbr_rx, float),
+            fill, int(obs.buffer), sink, src, A, 1 - _ANGLE_RTOL)
         out[:, _COL["packets_held"]] = fill[:A]
         out[:, _COL["source_sink_distance"]] = np.hypot(sink[:, 0] - src[:, 0],
                                                         sink[:, 1] - src[:, 1])

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from itertools import islice
 
 import numpy as np
+
+from . import _kernels
 
 __all__ = ["Observation", "Sensing"]
 
@@ -51,19 +54,31 @@ class Observation:
         (each device advertising its hops to each node), exact in the steady state."""
         return self.extra["hops"]()
 
-    # -- forwarding --------------------------------------------------------------------------
-    # The next-hop searches run as plain Python over lists: with ~10 devices a few hundred
-    # comparisons cost less than the numpy calls that would build (k, n) arrays for them. Every
-    # float they compare is computed by the same numpy ufunc on the same operands as an
-    # array-wide formulation would (distances by np.hypot), so the choices are identical.
+    # -- forwarding ----------------------------------------------------------------------------
 
-    def lists(self) -> "_StepLists":
-        """This observation's arrays as plain lists (built on first use, then shared by the
-        behaviours and the kernel within the step)."""
-        f = self.extra.get("_lists")
-        if f is None:
-            f = self.extra["_lists"] = _StepLists(self)
-        return f
+    def room(self) -> list:
+        """room[j][c]: agent j can take a packet bound for node A + c (`Traffic.room_for` of
+        every pair; from the kernel's `Traffic.room_table` when given). Built once per step."""
+        table = self.extra.get("_room")
+        if table is None:
+            table = self.extra["_room"] = _room_table(self, self.n_agents,
+                                                      self.extra["known_pos"].shape[1])
+        return table
+
+    def _hop_args(self, rule: str) -> tuple:
+        """Arrays of this step for `desim._kernels.next_hops` (built once per observation)."""
+        key = "_hop_args_" + rule
+        args = self.extra.get(key)
+        if args is None:
+            hops = (np.ascontiguousarray(self.hops_to_nodes(), float) if rule == "gradient"
+                    else np.zeros((0, 0)))
+            args = (np.ascontiguousarray(self.nbr, bool),
+                    np.ascontiguousarray(self.positions, float),
+                    np.ascontiguousarray(self.extra["known_pos"], float),
+                    np.array(self.room(), bool).reshape(self.n_agents, -1), hops,
+                    rule == "gradient")
+            self.extra[key] = args
+        return args
 
     def next_hops(self, agents: np.ndarray, packets: np.ndarray,
                   rule: str = "geographic") -> np.ndarray:
@@ -74,13 +89,14 @@ class Observation:
         hops to the destination, fewer than the agent's own (ties: the closer to the
         destination), which finds a way around a wall where distance alone does not. Either way
         the hop must have room; network nodes are hops only for packets addressed to them.
-        Ties go to the lower device index. Entries with packet -1 get -1. Cost O(k·n).
+        Ties go to the lower device index. Entries with packet -1 get -1. Cost O(k·n), compiled
+        (`desim._kernels.next_hops`).
         """
-        f = self.lists()
-        dest = self.packet_dest
-        return np.array([f.next_hop(a, int(dest[p]), rule) if p >= 0 else -1
-                         for a, p in zip(np.asarray(agents).tolist(),
-                                         np.asarray(packets).tolist())], np.int64)
+        packets = np.asarray(packets, np.int64)
+        dests = np.where(packets >= 0, self.packet_dest[np.maximum(packets, 0)], -1) \
+            if packets.size and self.packet_dest.size else np.full(packets.shape, -1, np.int64)
+        return _kernels.next_hops(np.ascontiguousarray(agents, np.int64),
+                                  np.ascontiguousarray(dests, np.int64), *self._hop_args(rule))
 
     def greedy_forward(self, agents: np.ndarray, depth: int = 10,
                        rule: str = "geographic") -> tuple[np.ndarray, np.ndarray]:
@@ -88,32 +104,15 @@ class Observation:
         when the head has none, the first of its first ``depth`` packets bound for another
         destination is tried (so an acknowledgement is not stuck behind data that cannot move).
         -1 where nothing can go. The next hop depends only on the destination, so at most two
-        next-hop searches are made per agent whatever the buffer holds."""
-        f = self.lists()
+        `next_hops` evaluations are made whatever the buffer holds."""
+        agents = np.ascontiguousarray(agents, np.int64)
         queues = self.extra["queues"]
-        dests = self.packet_dest
-        heads = self.head
-        target, packet = [], []
-        for a in np.asarray(agents).tolist():
-            h = int(heads[a])
-            t = pk = -1
-            if h >= 0:
-                d0 = int(dests[h])
-                t = f.next_hop(a, d0, rule)
-                if t >= 0:
-                    pk = h
-                else:
-                    for j, alt in enumerate(queues[a]):
-                        if j >= depth:
-                            break
-                        d = int(dests[alt])
-                        if d != d0:
-                            t = f.next_hop(a, d, rule)
-                            pk = alt if t >= 0 else -1
-                            break
-            target.append(t)
-            packet.append(pk)
-        return np.array(target, np.int64), np.array(packet, np.int64)
+        pad = [-1] * depth
+        queued = np.array([(list(islice(queues[a], depth)) + pad)[:depth]
+                           for a in agents.tolist()], np.int64).reshape(len(agents), depth)
+        return _kernels.greedy_forward(agents, np.ascontiguousarray(self.head[agents], np.int64),
+                                       queued, np.ascontiguousarray(self.packet_dest, np.int64),
+                                       *self._hop_args(rule))
 
     def sink_pos_for(self, agents: np.ndarray, dest: np.ndarray) -> np.ndarray:
         """(k, 2) position agent ``agents[i]`` assumes for device ``dest[i]``: a node it hears
@@ -129,97 +128,7 @@ class Observation:
         return pos
 
 
-class _StepLists:
-    """One observation's arrays as plain lists, each built on first use, for the per-agent
-    searches (`Observation.next_hops`, the behaviours' neighbour choices): neighbour rows and
-    distances, positions, the distance of every device from each agent's assumed position of
-    each node, buffer room per (agent, node) and hop counts to the nodes."""
-
-    __slots__ = ("obs", "A", "_nbr", "_nbr_dist", "_pos", "_dist", "_room", "_hops")
-
-    def __init__(self, obs: "Observation") -> None:
-        self.obs = obs
-        self.A = obs.n_agents
-        self._nbr = self._nbr_dist = self._pos = self._dist = self._room = self._hops = None
-
-    @property
-    def nbr(self) -> list:
-        """nbr[a]: the devices agent a decoded (`Observation.nbr`), ascending; searches over
-        them in this order and keeping the first strict minimum break ties as np.argmin does."""
-        if self._nbr is None:
-            out: list[list[int]] = [[] for _ in range(self.A)]
-            ai, jj = np.nonzero(self.obs.nbr)
-            for a, j in zip(ai.tolist(), jj.tolist()):
-                out[a].append(j)
-            self._nbr = out
-        return self._nbr
-
-    @property
-    def nbr_dist(self) -> list:
-        """nbr_dist[a][j]: `Observation.nbr_dist`."""
-        if self._nbr_dist is None:
-            self._nbr_dist = np.asarray(self.obs.nbr_dist, float).tolist()
-        return self._nbr_dist
-
-    @property
-    def pos(self) -> list:
-        """pos[j] = [x, y]: `Observation.positions`."""
-        if self._pos is None:
-            self._pos = np.asarray(self.obs.positions, float).tolist()
-        return self._pos
-
-    @property
-    def dist(self) -> list:
-        """dist[a][c][j]: device j to where agent a assumes node A + c is (`sink_pos_for`)."""
-        if self._dist is None:
-            P = self.obs.positions
-            known = self.obs.extra["known_pos"]                     # (A, N, 2)
-            self._dist = np.hypot(P[None, None, :, 0] - known[:, :, 0, None],
-                                  P[None, None, :, 1] - known[:, :, 1, None]).tolist()
-        return self._dist
-
-    @property
-    def room(self) -> list:
-        """room[j][c]: agent j can take a packet bound for node A + c (`Traffic.room_for`)."""
-        if self._room is None:
-            self._room = _room_table(self.obs, self.A, self.obs.extra["known_pos"].shape[1])
-        return self._room
-
-    @property
-    def hops(self) -> list:
-        """hops[c][j]: `Observation.hops_to_nodes` transposed."""
-        if self._hops is None:
-            self._hops = np.asarray(self.obs.hops_to_nodes()).T.tolist()
-        return self._hops
-
-    def next_hop(self, a: int, dest: int, rule: str) -> int:
-        """Device index of agent a's next hop for a packet bound for node ``dest``, or -1
-        (packets are always addressed to network nodes). See `Observation.next_hops`."""
-        A = self.A
-        col = dest - A
-        dd = self.dist[a][col]
-        room = self.room
-        best = -1
-        # Candidates: neighbouring agents with room, and the destination node itself.
-        if rule == "gradient":
-            hops = self.hops[col]
-            mine = hops[a]
-            bv = np.inf
-            for j in self.nbr[a]:
-                if hops[j] < mine and (room[j][col] if j < A else j == dest):
-                    # Fewest hops first, distance to the destination breaking ties.
-                    v = hops[j] + min(dd[j], 1e6) * 1e-7
-                    if v < bv:
-                        best, bv = j, v
-            return best
-        bv = dd[a]                                 # a hop must be closer than the agent
-        for j in self.nbr[a]:
-            if dd[j] < bv and (room[j][col] if j < A else j == dest):
-                best, bv = j, dd[j]
-        return best
-
-
-def _room_table(obs: "Observation", A: int, N: int) -> list:
+def _room_table(obs: Observation, A: int, N: int) -> list:
     """room[j][c]: agent j can take a packet bound for node A + c (`Traffic.room_for`)."""
     table = obs.extra.get("room_table")
     if table is not None:
@@ -227,7 +136,6 @@ def _room_table(obs: "Observation", A: int, N: int) -> list:
     room_for = obs.extra["room_for"]
     ag = np.repeat(np.arange(A), N)
     return np.asarray(room_for(ag, np.tile(np.arange(A, A + N), A)), bool).reshape(A, N).tolist()
-
 
 
 class Sensing:

@@ -392,11 +392,11 @@ class Simulation:
     def _node_intents(self, obs: Observation) -> list[tuple[int, int, int]]:
         """Each node with waiting packets hands its head packet to the agent in range with room
         that is closest to the packet's destination (or straight to the destination node).
-        Plain Python over the step's lists (ties: the lower agent index)."""
+        Plain Python over the candidates (ties: the lower agent index)."""
         A = self.A
         out = []
         dests = self.traffic.dests
-        fwd = obs.lists()                    # neighbour rows and room table of this step
+        room = obs.room()                    # buffer room of this step, per (agent, node)
         rx = self.channel.mean_rx_dbm
         pos = None
         for dev in range(A, self.n):
@@ -409,7 +409,7 @@ class Simulation:
                 out.append((dev, dst, pkt))
                 continue
             col = dst - A
-            cand = [a for a in range(A) if dev in fwd.nbr[a] and fwd.room[a][col]]
+            cand = [a for a in np.flatnonzero(obs.nbr[:, dev]).tolist() if room[a][col]]
             if not cand:
                 continue
             if pos is None:

@@ -1,0 +1,211 @@
+"""Compiled per-agent searches of a step (numba, cached on disk after the first compile).
+
+At swarm sizes of ~10 devices a step is dominated by the fixed cost of numpy calls on tiny
+arrays; these loops replace dozens of such calls each. They use only IEEE arithmetic,
+comparisons, sqrt and hypot (the same libm hypot numpy's np.hypot calls), never fast-math, so
+every value and every choice is the same to the last bit as the array formulations they
+replace (benchmarks/identity_check.py checks whole runs). Ties go to the lower device index,
+as np.argmin's first minimum.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["greedy_forward", "next_hops", "pattern_selections", "spacing_targets"]
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def pattern_selections(P, nbr, nbr_dist, nbr_rx, fill, buffer, sink, src, A, rtol):
+    """(A, 25) float64: for each agent, the closest neighbour (ties: lower device) of the seven
+    pattern selections (swarm closest / sink-ward / source-ward, node closest / sink-ward /
+    source-ward, swarm roughly sink-ward) as has-packet (6), full (6), distance (7) and rx (6)
+    columns; -1 flags and inf values where a selection is empty (desim.patterns)."""
+    n = P.shape[0]
+    out = np.empty((A, 25))
+    best = np.empty(7, np.int64)
+    bd = np.empty(7)
+    for a in range(A):
+        ax, ay = P[a, 0], P[a, 1]
+        skx, sky = sink[a, 0], sink[a, 1]
+        sox, soy = src[a, 0], src[a, 1]
+        self_sink = (ax - skx) * (ax - skx) + (ay - sky) * (ay - sky)
+        self_src = (ax - sox) * (ax - sox) + (ay - soy) * (ay - soy)
+        vx, vy = skx - ax, sky - ay
+        vv = vx * vx + vy * vy
+        for c in range(7):
+            best[c] = -1
+            bd[c] = np.inf
+        for j in range(n):
+            if not nbr[a, j] or j == a:          # an agent is never its own neighbour
+                continue
+            d = nbr_dist[a, j]
+            jx, jy = P[j, 0], P[j, 1]
+            sinkward = (jx - skx) * (jx - skx) + (jy - sky) * (jy - sky) < self_sink
+            sourceward = (jx - sox) * (jx - sox) + (jy - soy) * (jy - soy) < self_src
+            # The first candidate is taken even at an infinite distance, as a minimum is.
+            base = 3 if j >= A else 0             # swarm selections 0-2, node 3-5
+            if d < bd[base] or best[base] < 0:
+                best[base] = j
+                bd[base] = d
+            if sinkward and (d < bd[base + 1] or best[base + 1] < 0):
+                best[base + 1] = j
+                bd[base + 1] = d
+            if sourceward and (d < bd[base + 2] or best[base + 2] < 0):
+                best[base + 2] = j
+                bd[base + 2] = d
+            if j < A and (d < bd[6] or best[6] < 0):
+                # Roughly sink-ward: angle between u = neighbour − agent and v = sink − agent
+                # at most 45°, as dot ≥ 0 and 2·dot² ≥ |u|²|v|²; not rough when u or v is 0.
+                ux, uy = jx - ax, jy - ay
+                dot = ux * vx + uy * vy
+                uu = ux * ux + uy * uy
+                if dot >= 0 and 2 * dot * dot >= uu * vv * rtol and uu > 0 and vv > 0:
+                    best[6] = j
+                    bd[6] = d
+        for c in range(6):
+            j = best[c]
+            if j < 0:
+                out[a, c] = -1.0
+                out[a, 6 + c] = -1.0
+                out[a, 19 + c] = np.inf
+            else:
+                out[a, c] = 1.0 if fill[j] >= 1 else 0.0
+                out[a, 6 + c] = 1.0 if (fill[j] >= buffer and j < A) else 0.0   # nodes never
+                out[a, 19 + c] = nbr_rx[a, j]
+        for c in range(7):
+            out[a, 12 + c] = bd[c]
+    return out
+
+
+@_jit
+def _ward(P, nbr_a, nd_a, a, ax, ay, anchor_dev, A):
+    """Agent a's closest neighbour closer than a to the anchor (ax, ay), or -1: swarm
+    neighbours and the anchor device itself (spacing_velocity)."""
+    n = P.shape[0]
+    mine = math.hypot(P[a, 0] - ax, P[a, 1] - ay)
+    best = -1
+    bv = np.inf
+    for j in range(n):
+        if nbr_a[j] and (j < A or j == anchor_dev) and nd_a[j] < bv:
+            if math.hypot(P[j, 0] - ax, P[j, 1] - ay) < mine:
+                best = j
+                bv = nd_a[j]
+    return best
+
+
+@_jit
+def spacing_targets(P, nbr, nbr_dist, agents, sink_pos, src_pos, sinks, sources, A,
+                    max_speed, dt):
+    """MB-1's chain rule for `agents`: velocity (k, 2) toward the midpoint of the source-ward and
+    sink-ward neighbours (else the sink, else the source) at up to max_speed without overshoot,
+    and (k,) "linked both ways"; separation is the caller's (behaviours.spacing)."""
+    k = agents.shape[0]
+    v = np.zeros((k, 2))
+    both = np.zeros(k, np.bool_)
+    for i in range(k):
+        a = agents[i]
+        sw = _ward(P, nbr[a], nbr_dist[a], a, sink_pos[i, 0], sink_pos[i, 1], sinks[i], A)
+        rw = _ward(P, nbr[a], nbr_dist[a], a, src_pos[i, 0], src_pos[i, 1], sources[i], A)
+        if sw >= 0 and rw >= 0:
+            both[i] = True
+            tx = 0.5 * (P[sw, 0] + P[rw, 0])
+            ty = 0.5 * (P[sw, 1] + P[rw, 1])
+        elif rw >= 0:                             # lacks sink-ward → go to the sink
+            tx, ty = sink_pos[i, 0], sink_pos[i, 1]
+        else:
+            tx, ty = src_pos[i, 0], src_pos[i, 1]
+        x = tx - P[a, 0]
+        y = ty - P[a, 1]
+        d = math.hypot(x, y)
+        if d > 1e-9:
+            m = max(d, 1e-12)
+            speed = min(max_speed, d / dt)
+            v[i, 0] = x / m * speed
+            v[i, 1] = y / m * speed
+    return v, both
+
+
+@_jit
+def _hop(a, dest, nbr, P, known, room, hops, gradient):
+    """Next hop of agent a for a packet bound for node ``dest``, or -1 (see `next_hops`)."""
+    A = nbr.shape[0]
+    n = P.shape[0]
+    c = dest - A
+    kx, ky = known[a, c, 0], known[a, c, 1]
+    best = -1
+    if gradient:
+        mine = hops[a, c]
+        bv = np.inf
+        for j in range(n):
+            if not nbr[a, j] or not hops[j, c] < mine:
+                continue
+            if (room[j, c] if j < A else j == dest):
+                v = hops[j, c] + min(math.hypot(P[j, 0] - kx, P[j, 1] - ky), 1e6) * 1e-7
+                if v < bv:
+                    best = j
+                    bv = v
+    else:
+        bv = math.hypot(P[a, 0] - kx, P[a, 1] - ky)       # a hop must be closer than the agent
+        for j in range(n):
+            if nbr[a, j] and (room[j, c] if j < A else j == dest):
+                d = math.hypot(P[j, 0] - kx, P[j, 1] - ky)
+                if d < bv:
+                    best = j
+                    bv = d
+    return best
+
+
+@_jit
+def next_hops(agents, dests, nbr, P, known, room, hops, gradient):
+    """(k,) next hop of a packet bound for node ``dests[i]`` held by ``agents[i]``, or -1
+    (``dests[i]`` < 0: no packet). Candidates: neighbouring agents with room (``room[j, c]``
+    for node A + c) and the destination node itself. Geographic: the closest to where the
+    agent assumes the destination is (``known[a, c]``), closer than the agent. Gradient: fewest
+    hops (``hops[j, c]``) below the agent's own, the distance breaking ties at 1e-7 per metre
+    (desim.sensing.Observation.next_hops)."""
+    k = agents.shape[0]
+    out = np.full(k, -1, np.int64)
+    for i in range(k):
+        if dests[i] >= 0:
+            out[i] = _hop(agents[i], dests[i], nbr, P, known, room, hops, gradient)
+    return out
+
+
+@_jit
+def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, gradient):
+    """(target (k,), packet (k,)) of `desim.sensing.Observation.greedy_forward`: the head's next
+    hop, else that of the first of ``queued[i]`` (the agent's first packets, -1 padded) bound
+    elsewhere than its first packet; -1 where nothing can go."""
+    k = agents.shape[0]
+    target = np.full(k, -1, np.int64)
+    packet = np.full(k, -1, np.int64)
+    for i in range(k):
+        h = heads[i]
+        if h < 0:
+            continue
+        a = agents[i]
+        t = _hop(a, pdest[h], nbr, P, known, room, hops, gradient)
+        if t >= 0:
+            target[i] = t
+            packet[i] = h
+            continue
+        if queued.shape[1] == 0:
+            continue
+        d0 = pdest[queued[i, 0]]
+        for j in range(queued.shape[1]):
+            pk = queued[i, j]
+            if pk < 0:
+                break
+            if pdest[pk] != d0:
+                t = _hop(a, pdest[pk], nbr, P, known, room, hops, gradient)
+                target[i] = t
+                if t >= 0:
+                    packet[i] = pk
+                break
+    return target, packet
