@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from desim._kernels import mb2_steer
 from desim.behaviour import Decision
 from desim.sensing import Observation
 
@@ -29,10 +30,6 @@ class MB2Params:
         self.keep_m = keep_m
         self.radial_gain = radial_gain
         self.release_cos = release_cos
-
-
-def _rot90(v: np.ndarray) -> np.ndarray:
-    return np.column_stack([-v[:, 1], v[:, 0]])
 
 
 class MB2:
@@ -64,56 +61,33 @@ class MB2:
 
     def decide(self, obs: Observation, agents: np.ndarray) -> Decision:
         p = self.p
-        A = obs.n_agents
+        agents = np.ascontiguousarray(agents, np.int64)
         pos = obs.positions[agents]
         target, packet = obs.greedy_forward(agents, rule="gradient")
         # The chain rule of MB-1 (toward the midpoint of source-ward and sink-ward neighbours,
-        # the front toward the sink) sets where the agent wants to go; walls then take over.
+        # the front toward the sink) sets where the agent wants to go; walls then take over:
+        # the orbit rules run compiled (`desim._kernels.mb2_steer`), per agent:
+        #  - blocked: it wanted to move last step but did not (the kernel stopped it at a wall);
+        #  - the orbit starts (direction whose tangent points closer to the goal) when a wall is
+        #    seen that the goal direction faces, restarts when a closer wall appears, reverses
+        #    when blocked and ends when the goal comes into range or the wall is no longer
+        #    toward the goal;
+        #  - orbiting, it moves along the wall at full speed, correcting toward ``keep_m``;
+        #  - a wall seen but not orbited (not toward the goal) only repels;
+        #  - near a wall, an agent linked both ways stays put: the chain's straightening pull
+        #    would drag it into the wall's radio shadow and break the arc around the wall.
         linked: list = []
         v = spacing_velocity(obs, agents, self.spacing, self.dt, linked)
-        speed = np.linalg.norm(v, axis=1, keepdims=True)
-        gdir = np.where(speed > 1e-9, v / np.maximum(speed, 1e-12), 0.0)
-        goal_dev = obs.sink[agents]
-        goal_in_range = obs.nbr[agents, goal_dev]
-
-        wd = obs.wall_dist[agents]
-        n = obs.wall_dir[agents]
-        seen = np.isfinite(wd)
         orbit = self.orbit[agents].astype(np.int64)
         odist = self.orbit_dist[agents]
-        # Blocked: it wanted to move last step but did not (the kernel stopped it at a wall).
-        moved = np.linalg.norm(pos - self.last_pos[agents], axis=1)
-        blocked = (self.last_speed[agents] > 0.2 * obs.max_speed) & (moved < 1e-6)
-        facing = np.sum(gdir * n, axis=1)
-        # Choose the orbit direction whose tangent points closer to the goal.
-        ccw = np.sign(np.sum(_rot90(n) * gdir, axis=1))
-        ccw = np.where(ccw == 0, 1, ccw).astype(np.int64)
-        start = seen & (orbit == 0) & (facing > p.release_cos)
-        closer = seen & (orbit != 0) & (wd < odist - p.keep_m)
-        orbit = np.where(start | closer, ccw, orbit)
-        orbit = np.where(blocked & (orbit != 0), -orbit, orbit)
-        release = ~seen | goal_in_range | (facing < p.release_cos)
-        orbit = np.where(release, 0, orbit)
-        odist = np.where(orbit != 0, np.where(start | closer, wd, np.minimum(odist, wd)), np.inf)
-
-        on = orbit != 0
-        if on.any():
-            t = _rot90(n[on]) * orbit[on, None]
-            radial = np.clip(p.radial_gain * (wd[on] - p.keep_m), -1.0, 1.0)
-            vo = t + radial[:, None] * n[on]
-            vo /= np.maximum(np.linalg.norm(vo, axis=1, keepdims=True), 1e-12)
-            v[on] = vo * obs.max_speed
-        # Plain repulsion from a wall seen but not orbited (it does not lie toward the goal).
-        side = seen & ~on
-        if side.any():
-            push = np.clip(p.radial_gain * (p.keep_m - wd[side]), 0.0, 1.0)
-            v[side] = v[side] - push[:, None] * n[side] * obs.max_speed
-
-        # Near a wall, an agent linked both ways stays put: the chain's straightening pull would
-        # drag it into the wall's radio shadow and break the arc around the wall.
-        v = np.where((linked[0] & seen)[:, None], 0.0, v)
+        speeds = mb2_steer(
+            v, pos, self.last_pos[agents], self.last_speed[agents],
+            np.ascontiguousarray(obs.wall_dist[agents], float),
+            np.ascontiguousarray(obs.wall_dir[agents], float), orbit, odist,
+            np.ascontiguousarray(obs.nbr[agents, obs.sink[agents]], bool), linked[0],
+            float(obs.max_speed), float(p.keep_m), float(p.radial_gain), float(p.release_cos))
         self.orbit[agents] = orbit
         self.orbit_dist[agents] = odist
         self.last_pos[agents] = pos
-        self.last_speed[agents] = np.linalg.norm(v, axis=1)
+        self.last_speed[agents] = speeds
         return Decision(v, target, packet)

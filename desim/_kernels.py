@@ -15,7 +15,8 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["greedy_forward", "next_hops", "pattern_selections", "spacing_targets"]
+__all__ = ["greedy_forward", "hearing", "hop_counts", "mb2_steer", "move_agents", "next_hops",
+           "pattern_selections", "spacing_targets"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -209,3 +210,158 @@ def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, grad
                     packet[i] = pk
                 break
     return target, packet
+
+
+@_jit
+def move_agents(v, P, max_speed, dt, r, w, h):
+    """The kernel's move of A agents: velocity clipped to max speed (a dead band below 0.1 mm
+    per step is no move), step, clip into the arena [r, w − r] × [r, h − r]. Returns (new (A, 2),
+    clipped velocity (A, 2), step length (A,)) (desim.simulation.Simulation._move)."""
+    A = v.shape[0]
+    new = np.empty((A, 2))
+    vel = np.empty((A, 2))
+    step = np.empty(A)
+    for a in range(A):
+        vx, vy = v[a, 0], v[a, 1]
+        sp = math.hypot(vx, vy)
+        if sp > max_speed:
+            f = max_speed / sp
+            vx, vy = vx * f, vy * f
+        if min(sp, max_speed) * dt < 1e-4:
+            vx, vy = 0.0, 0.0
+        px, py = P[a, 0], P[a, 1]
+        nx = min(max(px + vx * dt, r), w - r)
+        ny = min(max(py + vy * dt, r), h - r)
+        new[a, 0], new[a, 1] = nx, ny
+        vel[a, 0], vel[a, 1] = vx, vy
+        step[a] = math.hypot(nx - px, ny - py)
+    return new, vel, step
+
+
+@_jit
+def hearing(rx_mw, senders, captured, base_mw, floor_mw, P, A):
+    """What each of the first A devices heard in one step from m transmissions (rx_mw (m, n)):
+    total power (A,) mW (base + the transmissions summed in order, a sender not hearing
+    itself), the part above the floor not decoded (A,) mW, and the unit vector (A, 2) toward
+    the strongest transmission it did not decode (first on ties; 0 if none)
+    (desim.simulation.Simulation._hearing)."""
+    m = rx_mw.shape[0]
+    total = np.empty(A)
+    undecoded = np.empty(A)
+    loud = np.zeros((A, 2))
+    col = np.empty(m)
+    for j in range(A):
+        for k in range(m):
+            col[k] = 0.0 if senders[k] == j else rx_mw[k, j]
+        acc = col[0]
+        for k in range(1, m):
+            acc += col[k]
+        tot = base_mw[j] + acc
+        c = captured[j]
+        decoded = 0.0
+        if c >= 0:
+            decoded = col[c]
+            col[c] = 0.0
+        total[j] = tot
+        undecoded[j] = tot - decoded - floor_mw
+        best = 0
+        for k in range(1, m):
+            if col[k] > col[best]:
+                best = k
+        if col[best] > 0:
+            vx = P[senders[best], 0] - P[j, 0]
+            vy = P[senders[best], 1] - P[j, 1]
+            norm = math.sqrt(vx * vx + vy * vy)
+            if norm > 0:
+                d = max(norm, 1e-12)
+                loud[j, 0] = vx / d
+                loud[j, 1] = vy / d
+    return total, undecoded, loud
+
+
+@_jit
+def hop_counts(links, A, N):
+    """(n, N) hops from every device to each node A + c over the directed beacon links
+    (``links[s, r]``: r decodes s), relayed by agents only; inf where no route. Breadth-first
+    from each node over the reversed links (hop counts are exact small integers)."""
+    n = links.shape[0]
+    hops = np.full((n, N), np.inf)
+    frontier = np.empty(n, np.int64)
+    nxt = np.empty(n, np.int64)
+    for c in range(N):
+        hops[A + c, c] = 0.0
+        frontier[0] = A + c
+        nf = 1
+        h = 0.0
+        while nf:
+            h += 1.0
+            nn = 0
+            for f in range(nf):
+                v = frontier[f]
+                for u in range(A):                 # network nodes do not forward
+                    if links[u, v] and hops[u, c] == np.inf and u != A + c:
+                        hops[u, c] = h
+                        nxt[nn] = u
+                        nn += 1
+            for f in range(nn):
+                frontier[f] = nxt[f]
+            nf = nn
+    return hops
+
+
+@_jit
+def mb2_steer(v, pos, last_pos, last_speed, wd, n, orbit, odist, goal_in_range, linked,
+              max_speed, keep_m, radial_gain, release_cos):
+    """MB-2's wall circumvention applied to the chain-rule velocity v (k, 2), in place: orbit
+    state updates and the orbit, repulsion and hold-still rules of behaviours.mb2.MB2.decide.
+    ``orbit`` (int64) and ``odist`` are updated in place; returns the speeds (k,)."""
+    k = v.shape[0]
+    speeds = np.empty(k)
+    for i in range(k):
+        vx, vy = v[i, 0], v[i, 1]
+        speed = math.sqrt(vx * vx + vy * vy)
+        gx = gy = 0.0
+        if speed > 1e-9:
+            m = max(speed, 1e-12)
+            gx, gy = vx / m, vy / m
+        nx, ny = n[i, 0], n[i, 1]
+        w = wd[i]
+        seen = np.isfinite(w)
+        o = orbit[i]
+        od = odist[i]
+        dx, dy = pos[i, 0] - last_pos[i, 0], pos[i, 1] - last_pos[i, 1]
+        moved = math.sqrt(dx * dx + dy * dy)
+        blocked = last_speed[i] > 0.2 * max_speed and moved < 1e-6
+        facing = gx * nx + gy * ny
+        # The orbit direction whose tangent (−ny, nx)·sign points closer to the goal.
+        t = -ny * gx + nx * gy
+        ccw = 1 if t >= 0 else -1                  # sign, 0 counted as counter-clockwise
+        start = seen and o == 0 and facing > release_cos
+        closer = seen and o != 0 and w < od - keep_m
+        if start or closer:
+            o = ccw
+        if blocked and o != 0:
+            o = -o
+        if (not seen) or goal_in_range[i] or facing < release_cos:
+            o = 0
+        if o != 0:
+            od = w if (start or closer) else min(od, w)
+        else:
+            od = np.inf
+        orbit[i] = o
+        odist[i] = od
+        if o != 0:
+            tx, ty = -ny * o, nx * o
+            radial = min(max(radial_gain * (w - keep_m), -1.0), 1.0)
+            ox, oy = tx + radial * nx, ty + radial * ny
+            norm = max(math.sqrt(ox * ox + oy * oy), 1e-12)
+            vx, vy = ox / norm * max_speed, oy / norm * max_speed
+        elif seen:
+            # Plain repulsion from a wall seen but not orbited (it does not lie toward the goal).
+            push = min(max(radial_gain * (keep_m - w), 0.0), 1.0)
+            vx, vy = vx - push * nx * max_speed, vy - push * ny * max_speed
+        if linked[i] and seen:
+            vx, vy = 0.0, 0.0
+        v[i, 0], v[i, 1] = vx, vy
+        speeds[i] = math.sqrt(vx * vx + vy * vy)
+    return speeds

@@ -11,6 +11,7 @@ import simpy
 
 import radio
 
+from . import _kernels
 from .behaviour import NO_TX, ControllerContext, make_controller
 from .errors import DesimError
 from .linkstats import LinkStats
@@ -323,34 +324,19 @@ class Simulation:
 
     def _hop_matrix(self) -> np.ndarray:
         """(n, N) hops from every device to every node over the beacon graph; cached with the
-        geometry (recomputed only after something moved). A breadth-first search from each node
-        over the reversed links (the graph has ~10 vertices: plain Python beats building a
-        sparse matrix); hop counts are small integers, exact as float64, inf where no route."""
+        geometry (recomputed only after something moved). Breadth-first from each node over
+        the reversed links (`desim._kernels.hop_counts`); hop counts are small integers, exact
+        as float64, inf where no route."""
         if self._hops is None:
-            if self._links is None:
-                self._links = self.channel.beacon_links(self.active_jammers)
-            src, dst, _ = self._links
-            A, n = self.A, self.n
-            into: list[list[int]] = [[] for _ in range(n)]   # into[v]: relays u with a link u → v
-            for u, v in zip(src.tolist(), dst.tolist()):
-                if u < A:                                  # network nodes do not forward
-                    into[v].append(u)
-            hops = np.full((n, self.N), np.inf)
-            for c in range(self.N):
-                seen = {A + c: 0}
-                frontier, h = [A + c], 0
-                while frontier:
-                    h += 1
-                    nxt = []
-                    for v in frontier:
-                        for u in into[v]:
-                            if u not in seen:
-                                seen[u] = h
-                                nxt.append(u)
-                    frontier = nxt
-                for u, k in seen.items():
-                    hops[u, c] = k
-            self._hops = hops
+            if self.channel.dense:
+                links = self.channel.beacon_adjacency(self.active_jammers)
+            else:
+                if self._links is None:
+                    self._links = self.channel.beacon_links(self.active_jammers)
+                src, dst, _ = self._links
+                links = np.zeros((self.n, self.n), bool)
+                links[src, dst] = True
+            self._hops = _kernels.hop_counts(links, self.A, self.N)
         return self._hops
 
     def _sense(self, step: int) -> Observation:
@@ -475,8 +461,8 @@ class Simulation:
         decode (jammers, collisions, overheard weaker packets) with the direction of the
         strongest undecoded transmission — MB-3's jamming detector and its false positives.
 
-        Per agent in plain Python over the m transmissions (a few): sums run in transmission
-        order as numpy's column sum does, dB conversions stay numpy ufuncs."""
+        Per agent compiled (`desim._kernels.hearing`): sums run in transmission order as
+        numpy's column sum does; the dB conversions stay numpy ufuncs."""
         A = self.A
         key = (self.channel._gen, self.active_jammers.tobytes())
         if self._base_key != key:
@@ -490,105 +476,48 @@ class Simulation:
             undecoded = base_mw - floor_mw
             loud = np.zeros((A, 2))
         else:
-            rows = rec.rx_mw[:, :A].tolist()
-            senders = rec.senders.tolist()
-            for k, s in enumerate(senders):
-                if s < A:
-                    rows[k][s] = 0.0                       # a sender does not hear itself
-            cap = rec.captured[:A].tolist()
-            base = base_mw.tolist()
-            pos = self.positions.tolist()
-            total, undecoded, loud = [], [], []
-            for j in range(A):
-                col = [r[j] for r in rows]
-                acc = col[0]
-                for x in col[1:]:
-                    acc += x
-                tot = base[j] + acc
-                c = cap[j]
-                decoded = 0.0
-                if c >= 0:
-                    decoded = col[c]
-                    col[c] = 0.0
-                total.append(tot)
-                undecoded.append(tot - decoded - floor_mw)
-                # The strongest transmission it did not decode (first on ties), if any.
-                best = max(range(m), key=col.__getitem__)
-                lx = ly = 0.0
-                if col[best] > 0:
-                    sx, sy = pos[senders[best]]
-                    vx, vy = sx - pos[j][0], sy - pos[j][1]
-                    norm = math.sqrt(vx * vx + vy * vy)
-                    if norm > 0:
-                        d = max(norm, 1e-12)
-                        lx, ly = vx / d, vy / d
-                loud.append((lx, ly))
-            total = np.array(total)
-            undecoded = np.array(undecoded)
-            loud = np.array(loud)
+            total, undecoded, loud = _kernels.hearing(
+                rec.rx_mw, rec.senders.astype(np.int64), rec.captured.astype(np.int64), base_mw,
+                floor_mw, np.ascontiguousarray(self.positions), A)
         with np.errstate(divide="ignore"):
             self.noise_dbm = 10.0 * np.log10(total)
             self.undecoded_dbm = 10.0 * np.log10(np.maximum(undecoded, 0.0))
         self.loud_dir = loud
 
     def _move(self) -> None:
-        """Clip each commanded velocity to max speed, step, stay in the arena and stop at walls.
-        Per agent in plain Python (lengths by np.hypot, as an array formulation would); the
-        rare agents near a wall take the exact swept-disc test on arrays."""
+        """Clip each commanded velocity to max speed, step, stay in the arena and stop at walls
+        (`desim._kernels.move_agents`); the rare agents near a wall take the exact swept-disc
+        test on arrays."""
         A = self.A
-        v = np.asarray(self.velocity, float)
-        speed = np.hypot(v[:, 0], v[:, 1]).tolist()
-        vmax, dt, r = self.max_speed, self.dt, self.radius
         w, h = self.arena
-        vel = v.tolist()
-        pos = self.positions[:A].tolist()
-        new, step_x, step_y = [], [], []
-        for (vx, vy), sp, (px, py) in zip(vel, speed, pos):
-            if sp > vmax:
-                f = vmax / sp
-                vx, vy = vx * f, vy * f
-            # Dead band: a commanded move under 0.1 mm is no move, so agents at equilibrium
-            # keep every position-dependent computation cached.
-            if min(sp, vmax) * dt < 1e-4:
-                vx = vy = 0.0
-            nx = min(max(px + vx * dt, r), w - r)
-            ny = min(max(py + vy * dt, r), h - r)
-            new.append([nx, ny])
-            step_x.append(nx - px)
-            step_y.append(ny - py)
-        if new == pos:              # nobody moves: no wall test, positions unchanged
-            return
-        step_len = np.hypot(step_x, step_y).tolist()
+        r = self.radius
+        pos = self.positions[:A]
+        # Dead band (in the kernel): a commanded move under 0.1 mm is no move, so agents at
+        # equilibrium keep every position-dependent computation cached.
+        new, v, step_len = _kernels.move_agents(
+            np.ascontiguousarray(self.velocity, float), np.ascontiguousarray(pos),
+            self.max_speed, self.dt, r, w, h)
         # Only agents whose LIDAR wall distance (sensed this step from the same positions) is
         # within reach of this move need the exact swept-disc test; most steps none do.
-        wall_d = self._wall_d.tolist()
-        near = [a for a in range(A) if step_len[a] > 0 and wall_d[a] <= r + step_len[a] + 1e-6]
-        new_arr = np.array(new, float).reshape(A, 2)
-        if near and self.has_walls:
-            # The velocities as clipped above (speed limit and dead band), as arrays.
-            v = v.copy()
-            sp = np.asarray(speed)
-            over = sp > vmax
-            if over.any():
-                v[over] *= (vmax / sp[over])[:, None]
-            v[np.minimum(sp, vmax) * dt < 1e-4] = 0.0
-            p0 = self.positions[:A]
-            idx = np.array(near)
-            ok = self.walls.motion_clear(p0[idx], new_arr[idx], r)
-            blocked = idx[~ok]
-            if len(blocked):
-                # Slide along the wall: drop the velocity component toward the closest wall.
-                nrm = self._wall_dir[blocked]
-                vb = v[blocked]
-                into = np.sum(vb * nrm, axis=1, keepdims=True)
-                vt = vb - np.maximum(into, 0.0) * nrm
-                # ... and step 1 mm off it, so a slide at exactly the collision radius is not
-                # refused by the strict clearance test.
-                alt = p0[blocked] + vt * dt - 1e-3 * nrm
-                ok2 = self.walls.motion_clear(p0[blocked], alt, r)
-                new_arr[blocked] = np.where(ok2[:, None], alt, p0[blocked])
-        if np.any(new_arr != self.positions[:A]):
-            self.positions[:A] = new_arr
+        if self.has_walls:
+            near = (step_len > 0) & (self._wall_d <= r + step_len + 1e-6)
+            if near.any():
+                idx = np.flatnonzero(near)
+                ok = self.walls.motion_clear(pos[idx], new[idx], r)
+                blocked = idx[~ok]
+                if len(blocked):
+                    # Slide along the wall: drop the velocity component toward the closest wall.
+                    nrm = self._wall_dir[blocked]
+                    vb = v[blocked]
+                    into = np.sum(vb * nrm, axis=1, keepdims=True)
+                    vt = vb - np.maximum(into, 0.0) * nrm
+                    # ... and step 1 mm off it, so a slide at exactly the collision radius is
+                    # not refused by the strict clearance test.
+                    alt = pos[blocked] + vt * self.dt - 1e-3 * nrm
+                    ok2 = self.walls.motion_clear(pos[blocked], alt, r)
+                    new[blocked] = np.where(ok2[:, None], alt, pos[blocked])
+        if np.any(new != pos):
+            self.positions[:A] = new
             self._pos_version += 1
 
     def _periodic(self, step: int, obs: Observation) -> None:

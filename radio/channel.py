@@ -308,6 +308,13 @@ class Channel:
         # _dist is symmetric to the bit (|p_s − p_r| by hypot either way round).
         return ok, np.where(ok, b.T, -np.inf), np.where(ok, self._dist[:k], np.inf)
 
+    def beacon_adjacency(self, active_jammers) -> np.ndarray:
+        """(n, n) bool, [s, r]: r decodes s's beacon (the links of `beacon_links`); dense only."""
+        self._need_positions()
+        if not self._dense:
+            raise RuntimeError("Channel.beacon_adjacency: only for the dense form")
+        return self._budget >= self._noise_mw_dbm(active_jammers)[2]
+
     @property
     def dense(self) -> bool:
         """Whether the channel keeps the dense (n, n) form (n ≤ dense_max_n)."""
