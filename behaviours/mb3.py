@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from desim._kernels import mb3_avoid
 from desim.behaviour import Decision
 from desim.sensing import Observation
 
@@ -65,19 +66,17 @@ class MB3:
         v = spacing_velocity(obs, agents, self.spacing, self.dt)
         v = wall_repulsion(obs, agents, v, self.spacing)
         det = self.detecting(obs, agents)
-        if det.any():
-            src = np.where(np.any(obs.jam_dir[agents] != 0, axis=1)[:, None],
-                           obs.jam_dir[agents], obs.extra["loud_dir"][agents])
-            a_det = agents[det]
-            self.last_detect[a_det] = obs.step
-            has_dir = np.any(src[det] != 0, axis=1)
-            self.avoid_dir[a_det[has_dir]] = src[det][has_dir]
-        avoiding = obs.step - self.last_detect[agents] < self.p.memory_steps
-        if avoiding.any():
-            u = self.avoid_dir[agents]
-            toward_src = np.sum(v * u, axis=1, keepdims=True)
-            v = np.where(avoiding[:, None], v - np.maximum(toward_src, 0.0) * u, v)
-            v = np.where(det[:, None], v - self.p.retreat * obs.max_speed * u, v)
+        # Detection memory and the avoidance rules, per agent (`desim._kernels.mb3_avoid`).
+        v = np.ascontiguousarray(v, float)
+        last = self.last_detect[agents]
+        avoid = self.avoid_dir[agents]
+        mb3_avoid(v, np.ascontiguousarray(det, bool),
+                  np.ascontiguousarray(obs.jam_dir[agents], float),
+                  np.ascontiguousarray(obs.extra["loud_dir"][agents], float), last, avoid,
+                  int(obs.step), int(self.p.memory_steps),
+                  float(self.p.retreat * obs.max_speed))
+        self.last_detect[agents] = last
+        self.avoid_dir[agents] = avoid
         target, packet = obs.greedy_forward(agents)
         return Decision(v, target, packet)
 

@@ -365,3 +365,115 @@ def mb2_steer(v, pos, last_pos, last_speed, wd, n, orbit, odist, goal_in_range, 
         v[i, 0], v[i, 1] = vx, vy
         speeds[i] = math.sqrt(vx * vx + vy * vy)
     return speeds
+
+
+@_jit
+def push_windows(ids, t, ring_id, ring_chg, last, counts, unique, changes, windows):
+    """One step of desim.patterns.PatternBuilder's window statistics, in place: add this step's
+    (2A,) node indices (first the sinks then the sources of the A agents) to every window's
+    counts, distinct-index and change tallies, remove the step leaving each full window, and
+    store the step in the ring. Returns the (A, 4·W) block of the pattern's window columns:
+    per window unique sinks, sink changes, unique sources, source changes. Integer work only."""
+    R = ring_id.shape[0]
+    W = windows.shape[0]
+    r2 = ids.shape[0]
+    A = r2 // 2
+    chg = np.zeros(r2, np.int32)
+    if t:
+        for r in range(r2):
+            chg[r] = 1 if ids[r] != last[r] else 0
+    # Add first, remove after: an index that both enters and leaves never touches zero.
+    for w in range(W):
+        for r in range(r2):
+            counts[w, r, ids[r]] += 1
+            if counts[w, r, ids[r]] == 1:
+                unique[w, r] += 1
+            changes[w, r] += chg[r]
+    for w in range(W):
+        if windows[w] > t:                        # not full yet: nothing leaves
+            continue
+        slot = (t - windows[w]) % R               # read before the slot is reused
+        for r in range(r2):
+            old = ring_id[slot, r]
+            counts[w, r, old] -= 1
+            if counts[w, r, old] == 0:
+                unique[w, r] -= 1
+            changes[w, r] -= ring_chg[slot, r]
+    slot = t % R
+    for r in range(r2):
+        ring_id[slot, r] = ids[r]
+        ring_chg[slot, r] = chg[r]
+        last[r] = ids[r]
+    block = np.empty((A, 4 * W))
+    for w in range(W):
+        for a in range(A):
+            block[a, 4 * w] = unique[w, a]
+            block[a, 4 * w + 1] = changes[w, a]
+            block[a, 4 * w + 2] = unique[w, A + a]
+            block[a, 4 * w + 3] = changes[w, A + a]
+    return block
+
+
+@_jit
+def mb3_avoid(v, det, jam_dir, loud_dir, last_detect, avoid_dir, step, memory_steps,
+              retreat_speed):
+    """MB-3's jammer avoidance applied to v (k, 2) in place (behaviours.mb3.MB3.decide): a
+    detecting agent records the step and the source direction (the strongest jammer's, else the
+    loudest undecoded transmission's, if any); while within memory it drops the velocity
+    component toward the source, and a detecting one retreats from it. ``last_detect`` and
+    ``avoid_dir`` (the agents' rows) are updated in place."""
+    k = v.shape[0]
+    for i in range(k):
+        if det[i]:
+            last_detect[i] = step
+            sx, sy = jam_dir[i, 0], jam_dir[i, 1]
+            if sx == 0 and sy == 0:
+                sx, sy = loud_dir[i, 0], loud_dir[i, 1]
+            if sx != 0 or sy != 0:
+                avoid_dir[i, 0], avoid_dir[i, 1] = sx, sy
+    any_avoiding = False
+    for i in range(k):
+        if step - last_detect[i] < memory_steps:
+            any_avoiding = True
+    if not any_avoiding:
+        return
+    for i in range(k):
+        ux, uy = avoid_dir[i, 0], avoid_dir[i, 1]
+        vx, vy = v[i, 0], v[i, 1]
+        if step - last_detect[i] < memory_steps:
+            toward = max(vx * ux + vy * uy, 0.0)
+            vx, vy = vx - toward * ux, vy - toward * uy
+        if det[i]:
+            vx, vy = vx - retreat_speed * ux, vy - retreat_speed * uy
+        v[i, 0], v[i, 1] = vx, vy
+
+
+@_jit
+def handover(dests, rx, nbr, room, P, sensitivity):
+    """Target of each network node's head packet (``dests[c]``: its destination, -1 for no
+    packet), node c being device A + c: the destination itself when its mean link budget
+    ``rx[A + c, dest]`` reaches sensitivity, else the agent in range (``nbr[a, A + c]``) with room
+    closest to the destination (ties: the lower index), else -1
+    (desim.simulation.Simulation._node_intents)."""
+    A = nbr.shape[0]
+    N = dests.shape[0]
+    out = np.full(N, -1, np.int64)
+    for c in range(N):
+        dst = dests[c]
+        if dst < 0:
+            continue
+        dev = A + c
+        if rx[dev, dst] >= sensitivity:           # -inf (out of range) never is
+            out[c] = dst
+            continue
+        tx, ty = P[dst, 0], P[dst, 1]
+        bd = np.inf
+        for a in range(A):
+            if nbr[a, dev] and room[a, dst - A]:
+                # |p_a − p_dst| as np.linalg.norm computes it: sqrt(dx² + dy²) in that order.
+                dx, dy = P[a, 0] - tx, P[a, 1] - ty
+                d = math.sqrt(dx * dx + dy * dy)
+                if d < bd:
+                    out[c] = a
+                    bd = d
+    return out

@@ -11,7 +11,7 @@ import numpy as np
 
 from radio import noise_state
 
-from ._kernels import pattern_selections
+from ._kernels import pattern_selections, push_windows
 from .errors import DesimError
 from .sensing import Observation
 
@@ -161,16 +161,14 @@ class PatternBuilder:
         ids = np.concatenate([obs.sink, obs.source]).astype(np.int64) - A
         out[:, _COL["sink_id"]] = ids[:A]
         out[:, _COL["source_id"]] = ids[A:]
-        self._push(ids)
         # Per window: unique sinks, sink changes, unique sources, source changes (§4.9 order).
-        u, c = self._unique, self._changes
-        block = np.stack([u[:, :A], c[:, :A], u[:, A:], c[:, A:]], axis=1)   # (4, 4, A)
-        out[:, _WINDOW_COLS] = block.reshape(-1, A).T
+        out[:, _WINDOW_COLS] = self._push(ids)
         out[:, _COL["jamming_strength"]] = obs.jam_dbm
         out[:, _COL["noise_state"]] = noise_state(np.asarray(obs.noise_dbm, float))
 
-    def _push(self, ids: np.ndarray) -> None:
-        """Add one step's (2A,) node indices to the ring and the window counts, O(A)."""
+    def _push(self, ids: np.ndarray) -> np.ndarray:
+        """Add one step's (2A,) node indices to the ring and the window counts, O(A) (compiled,
+        `desim._kernels.push_windows`); returns the (A, 16) window columns."""
         if ids.size and ids.min() < 0:
             bad = int(ids.min()) + self.n_agents
             raise ValueError(f"sink/source device {bad} must be a network node (index >= "
@@ -181,39 +179,10 @@ class PatternBuilder:
             grow = int(ids.max()) + 1 - K
             self._counts = np.concatenate(
                 [self._counts, np.zeros(self._counts.shape[:2] + (grow,), np.int32)], axis=2)
-        t = self._t
-        if t >= _RING:
-            # Steady state: when no index changed now and every window's leaving step holds the
-            # same indices with no change, the counts gain and lose the same entries: only the
-            # ring moves on (the usual step; the full update below gives the same state).
-            slots = (t - self._windows) % _RING
-            if (np.array_equal(ids, self._last) and not self._ring_chg[slots].any()
-                    and (self._ring_id[slots] == ids).all()):
-                slot = t % _RING
-                self._ring_id[slot] = ids
-                self._ring_chg[slot] = 0
-                self._t = t + 1
-                return
-        rows = np.arange(ids.size)
-        chg = (ids != self._last).astype(np.int32) if t else np.zeros(ids.size, np.int32)
-        # Add first, remove after: an index that both enters and leaves never touches zero.
-        self._counts[:, rows, ids] += 1
-        self._unique += self._counts[:, rows, ids] == 1
-        self._changes += chg
-        m = len(WINDOWS) if t >= _RING else int(np.searchsorted(self._windows, t, side="right"))
-        # m = windows already full, whose oldest step leaves now
-        if m:
-            slots = (t - self._windows[:m]) % _RING                # read before the slot is reused
-            old = self._ring_id[slots]                             # (m, 2A)
-            wi = np.arange(m)[:, None]
-            self._counts[wi, rows[None, :], old] -= 1
-            self._unique[:m] -= self._counts[wi, rows[None, :], old] == 0
-            self._changes[:m] -= self._ring_chg[slots]
-        slot = t % _RING
-        self._ring_id[slot] = ids
-        self._ring_chg[slot] = chg
-        self._last = ids
-        self._t = t + 1
+        block = push_windows(ids, self._t, self._ring_id, self._ring_chg, self._last,
+                             self._counts, self._unique, self._changes, self._windows)
+        self._t += 1
+        return block
 
     # -- packets and distance parts -----------------------------------------------------------
 

@@ -65,6 +65,14 @@ class Observation:
                                                       self.extra["known_pos"].shape[1])
         return table
 
+    def room_array(self) -> np.ndarray:
+        """`room` as an (A, N) bool array (built once per step)."""
+        arr = self.extra.get("_room_array")
+        if arr is None:
+            arr = self.extra["_room_array"] = np.array(self.room(), bool).reshape(
+                self.n_agents, -1)
+        return arr
+
     def _hop_args(self, rule: str) -> tuple:
         """Arrays of this step for `desim._kernels.next_hops` (built once per observation)."""
         key = "_hop_args_" + rule
@@ -75,7 +83,7 @@ class Observation:
             args = (np.ascontiguousarray(self.nbr, bool),
                     np.ascontiguousarray(self.positions, float),
                     np.ascontiguousarray(self.extra["known_pos"], float),
-                    np.array(self.room(), bool).reshape(self.n_agents, -1), hops,
+                    self.room_array(), hops,
                     rule == "gradient")
             self.extra[key] = args
         return args

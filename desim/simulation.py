@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any, Callable
 
@@ -377,39 +376,19 @@ class Simulation:
 
     def _node_intents(self, obs: Observation) -> list[tuple[int, int, int]]:
         """Each node with waiting packets hands its head packet to the agent in range with room
-        that is closest to the packet's destination (or straight to the destination node).
-        Plain Python over the candidates (ties: the lower agent index)."""
+        that is closest to the packet's destination (or straight to the destination node);
+        compiled (`desim._kernels.handover`)."""
         A = self.A
-        out = []
+        heads = [self.traffic.head(dev) for dev in range(A, self.n)]
+        if max(heads) < 0:
+            return []
         dests = self.traffic.dests
-        room = obs.room()                    # buffer room of this step, per (agent, node)
-        rx = self.channel.mean_rx_dbm
-        pos = None
-        for dev in range(A, self.n):
-            pkt = self.traffic.head(dev)
-            if pkt < 0:
-                continue
-            dst = int(dests[pkt])
-            r = rx.item(dev, dst)
-            if r >= self.sensitivity:            # -inf (out of range) never is
-                out.append((dev, dst, pkt))
-                continue
-            col = dst - A
-            cand = [a for a in np.flatnonzero(obs.nbr[:, dev]).tolist() if room[a][col]]
-            if not cand:
-                continue
-            if pos is None:
-                pos = self.positions.tolist()
-            tx, ty = pos[dst]
-            # |p_a − p_dst| as np.linalg.norm computes it: sqrt(dx² + dy²), summed in that order.
-            best, bd = -1, math.inf
-            for a in cand:
-                dx, dy = pos[a][0] - tx, pos[a][1] - ty
-                d = math.sqrt(dx * dx + dy * dy)
-                if d < bd:
-                    best, bd = a, d
-            out.append((dev, best, pkt))
-        return out
+        dst = np.array([dests[h] if h >= 0 else -1 for h in heads], np.int64)
+        targets = _kernels.handover(dst, self.channel.mean_rx_dbm,
+                                    np.ascontiguousarray(obs.nbr, bool), obs.room_array(),
+                                    np.ascontiguousarray(self.positions), self.sensitivity)
+        return [(A + c, t, h) for c, (t, h) in enumerate(zip(targets.tolist(), heads))
+                if t >= 0]
 
     def _contend(self, step: int, intents: list[tuple[int, int, int]]):
         """CSMA in mini-slots: each sender waits its backoff slot (a SimPy timeout at a fractional
