@@ -8,6 +8,7 @@ import operator
 import numpy as np
 from scipy.spatial import cKDTree
 
+from radio._kernels import row_distances, scatter_rows
 from radio.jammers import Jammers
 from radio.propagation import Db, Dbm, LogDistance, Metres, Shadowing, _finite
 from radio.walls import Walls
@@ -154,22 +155,16 @@ class Channel:
             self._pos[...] = p  # n is small here: one copy beats gather + scatter
         P = self._P
         a = P[idx]
-        u = P[None] - a[:, None]  # (q, n + j, 2), shared by distances and wall orientations
-        d = np.hypot(u[..., 0], u[..., 1])
+        d = row_distances(P, idx)  # (q, n + j): to every device, then to folded jammers
         v = self.path_loss._rx(self.tx_power_dbm, d)
         if self.walls is not None:
             # Sides of unmoved points stay valid across steps; the moved ones are refreshed inside.
+            u = P[None] - a[:, None]  # (q, n + j, 2), wall orientations
             v -= self.walls._rows(a, u, P, self._S, idx)
-        dv = v[:, :n]
-        if d.max() > self.interference_range_m:
-            np.putmask(dv, d[:, :n] > self.interference_range_m, -np.inf)
-        b = self._budget
-        b[idx] = dv
-        b[:, idx] = dv.T
-        b.flat[::n + 1] = -np.inf  # a device does not receive itself (one strided write)
-        dd = d[:, :n]
-        self._dist[idx] = dd  # kept for mean_rx_dbm's link-range cut (read every step by the core)
-        self._dist[:, idx] = dd.T
+        # Rows then columns idx of the budget (-inf beyond interference range and on the
+        # diagonal: a device does not receive itself) and of the distances (kept for
+        # mean_rx_dbm's link-range cut, read every step by the core).
+        scatter_rows(self._budget, self._dist, v, d, idx, self.interference_range_m)
         self._recomputed = q * (n - q) + q * (q - 1) // 2
         if self._fold:
             self._jam_mw[idx] = 10.0 ** ((v[:, n:] + self._jam_delta) / 10.0)

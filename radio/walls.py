@@ -6,6 +6,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiLineString
 
+from radio._kernels import nearest_wall_points
 from radio.propagation import Metres
 
 __all__ = ["Walls"]
@@ -280,15 +281,10 @@ class Walls:
         n = p.shape[0]
         if len(self) == 0:
             return np.full(n, np.inf), np.zeros((n, 2))
-        px, py = p[:, 0:1], p[:, 1:2]
-        d2, qx, qy = _segment_point_sq(px, py, self._cx, self._cy, self._wx, self._wy, self._ww)
-        w = np.argmin(d2, axis=1)
-        r = np.arange(n)
-        dist = np.sqrt(d2[r, w])
-        vec = np.stack([qx[r, w] - p[:, 0], qy[r, w] - p[:, 1]], axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            unit = np.where(dist[:, None] > 0, vec / dist[:, None], 0.0)
-        return dist, unit
+        # Per point, compiled (radio._kernels.nearest_wall_points): the projection onto each
+        # wall clipped to the segment, the closest (ties: lower wall index).
+        return nearest_wall_points(np.ascontiguousarray(p), self._cx, self._cy, self._wx,
+                                   self._wy, self._ww)
 
     def motion_clear(self, start, end, radius: Metres) -> np.ndarray:
         """Whether a disc of `radius` swept from start[i] to end[i] touches no wall: (n,) bool.

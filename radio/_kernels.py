@@ -1,0 +1,83 @@
+"""Compiled geometry loops of the radio package (numba, cached on disk after the first compile).
+
+Same contract as desim/_kernels.py: IEEE arithmetic, comparisons and sqrt only, no fast-math,
+so every value equals the array formulation it replaces to the last bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["nearest_wall_points"]
+
+
+@numba.njit(cache=True, nogil=True)
+def nearest_wall_points(p, cx, cy, wx, wy, ww):
+    """Distance (n,) from each point to its nearest wall point and the unit vector (n, 2)
+    toward it ((0, 0) on a wall); walls are segments c + t·w, t in [0, 1], ww = |w|² (a
+    zero-length wall is a point). Ties go to the lower wall index (radio.walls.Walls
+    .distance_to_nearest)."""
+    n = p.shape[0]
+    k = cx.shape[0]
+    dist = np.empty(n)
+    unit = np.zeros((n, 2))
+    for i in range(n):
+        px, py = p[i, 0], p[i, 1]
+        best = np.inf
+        bx = by = 0.0
+        for w in range(k):
+            num = (px - cx[w]) * wx[w] + (py - cy[w]) * wy[w]
+            t = num / ww[w] if ww[w] != 0 else 0.0
+            if not np.isfinite(t):
+                t = 0.0                              # nan_to_num
+            t = t if t > 0.0 else 0.0                # clip to [0, 1] as np.clip does
+            t = t if t < 1.0 else 1.0
+            qx = cx[w] + t * wx[w]
+            qy = cy[w] + t * wy[w]
+            d2 = (qx - px) * (qx - px) + (qy - py) * (qy - py)
+            if d2 < best or w == 0:
+                best = d2
+                bx, by = qx, qy
+        d = math.sqrt(best)
+        dist[i] = d
+        if d > 0:
+            unit[i, 0] = (bx - px) / d
+            unit[i, 1] = (by - py) / d
+    return dist, unit
+
+
+@numba.njit(cache=True, nogil=True)
+def row_distances(P, idx):
+    """(q, m) distances |P[j] − P[idx[i]]| (np.hypot of the coordinate differences)."""
+    q, m = idx.shape[0], P.shape[0]
+    d = np.empty((q, m))
+    for i in range(q):
+        ax, ay = P[idx[i], 0], P[idx[i], 1]
+        for j in range(m):
+            d[i, j] = math.hypot(P[j, 0] - ax, P[j, 1] - ay)
+    return d
+
+
+@numba.njit(cache=True, nogil=True)
+def scatter_rows(budget, dist, v, d, idx, reach):
+    """Write the recomputed rows of the dense (n, n) budget and distances, in place: rows idx
+    then columns idx (the column write wins where both ends moved), -inf beyond ``reach`` m and
+    on the diagonal (radio.channel.Channel._update_dense)."""
+    n = budget.shape[0]
+    q = idx.shape[0]
+    for i in range(q):
+        r = idx[i]
+        for j in range(n):
+            x = v[i, j] if d[i, j] <= reach else -np.inf
+            budget[r, j] = x
+            dist[r, j] = d[i, j]
+    for i in range(q):
+        c = idx[i]
+        for j in range(n):
+            budget[j, c] = v[i, j] if d[i, j] <= reach else -np.inf
+            dist[j, c] = d[i, j]
+    for j in range(n):
+        budget[j, j] = -np.inf
