@@ -477,3 +477,55 @@ def handover(dests, rx, nbr, room, P, sensitivity):
                     out[c] = a
                     bd = d
     return out
+
+
+@_jit
+def observe_pairs(nbr, P, known, heads, pdest, porigin, sink, source, by_dest):
+    """The per-agent sensing memory of one step (desim.sensing.Sensing.observe), in place:
+    nodes heard are where they are (``known``), a held head packet sets the agent's handled
+    pair (``sink``, ``source``). Returns the served pair (copies) and, per agent, the
+    destination it holds most packets for when that differs from the served sink (-1 else:
+    the caller looks the matching packet up in the agent's queue)."""
+    A = nbr.shape[0]
+    N = known.shape[1]
+    serve_sink = np.empty(A, np.int64)
+    serve_source = np.empty(A, np.int64)
+    maj = np.full(A, -1, np.int64)
+    for a in range(A):
+        for c in range(N):
+            if nbr[a, A + c]:
+                known[a, c, 0] = P[A + c, 0]
+                known[a, c, 1] = P[A + c, 1]
+        h = heads[a]
+        if h >= 0:
+            sink[a] = pdest[h]
+            source[a] = porigin[h]
+        serve_sink[a] = sink[a]
+        serve_source[a] = source[a]
+        top = 0
+        best = 0
+        for c in range(N):                        # first maximum, as argmax
+            if by_dest[a, c] > by_dest[a, best]:
+                best = c
+        top = by_dest[a, best] if N else 0
+        if top > 0 and best + A != serve_sink[a]:
+            maj[a] = best + A
+    return serve_sink, serve_source, maj
+
+
+@_jit
+def assumed_positions(known, P, devs):
+    """(k, 2): where agent a assumes device devs[a] is — a node at its remembered position, an
+    agent where it is (desim.sensing.Observation.sink_pos_for for agents 0..k−1)."""
+    k = devs.shape[0]
+    A = known.shape[0]
+    out = np.empty((k, 2))
+    for a in range(k):
+        d = devs[a]
+        if d >= A:
+            out[a, 0] = known[a, d - A, 0]
+            out[a, 1] = known[a, d - A, 1]
+        else:
+            out[a, 0] = P[d, 0]
+            out[a, 1] = P[d, 1]
+    return out

@@ -114,10 +114,14 @@ class Observation:
         -1 where nothing can go. The next hop depends only on the destination, so at most two
         `next_hops` evaluations are made whatever the buffer holds."""
         agents = np.ascontiguousarray(agents, np.int64)
-        queues = self.extra["queues"]
-        pad = [-1] * depth
-        queued = np.array([(list(islice(queues[a], depth)) + pad)[:depth]
-                           for a in agents.tolist()], np.int64).reshape(len(agents), depth)
+        table = self.extra.get("queued")          # the kernel's Traffic.queued
+        if table is not None:
+            queued = table(depth)[agents]
+        else:
+            queues = self.extra["queues"]
+            pad = [-1] * depth
+            queued = np.array([(list(islice(queues[a], depth)) + pad)[:depth]
+                               for a in agents.tolist()], np.int64).reshape(len(agents), depth)
         return _kernels.greedy_forward(agents, np.ascontiguousarray(self.head[agents], np.int64),
                                        queued, np.ascontiguousarray(self.packet_dest, np.int64),
                                        *self._hop_args(rule))
@@ -185,54 +189,43 @@ class Sensing:
 
     def observe(self, step, positions, neighbours, fill, heads, packet_origin, packet_dest,
                 walls_sense, jam_sense, noise_dbm, buffer, max_speed, lidar_range,
-                queues, room_for, by_dest, room_table=None) -> Observation:
+                queues, room_for, by_dest, room_table=None, queued=None) -> Observation:
         """Build the step's observation from its neighbour arrays (see `neighbours`).
 
         ``room_for``: `Traffic.room_for`; ``room_table``: optionally `Traffic.room_table`, the
-        same answers for every (agent, node) at once (the next-hop searches read it)."""
+        same answers for every (agent, node) at once (the next-hop searches read it);
+        ``queued``: optionally `Traffic.queued`, the agents' first packets as an array."""
         A = self.n_agents
         nbr, nbr_rx, nbr_dist = neighbours
-        node_seen = nbr[:, A:]
-        if node_seen.any():
-            ai, ni = np.nonzero(node_seen)
-            self.known_pos[ai, ni] = positions[A + ni]
-        # Per agent in plain Python (a handful): the handled packet's pair, then the pair served.
-        dest_of, origin_of = packet_dest, packet_origin
-        sink = self.sink.tolist()
-        source = self.source.tolist()
-        for a, h in enumerate(np.asarray(heads).tolist()):
-            if h >= 0:
-                sink[a] = int(dest_of[h])
-                source[a] = int(origin_of[h])
-        self.sink[:] = sink
-        self.source[:] = source
-        # The pair an agent serves (spacing): the destination it holds most packets for, so an
-        # agent carrying mixed traffic does not swing between chains with every new head.
-        serve_sink, serve_source = sink, source             # the memory keeps its own copy
-        for a, row in enumerate(by_dest[:A].tolist()):
-            top = max(row)
-            if top <= 0:
-                continue
-            maj = row.index(top) + A                        # first on ties, as argmax
-            if maj != serve_sink[a]:
+        # Nodes heard refresh the memory; a held head packet sets the handled pair; the pair an
+        # agent serves (spacing) is the destination it holds most packets for, so an agent
+        # carrying mixed traffic does not swing between chains with every new head (compiled,
+        # `desim._kernels.observe_pairs`; the rare queue look-ups here).
+        serve_sink, serve_source, maj = _kernels.observe_pairs(
+            np.ascontiguousarray(nbr, bool), np.ascontiguousarray(positions, float),
+            self.known_pos, np.ascontiguousarray(heads, np.int64),
+            np.ascontiguousarray(packet_dest, np.int64),
+            np.ascontiguousarray(packet_origin, np.int64), self.sink, self.source,
+            np.ascontiguousarray(by_dest, np.int64))
+        if maj.max() >= 0:
+            for a in np.flatnonzero(maj >= 0).tolist():
+                m = maj[a]
                 for pk in queues[a]:
-                    if dest_of[pk] == maj:
-                        serve_sink[a] = maj
-                        serve_source[a] = int(origin_of[pk])
+                    if packet_dest[pk] == m:
+                        serve_sink[a] = m
+                        serve_source[a] = packet_origin[pk]
                         break
-        serve_sink = np.array(serve_sink, np.int64)
-        serve_source = np.array(serve_source, np.int64)
+        P = np.ascontiguousarray(positions, float)
         obs = Observation(
             step=step, n_agents=A, buffer=buffer, max_speed=max_speed, lidar_range=lidar_range,
             positions=positions, nbr=nbr, nbr_dist=nbr_dist, nbr_rx=nbr_rx, fill=fill,
             wall_dist=walls_sense[0], wall_dir=walls_sense[1],
             jam_dbm=jam_sense[0], jam_dir=jam_sense[1], noise_dbm=noise_dbm,
             head=heads, sink=serve_sink, source=serve_source,
-            sink_pos=np.zeros((A, 2)), source_pos=np.zeros((A, 2)),
+            sink_pos=_kernels.assumed_positions(self.known_pos, P, serve_sink),
+            source_pos=_kernels.assumed_positions(self.known_pos, P, serve_source),
             packet_dest=packet_dest, extra={"known_pos": self.known_pos, "queues": queues,
-                                         "room_for": room_for, "room_table": room_table},
+                                         "room_for": room_for, "room_table": room_table,
+                                         "queued": queued},
         )
-        agents = np.arange(A)
-        obs.sink_pos = obs.sink_pos_for(agents, obs.sink)
-        obs.source_pos = obs.sink_pos_for(agents, obs.source)
         return obs

@@ -347,7 +347,7 @@ class Simulation:
             self.traffic.origins, self.traffic.dests, walls_sense, jam_sense,
             self.noise_dbm, self.buffer, self.max_speed, self.lidar_range,
             self.traffic.queues, self.traffic.room_for, self.traffic.by_dest,
-            self.traffic.room_table,
+            self.traffic.room_table, self.traffic.queued,
         )
         obs.extra["stage"] = self.stage
         obs.extra["hops"] = self._hop_matrix

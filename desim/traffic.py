@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import deque
+from itertools import islice
 
 import numpy as np
 
@@ -74,6 +75,7 @@ class Traffic:
         self.stage_acks_left = 0
         self.stage = -1
         self._room: list[list[bool]] | None = None   # room_table, until the next queue change
+        self._queued: dict[int, np.ndarray] = {}     # queued(depth), until the next queue change
 
     # -- packet table ---------------------------------------------------------------------------
     @property
@@ -107,6 +109,7 @@ class Traffic:
         self.fill[origin] += 1
         self.by_dest[origin, dest - self.n_agents] += 1
         self._room = None
+        self._queued.clear()
         return pkt
 
     # -- stages ---------------------------------------------------------------------------------
@@ -135,7 +138,11 @@ class Traffic:
         every other destination of which it holds no packet (`room_for`)."""
         if device >= self.n_agents:
             return True
-        return bool(self.room_for(np.array([device]), np.array([self._dest[pkt]]))[0])
+        # `room_for` of one pair, in plain Python.
+        held = [x > 0 for x in self.by_dest[device].tolist()]
+        empty = self.n_nodes - sum(held)
+        col = int(self._dest[pkt]) - self.n_agents
+        return int(self.fill[device]) + 1 + empty - (not held[col]) <= self.buffer
 
     def room_for(self, agents: np.ndarray, dests: np.ndarray) -> np.ndarray:
         """(k,) bool: agent ``agents[i]`` can take a packet bound for device ``dests[i]``.
@@ -167,6 +174,19 @@ class Traffic:
         self._room = out
         return out
 
+    def queued(self, depth: int) -> np.ndarray:
+        """(A, depth) int64: the first ``depth`` packets in every agent's queue, head first,
+        -1 padded; kept until a queue changes. Read-only."""
+        arr = self._queued.get(depth)
+        if arr is None:
+            pad = [-1] * depth
+            arr = np.array([(list(islice(q, depth)) + pad)[:depth]
+                            for q in self.queues[: self.n_agents]], np.int64)
+            arr = arr.reshape(self.n_agents, depth)
+            arr.setflags(write=False)
+            self._queued[depth] = arr
+        return arr
+
     def head(self, device: int) -> int:
         """The packet at the head of ``device``'s queue, or −1."""
         q = self.queues[device]
@@ -180,6 +200,7 @@ class Traffic:
         """
         self.queues[src].remove(pkt)
         self._room = None
+        self._queued.clear()
         self.fill[src] -= 1
         col = self._dest[pkt] - self.n_agents
         self.by_dest[src, col] -= 1

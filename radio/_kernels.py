@@ -81,3 +81,31 @@ def scatter_rows(budget, dist, v, d, idx, reach):
             dist[j, c] = d[i, j]
     for j in range(n):
         budget[j, j] = -np.inf
+
+
+@numba.njit(cache=True, nogil=True)
+def capture(rx_dbm, snir_db, senders, targets, sensitivity_dbm, snir_threshold_db, broadcast):
+    """(captured (n,), taken (n,)) of radio.channel.Reception: at each device that does not
+    transmit (half duplex), the strongest transmission with rx >= sensitivity and SNIR >=
+    threshold (ties: lower k), -1 if none; taken where it is a broadcast or addressed to j."""
+    m, n = rx_dbm.shape
+    captured = np.full(n, -1, np.intp)
+    taken = np.full(n, -1, np.intp)
+    for j in range(n):
+        sending = False
+        for k in range(m):
+            if senders[k] == j:
+                sending = True
+        if sending:
+            continue
+        best = -1
+        bv = -np.inf
+        for k in range(m):
+            if rx_dbm[k, j] >= sensitivity_dbm and snir_db[k, j] >= snir_threshold_db:
+                if best < 0 or rx_dbm[k, j] > bv:
+                    best = k
+                    bv = rx_dbm[k, j]
+        captured[j] = best
+        if best >= 0 and (targets[best] == broadcast or targets[best] == j):
+            taken[j] = best
+    return captured, taken

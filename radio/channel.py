@@ -8,7 +8,7 @@ import operator
 import numpy as np
 from scipy.spatial import cKDTree
 
-from radio._kernels import row_distances, scatter_rows
+from radio._kernels import capture, row_distances, scatter_rows
 from radio.jammers import Jammers
 from radio.propagation import Db, Dbm, LogDistance, Metres, Shadowing, _finite
 from radio.walls import Walls
@@ -16,7 +16,6 @@ from radio.walls import Walls
 __all__ = ["BROADCAST", "Channel", "StepChannel", "Reception"]
 
 BROADCAST = -1  # target of a transmission addressed to every device
-_SCALAR_N = 32  # up to this many devices, per-device bookkeeping runs as plain Python
 
 
 class Channel:
@@ -471,10 +470,8 @@ class Reception:
                  base_mw: np.ndarray, others: np.ndarray | None, sensitivity_dbm: Dbm,
                  snir_threshold_db: Db) -> None:
         m, n = rx_dbm.shape
-        # One array with a trailing sentinel: index −1 (nothing captured) reads n, no device.
-        tx = np.array(targets + [n], dtype=np.intp)
         self.senders = np.array(senders, dtype=np.intp)
-        self.targets = tx[:m]
+        self.targets = np.array(targets, dtype=np.intp)
         self.rx_dbm = rx_dbm
         self._success = None
         self._rx_mw = None
@@ -486,22 +483,10 @@ class Reception:
         interference = base_mw if others is None else base_mw + others @ self.rx_mw
         # rx − 10·log10(I) is 10·log10(P / I) without a log of 0 where k does not reach j.
         self.snir_db = rx_dbm - 10.0 * np.log10(interference)
-        ok = (rx_dbm >= sensitivity_dbm) & (self.snir_db >= snir_threshold_db)
-        ok[:, self.senders] = False  # half duplex: a transmitting device receives nothing
-        if m == 1:
-            captured = np.where(ok[0], 0, -1)
-        else:
-            best = np.where(ok, rx_dbm, -np.inf).argmax(axis=0)
-            captured = np.where(ok.any(axis=0), best, -1)
-        self.captured = captured
-        if n <= _SCALAR_N:
-            # A few devices: a list comprehension beats five small numpy passes.
-            t = tx.tolist()
-            self.taken = np.array([c if c >= 0 and (t[c] == BROADCAST or t[c] == j) else -1
-                                   for j, c in enumerate(captured.tolist())], dtype=np.intp)
-        else:
-            tgt = tx[captured]
-            self.taken = np.where((tgt == BROADCAST) | (tgt == np.arange(n)), captured, -1)
+        # Per device (compiled, radio._kernels.capture): decodable = not transmitting (half
+        # duplex), rx >= sensitivity and SNIR >= threshold; the strongest such is captured.
+        self.captured, self.taken = capture(rx_dbm, self.snir_db, self.senders, self.targets,
+                                            sensitivity_dbm, snir_threshold_db, BROADCAST)
 
     @property
     def rx_mw(self) -> np.ndarray:
