@@ -50,17 +50,18 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
     agents = np.ascontiguousarray(agents, np.int64)
     pos = obs.positions
     A = obs.n_agents
-    v, both = spacing_targets(
+    v, both, near = spacing_targets(
         np.ascontiguousarray(pos, float), np.ascontiguousarray(obs.nbr, bool),
         np.ascontiguousarray(obs.nbr_dist, float), agents, obs.sink_pos[agents],
         obs.source_pos[agents], np.ascontiguousarray(obs.sink[agents], np.int64),
-        np.ascontiguousarray(obs.source[agents], np.int64), A, float(obs.max_speed), float(dt))
+        np.ascontiguousarray(obs.source[agents], np.int64), A, float(obs.max_speed), float(dt),
+        float(params.separation_m))
     if linked is not None:
         linked.append(both)
-    # Separation among swarm neighbours.
-    d = obs.nbr_dist[agents, :A]
-    close = d < params.separation_m
-    if close.any():
+    # Separation among swarm neighbours (rare: only when some are that close).
+    if near:
+        d = obs.nbr_dist[agents, :A]
+        close = d < params.separation_m
         me = pos[agents]
         diff = me[:, None, :] - pos[None, :A, :]
         with np.errstate(invalid="ignore"):

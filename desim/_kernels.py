@@ -102,15 +102,20 @@ def _ward(P, nbr_a, nd_a, a, ax, ay, anchor_dev, A):
 
 @_jit
 def spacing_targets(P, nbr, nbr_dist, agents, sink_pos, src_pos, sinks, sources, A,
-                    max_speed, dt):
+                    max_speed, dt, separation):
     """MB-1's chain rule for `agents`: velocity (k, 2) toward the midpoint of the source-ward and
     sink-ward neighbours (else the sink, else the source) at up to max_speed without overshoot,
-    and (k,) "linked both ways"; separation is the caller's (behaviours.spacing)."""
+    (k,) "linked both ways", and whether any agent is within ``separation`` of a swarm
+    neighbour (the separation push is then the caller's, behaviours.spacing)."""
     k = agents.shape[0]
     v = np.zeros((k, 2))
     both = np.zeros(k, np.bool_)
+    close = False
     for i in range(k):
         a = agents[i]
+        for j in range(A):
+            if nbr_dist[a, j] < separation:
+                close = True
         sw = _ward(P, nbr[a], nbr_dist[a], a, sink_pos[i, 0], sink_pos[i, 1], sinks[i], A)
         rw = _ward(P, nbr[a], nbr_dist[a], a, src_pos[i, 0], src_pos[i, 1], sources[i], A)
         if sw >= 0 and rw >= 0:
@@ -129,7 +134,7 @@ def spacing_targets(P, nbr, nbr_dist, agents, sink_pos, src_pos, sinks, sources,
             speed = min(max_speed, d / dt)
             v[i, 0] = x / m * speed
             v[i, 1] = y / m * speed
-    return v, both
+    return v, both, close
 
 
 @_jit
@@ -528,4 +533,60 @@ def assumed_positions(known, P, devs):
         else:
             out[a, 0] = P[d, 0]
             out[a, 1] = P[d, 1]
+    return out
+
+
+@_jit
+def lidar_view(wd, wdir, lidar_range):
+    """Wall distance (A,) and direction (A, 2) as LIDAR senses them: inf and (0, 0) beyond
+    ``lidar_range``."""
+    A = wd.shape[0]
+    d = np.empty(A)
+    u = np.empty((A, 2))
+    for a in range(A):
+        if wd[a] > lidar_range:
+            d[a] = np.inf
+            u[a, 0] = u[a, 1] = 0.0
+        else:
+            d[a] = wd[a]
+            u[a, 0], u[a, 1] = wdir[a, 0], wdir[a, 1]
+    return d, u
+
+
+@_jit
+def strongest_direction(pw, jpos, pos):
+    """Unit vector (A, 2) from each agent toward its strongest jammer (``pw`` (A, J) dBm, -inf
+    for inactive; ties: the lower index), (0, 0) where none is active or it sits on the agent
+    (desim.simulation.Simulation._geometry)."""
+    A, J = pw.shape
+    out = np.zeros((A, 2))
+    for a in range(A):
+        best = 0
+        for j in range(1, J):
+            if pw[a, j] > pw[a, best]:
+                best = j
+        if J == 0 or not np.isfinite(pw[a, best]):
+            continue
+        vx, vy = jpos[best, 0] - pos[a, 0], jpos[best, 1] - pos[a, 1]
+        norm = math.sqrt(vx * vx + vy * vy)
+        if norm > 0:
+            m = max(norm, 1e-12)
+            out[a, 0], out[a, 1] = vx / m, vy / m
+    return out
+
+
+@_jit
+def room_table(fill, by_dest, A, buffer):
+    """(A, N) bool: agent j can take a packet bound for node A + c under the buffer reservation
+    of desim.traffic.Traffic.room_for (fill + 1 + other destinations held none of ≤ buffer)."""
+    N = by_dest.shape[1]
+    out = np.empty((A, N), np.bool_)
+    for j in range(A):
+        empty = 0
+        for c in range(N):
+            if by_dest[j, c] <= 0:
+                empty += 1
+        for c in range(N):
+            others = empty - (1 if by_dest[j, c] <= 0 else 0)
+            out[j, c] = fill[j] + 1 + others <= buffer
     return out

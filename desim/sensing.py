@@ -56,21 +56,20 @@ class Observation:
 
     # -- forwarding ----------------------------------------------------------------------------
 
-    def room(self) -> list:
-        """room[j][c]: agent j can take a packet bound for node A + c (`Traffic.room_for` of
-        every pair; from the kernel's `Traffic.room_table` when given). Built once per step."""
-        table = self.extra.get("_room")
-        if table is None:
-            table = self.extra["_room"] = _room_table(self, self.n_agents,
-                                                      self.extra["known_pos"].shape[1])
-        return table
-
     def room_array(self) -> np.ndarray:
-        """`room` as an (A, N) bool array (built once per step)."""
+        """(A, N) bool: ``[j, c]`` agent j can take a packet bound for node A + c
+        (`Traffic.room_for` of every pair; the kernel's `Traffic.room_table` when given)."""
         arr = self.extra.get("_room_array")
         if arr is None:
-            arr = self.extra["_room_array"] = np.array(self.room(), bool).reshape(
-                self.n_agents, -1)
+            table = self.extra.get("room_table")
+            if table is not None:
+                arr = table()
+            else:
+                A, N = self.n_agents, self.extra["known_pos"].shape[1]
+                arr = np.asarray(self.extra["room_for"](
+                    np.repeat(np.arange(A), N), np.tile(np.arange(A, A + N), A)),
+                    bool).reshape(A, N)
+            self.extra["_room_array"] = arr
         return arr
 
     def _hop_args(self, rule: str) -> tuple:
@@ -138,16 +137,6 @@ class Observation:
         pos = self.positions[dest].copy()
         pos[is_node] = known[agents[is_node], dest[is_node] - A]
         return pos
-
-
-def _room_table(obs: Observation, A: int, N: int) -> list:
-    """room[j][c]: agent j can take a packet bound for node A + c (`Traffic.room_for`)."""
-    table = obs.extra.get("room_table")
-    if table is not None:
-        return table()
-    room_for = obs.extra["room_for"]
-    ag = np.repeat(np.arange(A), N)
-    return np.asarray(room_for(ag, np.tile(np.arange(A, A + N), A)), bool).reshape(A, N).tolist()
 
 
 class Sensing:

@@ -128,6 +128,7 @@ class Simulation:
         self.positions[A:] = np.array([nd.position for nd in sc.nodes], float)
         self.positions[:A] = self._place_agents(self.streams.placement)
         self.active_jammers = np.zeros(len(self.jammer_ids), bool)
+        self._jamming = False          # some jammer is active
         self.noise_dbm = np.full(A, self.noise_floor)
         self.undecoded_dbm = np.full(A, -np.inf)
         self.loud_dir = np.zeros((A, 2))
@@ -219,6 +220,7 @@ class Simulation:
         self.traffic.start_stage(index, int(st.packets), out, inn, self.streams.traffic)
         active = set(st.jammers_active)
         self.active_jammers = np.array([j in active for j in self.jammer_ids], bool)
+        self._jamming = bool(self.active_jammers.any())
         self.shadowing.reset()
         self.sensing.set_default_pair(_primary_pair(out, inn))
         self._pair = tuple(self.A + i for i in _primary_pair(out, inn))
@@ -304,16 +306,13 @@ class Simulation:
         pos = self.positions[:A]
         wd, wdir = self.walls.distance_to_nearest(pos)
         self._wall_d, self._wall_dir = wd, wdir     # unclipped, for the move phase
-        far = wd > self.lidar_range
-        wd = np.where(far, np.inf, wd)
-        wdir = np.where(far[:, None], 0.0, wdir)
-        if len(self.jammer_ids) and self.active_jammers.any():
-            jmw, idx = self.jammers.sensed(pos, self.active_jammers)
+        wd, wdir = _kernels.lidar_view(wd, wdir, self.lidar_range)
+        if self._jamming:
+            # The summed power of the active jammers and the direction of the strongest.
+            pw = self.jammers.power_dbm_at(pos, self.active_jammers)
             with np.errstate(divide="ignore"):
-                jdbm = 10.0 * np.log10(jmw)
-            vec = self.jammers.positions[np.maximum(idx, 0)] - pos
-            norm = np.linalg.norm(vec, axis=1, keepdims=True)
-            jdir = np.where((idx[:, None] >= 0) & (norm > 0), vec / np.maximum(norm, 1e-12), 0.0)
+                jdbm = 10.0 * np.log10(np.power(10.0, pw / 10.0).sum(axis=1))
+            jdir = _kernels.strongest_direction(pw, self.jammers.positions, pos)
         else:
             jdbm = np.full(A, -np.inf)
             jdir = np.zeros((A, 2))
@@ -495,7 +494,7 @@ class Simulation:
                     alt = pos[blocked] + vt * self.dt - 1e-3 * nrm
                     ok2 = self.walls.motion_clear(pos[blocked], alt, r)
                     new[blocked] = np.where(ok2[:, None], alt, pos[blocked])
-        if np.any(new != pos):
+        if (new != pos).any():
             self.positions[:A] = new
             self._pos_version += 1
 

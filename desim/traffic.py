@@ -7,6 +7,7 @@ from itertools import islice
 
 import numpy as np
 
+from . import _kernels
 from .errors import DesimError
 
 __all__ = ["ACK", "DATA", "Traffic", "draw_pairs"]
@@ -74,7 +75,7 @@ class Traffic:
         self.stage_data_left = 0
         self.stage_acks_left = 0
         self.stage = -1
-        self._room: list[list[bool]] | None = None   # room_table, until the next queue change
+        self._room: np.ndarray | None = None         # room_table, until the next queue change
         self._queued: dict[int, np.ndarray] = {}     # queued(depth), until the next queue change
 
     # -- packet table ---------------------------------------------------------------------------
@@ -158,21 +159,14 @@ class Traffic:
         others_empty = (~held).sum(axis=1) - (~held[np.arange(len(agents)), col]).astype(int)
         return self.fill[agents] + 1 + others_empty <= self.buffer
 
-    def room_table(self) -> list[list[bool]]:
-        """``room[j][c]``: agent j can take a packet bound for node ``n_agents + c``, for every
-        agent and node (`room_for` of all pairs, as plain lists for per-step searches). O(A·N),
-        kept until a queue changes. Read-only."""
-        if self._room is not None:
-            return self._room
-        N, buf = self.n_nodes, self.buffer
-        out = []
-        for f, bd in zip(self.fill[: self.n_agents].tolist(),
-                         self.by_dest[: self.n_agents].tolist()):
-            held = [x > 0 for x in bd]
-            empty = N - sum(held)                   # destinations of which it holds nothing
-            out.append([f + 1 + empty - (not h) <= buf for h in held])
-        self._room = out
-        return out
+    def room_table(self) -> np.ndarray:
+        """(A, N) bool: ``[j, c]`` agent j can take a packet bound for node ``n_agents + c``
+        (`room_for` of every agent and node at once, compiled); kept until a queue changes.
+        Read-only."""
+        if self._room is None:
+            self._room = _kernels.room_table(self.fill, self.by_dest, self.n_agents, self.buffer)
+            self._room.setflags(write=False)
+        return self._room
 
     def queued(self, depth: int) -> np.ndarray:
         """(A, depth) int64: the first ``depth`` packets in every agent's queue, head first,

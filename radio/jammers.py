@@ -98,17 +98,6 @@ class Jammers:
         """Summed power of the active jammers at each point in mW: (n,). O(n·j·k)."""
         return np.power(10.0, self.power_dbm_at(points, active) / 10.0).sum(axis=1)
 
-    def sensed(self, points, active) -> tuple[np.ndarray, np.ndarray]:
-        """`total_mw_at` and the index of `strongest` at once, from one evaluation of the
-        jammers' powers: (total mW (n,), index (n,) int, -1 where no jammer is active)."""
-        pw = self.power_dbm_at(points, active)
-        total = np.power(10.0, pw / 10.0).sum(axis=1)
-        n = pw.shape[0]
-        if pw.shape[1] == 0:
-            return total, np.full(n, -1, dtype=np.intp)
-        idx = np.argmax(pw, axis=1)
-        return total, np.where(np.isfinite(pw[np.arange(n), idx]), idx, -1)
-
     def strongest(self, points, active) -> tuple[np.ndarray, np.ndarray]:
         """The strongest active jammer at each point and its power.
 
