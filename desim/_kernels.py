@@ -590,3 +590,21 @@ def room_table(fill, by_dest, A, buffer):
             others = empty - (1 if by_dest[j, c] <= 0 else 0)
             out[j, c] = fill[j] + 1 + others <= buffer
     return out
+
+
+@_jit
+def noise_states(x, edges, top):
+    """(A,) float64 noise state of each sensed power (radio.noise.noise_state: the number of
+    edges at or below it, plus one above ``top``); -1 for NaN (the caller raises)."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        v = x[i]
+        if np.isnan(v):
+            out[i] = -1.0
+            continue
+        s = 0
+        for e in edges:
+            if e <= v:
+                s += 1
+        out[i] = s + (1 if v > top else 0)
+    return out

@@ -10,8 +10,9 @@ from typing import TYPE_CHECKING, Any, Mapping
 import numpy as np
 
 from radio import noise_state
+from radio.noise import _TOP_EDGE_DBM, NOISE_STATE_EDGES_DBM
 
-from ._kernels import pattern_selections, push_windows
+from ._kernels import noise_states, pattern_selections, push_windows
 from .errors import DesimError
 from .sensing import Observation
 
@@ -72,6 +73,7 @@ PARTS: Mapping[str, tuple[int, int]] = MappingProxyType(
     {"network": (0, 21), "packets": (21, 34), "distance": (34, 49)})
 """Half-open component index range [start, stop) of each DHGN part."""
 
+_NOISE_EDGES = np.array(NOISE_STATE_EDGES_DBM, float)   # ascending
 _COL = MappingProxyType({name: i for i, (name, _) in enumerate(PATTERN_COMPONENTS)})
 _RING = max(WINDOWS)
 # Relative slack of the ±45° test so a neighbour exactly on the edge is inside despite rounding.
@@ -164,7 +166,11 @@ class PatternBuilder:
         # Per window: unique sinks, sink changes, unique sources, source changes (§4.9 order).
         out[:, _WINDOW_COLS] = self._push(ids)
         out[:, _COL["jamming_strength"]] = obs.jam_dbm
-        out[:, _COL["noise_state"]] = noise_state(np.asarray(obs.noise_dbm, float))
+        noise = np.ascontiguousarray(obs.noise_dbm, float)
+        states = noise_states(noise, _NOISE_EDGES, _TOP_EDGE_DBM)
+        if states.min() < 0:
+            noise_state(noise)                       # raises: NaN is not a power
+        out[:, _COL["noise_state"]] = states
 
     def _push(self, ids: np.ndarray) -> np.ndarray:
         """Add one step's (2A,) node indices to the ring and the window counts, O(A) (compiled,
