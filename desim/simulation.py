@@ -365,11 +365,12 @@ class Simulation:
         self.velocity = dec.velocity
         intents: list[tuple[int, int, int]] = []
         bcast = self.controller.broadcasting(obs.step)
-        for a in range(A):
-            if bcast[a]:
+        for a, b, t, p in zip(range(A), np.asarray(bcast).tolist(),
+                              np.asarray(dec.target).tolist(), np.asarray(dec.packet).tolist()):
+            if b:
                 intents.append((a, radio.BROADCAST, -1))
-            elif dec.target[a] != NO_TX and dec.packet[a] >= 0:
-                intents.append((a, int(dec.target[a]), int(dec.packet[a])))
+            elif t != NO_TX and p >= 0:
+                intents.append((a, int(t), int(p)))
         intents.extend(self._node_intents(obs))
         return intents
 
@@ -423,13 +424,14 @@ class Simulation:
         self.transmissions = len(started)
         A = self.A
         rec = ch.resolve()
+        taken = rec.taken.tolist()
         for k, (snd, tgt, pkt) in enumerate(started):
             if tgt == radio.BROADCAST:
                 payload = self.controller.belief(snd)
                 for r in rec.decoded_by(k):
                     if r < A:
                         self.controller.receive_belief(int(r), payload)
-            elif rec.taken[tgt] == k and self.traffic.has_room(tgt, pkt):
+            elif taken[tgt] == k and self.traffic.has_room(tgt, pkt):
                 self.traffic.transfer(pkt, snd, tgt)
         self._hearing(rec)
 
