@@ -135,7 +135,12 @@ class Simulation:
         self.velocity = np.zeros((A, 2))
         self._pos_version = 0
         self._geom_key = None
-        self._base_key = None          # (channel generation, jammers) of _base_mw
+        self._base_key = None          # (channel generation or None, jammers) of _base_mw
+        # Sensed with no walls: distance inf, direction (0, 0) (shared, read-only).
+        self._no_walls = (np.full(A, np.inf), np.zeros((A, 2)))
+        for arr in self._no_walls:
+            arr.setflags(write=False)
+        self._wall_d, self._wall_dir = self._no_walls
         self._base_mw = np.zeros(A)    # floor + active jammers at each agent, mW (via dBm)
 
         # -- traffic ----------------------------------------------------------------------------
@@ -304,9 +309,12 @@ class Simulation:
             nb = self.sensing.neighbours(self.positions, self._links)
         self._hops = None
         pos = self.positions[:A]
-        wd, wdir = self.walls.distance_to_nearest(pos)
-        self._wall_d, self._wall_dir = wd, wdir     # unclipped, for the move phase
-        wd, wdir = _kernels.lidar_view(wd, wdir, self.lidar_range)
+        if self.has_walls:
+            wd, wdir = self.walls._nearest(pos)     # positions validated by the channel
+            self._wall_d, self._wall_dir = wd, wdir     # unclipped, for the move phase
+            wd, wdir = _kernels.lidar_view(wd, wdir, self.lidar_range)
+        else:
+            wd, wdir = self._no_walls                 # inf and (0, 0), never written
         if self._jamming:
             # The summed power of the active jammers and the direction of the strongest.
             pw = self.jammers.power_dbm_at(pos, self.active_jammers)
@@ -444,7 +452,8 @@ class Simulation:
         Per agent compiled (`desim._kernels.hearing`): sums run in transmission order as
         numpy's column sum does; the dB conversions stay numpy ufuncs."""
         A = self.A
-        key = (self.channel._gen, self.active_jammers.tobytes())
+        # With no jammer active the noise is the floor wherever the agents are.
+        key = (self.channel._gen if self._jamming else None, self.active_jammers.tobytes())
         if self._base_key != key:
             self._base_mw = 10.0 ** (self.channel.noise_dbm(self.active_jammers)[:A] / 10.0)
             self._base_key = key
@@ -457,8 +466,8 @@ class Simulation:
             loud = np.zeros((A, 2))
         else:
             total, undecoded, loud = _kernels.hearing(
-                rec.rx_mw, rec.senders.astype(np.int64), rec.captured.astype(np.int64), base_mw,
-                floor_mw, np.ascontiguousarray(self.positions), A)
+                rec.rx_mw, np.asarray(rec.senders, np.int64), np.asarray(rec.captured, np.int64),
+                base_mw, floor_mw, np.ascontiguousarray(self.positions), A)
         with np.errstate(divide="ignore"):
             self.noise_dbm = 10.0 * np.log10(total)
             self.undecoded_dbm = 10.0 * np.log10(np.maximum(undecoded, 0.0))

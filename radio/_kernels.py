@@ -109,3 +109,21 @@ def capture(rx_dbm, snir_db, senders, targets, sensitivity_dbm, snir_threshold_d
         if best >= 0 and (targets[best] == broadcast or targets[best] == j):
             taken[j] = best
     return captured, taken
+
+
+@numba.njit(cache=True, nogil=True)
+def beacon_rows(budget, dist, need, k):
+    """(decoded, rx_dbm, distance), each (k, n): receiver r < k decodes sender s when
+    ``budget[s, r] >= need[r]``; -inf and inf where it does not (radio.channel.Channel
+    .beacon_matrix)."""
+    n = budget.shape[0]
+    ok = np.zeros((k, n), np.bool_)
+    rx = np.full((k, n), -np.inf)
+    d = np.full((k, n), np.inf)
+    for r in range(k):
+        for s in range(n):
+            if budget[s, r] >= need[r]:
+                ok[r, s] = True
+                rx[r, s] = budget[s, r]
+                d[r, s] = dist[r, s]
+    return ok, rx, d

@@ -8,7 +8,7 @@ import operator
 import numpy as np
 from scipy.spatial import cKDTree
 
-from radio._kernels import capture, row_distances, scatter_rows
+from radio._kernels import beacon_rows, capture, row_distances, scatter_rows
 from radio.jammers import Jammers
 from radio.propagation import Db, Dbm, LogDistance, Metres, Shadowing, _finite
 from radio.walls import Walls
@@ -153,11 +153,11 @@ class Channel:
         else:
             self._pos[...] = p  # n is small here: one copy beats gather + scatter
         P = self._P
-        a = P[idx]
         d = row_distances(P, idx)  # (q, n + j): to every device, then to folded jammers
         v = self.path_loss._rx(self.tx_power_dbm, d)
         if self.walls is not None:
             # Sides of unmoved points stay valid across steps; the moved ones are refreshed inside.
+            a = P[idx]
             u = P[None] - a[:, None]  # (q, n + j, 2), wall orientations
             v -= self.walls._rows(a, u, P, self._S, idx)
         # Rows then columns idx of the budget (-inf beyond interference range and on the
@@ -168,7 +168,7 @@ class Channel:
         if self._fold:
             self._jam_mw[idx] = 10.0 ** ((v[:, n:] + self._jam_delta) / 10.0)
         elif len(self.jammers):
-            self._jam_mw[idx] = 10.0 ** (self.jammers._mean_dbm(a) / 10.0)
+            self._jam_mw[idx] = 10.0 ** (self.jammers._mean_dbm(P[idx]) / 10.0)
 
     def _update_sparse(self, p: np.ndarray, moved: np.ndarray, first: bool) -> None:
         """Rebuild the pair list within link range; reuse budgets of pairs with both ends still."""
@@ -296,11 +296,8 @@ class Channel:
         self._need_positions()
         if not self._dense:
             raise RuntimeError("Channel.beacon_matrix: only for the dense form (n <= dense_max_n)")
-        need = self._noise_mw_dbm(active_jammers)[2]
-        b = self._budget[:, :k]                    # (n, k): sender s at receiver r
-        ok = np.ascontiguousarray((b >= need[:k]).T)
         # _dist is symmetric to the bit (|p_s − p_r| by hypot either way round).
-        return ok, np.where(ok, b.T, -np.inf), np.where(ok, self._dist[:k], np.inf)
+        return beacon_rows(self._budget, self._dist, self._noise_mw_dbm(active_jammers)[2], k)
 
     def beacon_adjacency(self, active_jammers) -> np.ndarray:
         """(n, n) bool, [s, r]: r decodes s's beacon (the links of `beacon_links`); dense only."""

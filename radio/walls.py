@@ -281,9 +281,13 @@ class Walls:
         n = p.shape[0]
         if len(self) == 0:
             return np.full(n, np.inf), np.zeros((n, 2))
-        # Per point, compiled (radio._kernels.nearest_wall_points): the projection onto each
-        # wall clipped to the segment, the closest (ties: lower wall index).
-        return nearest_wall_points(np.ascontiguousarray(p), self._cx, self._cy, self._wx,
+        return self._nearest(p)
+
+    def _nearest(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`distance_to_nearest` of validated points, k >= 1 walls: per point, compiled
+        (radio._kernels.nearest_wall_points), the projection onto each wall clipped to the
+        segment, the closest (ties: lower wall index)."""
+        return nearest_wall_points(np.ascontiguousarray(p, float), self._cx, self._cy, self._wx,
                                    self._wy, self._ww)
 
     def motion_clear(self, start, end, radius: Metres) -> np.ndarray:
