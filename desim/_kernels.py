@@ -608,3 +608,13 @@ def noise_states(x, edges, top):
                 s += 1
         out[i] = s + (1 if v > top else 0)
     return out
+
+
+@_jit
+def round_columns(out, cols, sentinel):
+    """In place: the columns ``cols`` of ``out`` rounded to 0.1 as ndarray.round(1) does
+    (rint(x · 10) / 10), non-finite values (no referent) replaced by ``sentinel``."""
+    for r in range(out.shape[0]):
+        for c in cols:
+            x = out[r, c]
+            out[r, c] = np.rint(x * 10.0) / 10.0 if np.isfinite(x) else sentinel

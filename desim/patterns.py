@@ -12,7 +12,7 @@ import numpy as np
 from radio import noise_state
 from radio.noise import _TOP_EDGE_DBM, NOISE_STATE_EDGES_DBM
 
-from ._kernels import noise_states, pattern_selections, push_windows
+from ._kernels import noise_states, pattern_selections, push_windows, round_columns
 from .errors import DesimError
 from .sensing import Observation
 
@@ -147,8 +147,7 @@ class PatternBuilder:
         self._network(obs, out)
         self._neighbours(obs, out)
         # The parts write raw metres / dBm (±inf for no referent); one rounding pass for all.
-        x = out[:, _ROUND_COLS]
-        out[:, _ROUND_COLS] = np.where(np.isfinite(x), x.round(1), SENTINEL)
+        round_columns(out, _ROUND_COLS, SENTINEL)
         self.latest = out
         return out
 
