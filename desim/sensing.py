@@ -111,7 +111,8 @@ class Observation:
         when the head has none, the first of its first ``depth`` packets bound for another
         destination is tried (so an acknowledgement is not stuck behind data that cannot move).
         -1 where nothing can go. The next hop depends only on the destination, so at most two
-        `next_hops` evaluations are made whatever the buffer holds."""
+        next-hop searches are made per agent whatever the buffer holds (compiled,
+        `desim._kernels.greedy_forward`)."""
         agents = np.ascontiguousarray(agents, np.int64)
         table = self.extra.get("queued")          # the kernel's Traffic.queued
         if table is not None:

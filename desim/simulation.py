@@ -486,6 +486,7 @@ class Simulation:
         new, v, step_len = _kernels.move_agents(
             np.ascontiguousarray(self.velocity, float), np.ascontiguousarray(pos),
             self.max_speed, self.dt, r, w, h)
+        self.velocity = v                  # as commanded after the speed limit and dead band
         # Only agents whose LIDAR wall distance (sensed this step from the same positions) is
         # within reach of this move need the exact swept-disc test; most steps none do.
         if self.has_walls:
