@@ -485,12 +485,14 @@ def handover(dests, rx, nbr, room, P, sensitivity):
 
 
 @_jit
-def observe_pairs(nbr, P, known, heads, pdest, porigin, sink, source, by_dest):
+def observe_pairs(nbr, P, known, heads, pdest, porigin, sink, source, by_dest, queued):
     """The per-agent sensing memory of one step (desim.sensing.Sensing.observe), in place:
     nodes heard are where they are (``known``), a held head packet sets the agent's handled
-    pair (``sink``, ``source``). Returns the served pair (copies) and, per agent, the
-    destination it holds most packets for when that differs from the served sink (-1 else:
-    the caller looks the matching packet up in the agent's queue)."""
+    pair (``sink``, ``source``). Returns the served pair (copies): the destination an agent
+    holds most packets for, with the origin of its first such packet in ``queued`` (each
+    agent's whole queue, -1 padded), and per agent that destination where the queue was not
+    given (``queued`` with no columns) or did not hold it (-1 else: the caller looks it up),
+    and how many such agents there are."""
     A = nbr.shape[0]
     N = known.shape[1]
     serve_sink = np.empty(A, np.int64)
@@ -515,7 +517,20 @@ def observe_pairs(nbr, P, known, heads, pdest, porigin, sink, source, by_dest):
         top = by_dest[a, best] if N else 0
         if top > 0 and best + A != serve_sink[a]:
             maj[a] = best + A
-    return serve_sink, serve_source, maj
+            for j in range(queued.shape[1]):
+                pk = queued[a, j]
+                if pk < 0:
+                    break
+                if pdest[pk] == best + A:
+                    serve_sink[a] = best + A
+                    serve_source[a] = porigin[pk]
+                    maj[a] = -1
+                    break
+    unresolved = 0
+    for a in range(A):
+        if maj[a] >= 0:
+            unresolved += 1
+    return serve_sink, serve_source, maj, unresolved
 
 
 @_jit

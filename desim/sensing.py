@@ -184,20 +184,22 @@ class Sensing:
 
         ``room_for``: `Traffic.room_for`; ``room_table``: optionally `Traffic.room_table`, the
         same answers for every (agent, node) at once (the next-hop searches read it);
-        ``queued``: optionally `Traffic.queued`, the agents' first packets as an array."""
+        ``queued``: optionally `Traffic.queued`, the agents' first packets as an array (an
+        agent holds at most ``buffer``)."""
         A = self.n_agents
         nbr, nbr_rx, nbr_dist = neighbours
         # Nodes heard refresh the memory; a held head packet sets the handled pair; the pair an
         # agent serves (spacing) is the destination it holds most packets for, so an agent
         # carrying mixed traffic does not swing between chains with every new head (compiled,
-        # `desim._kernels.observe_pairs`; the rare queue look-ups here).
-        serve_sink, serve_source, maj = _kernels.observe_pairs(
+        # `desim._kernels.observe_pairs`; queue look-ups here without `queued`).
+        serve_sink, serve_source, maj, unresolved = _kernels.observe_pairs(
             np.ascontiguousarray(nbr, bool), np.ascontiguousarray(positions, float),
             self.known_pos, np.ascontiguousarray(heads, np.int64),
             np.ascontiguousarray(packet_dest, np.int64),
             np.ascontiguousarray(packet_origin, np.int64), self.sink, self.source,
-            np.ascontiguousarray(by_dest, np.int64))
-        if maj.max() >= 0:
+            np.ascontiguousarray(by_dest, np.int64),
+            queued(buffer) if queued is not None else np.zeros((A, 0), np.int64))
+        if unresolved:
             for a in np.flatnonzero(maj >= 0).tolist():
                 m = maj[a]
                 for pk in queues[a]:
