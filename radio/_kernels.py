@@ -127,3 +127,20 @@ def beacon_rows(budget, dist, need, k):
                 rx[r, s] = budget[s, r]
                 d[r, s] = dist[r, s]
     return ok, rx, d
+
+
+@numba.njit(cache=True, nogil=True)
+def moved_rows(p, old):
+    """(indices of the rows of p that differ from old (q,), all of p finite)."""
+    n = p.shape[0]
+    idx = np.empty(n, np.intp)
+    q = 0
+    finite = True
+    for i in range(n):
+        x, y = p[i, 0], p[i, 1]
+        if not (np.isfinite(x) and np.isfinite(y)):
+            finite = False
+        if x != old[i, 0] or y != old[i, 1]:
+            idx[q] = i
+            q += 1
+    return idx[:q], finite

@@ -8,7 +8,7 @@ import operator
 import numpy as np
 from scipy.spatial import cKDTree
 
-from radio._kernels import beacon_rows, capture, row_distances, scatter_rows
+from radio._kernels import beacon_rows, capture, moved_rows, row_distances, scatter_rows
 from radio.jammers import Jammers
 from radio.propagation import Db, Dbm, LogDistance, Metres, Shadowing, _finite
 from radio.walls import Walls
@@ -106,24 +106,26 @@ class Channel:
         p = np.asarray(positions, dtype=float)
         if p.ndim != 2 or p.shape[1] != 2:
             raise ValueError(f"positions: shape {p.shape} must be (n, 2) metres")
-        # One reduction instead of isfinite().all(): NaN and inf survive a sum.
-        if not math.isfinite(p.sum()) and not np.isfinite(p).all():
-            raise ValueError("positions: every coordinate must be finite")
         n = p.shape[0]
         first = n != self._n
         if first:
+            # One reduction instead of isfinite().all(): NaN and inf survive a sum.
+            if not math.isfinite(p.sum()) and not np.isfinite(p).all():
+                raise ValueError("positions: every coordinate must be finite")
             moved = np.ones(n, dtype=bool)
             idx = np.arange(n)
         else:
-            if p.flags.c_contiguous and self._pos.flags.c_contiguous:
-                # Rows compared as one complex number each: one pass instead of != then any().
-                moved = (p.view(np.complex128) != self._pos.view(np.complex128))[:, 0]
-            else:
-                moved = (p != self._pos).any(axis=1)
-            idx = np.flatnonzero(moved)
+            # One compiled pass: the finite check and the rows that moved.
+            idx, finite = moved_rows(np.ascontiguousarray(p), self._pos)
+            if not finite:
+                raise ValueError("positions: every coordinate must be finite")
             if idx.size == 0:
                 self._recomputed = 0
                 return
+            moved = None
+            if not self._dense:
+                moved = np.zeros(n, dtype=bool)
+                moved[idx] = True
         self._n = n
         self._gen += 1
         # With no jammer active the noise is the floor everywhere, whatever moved: keep that one.
