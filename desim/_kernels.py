@@ -633,3 +633,45 @@ def round_columns(out, cols, sentinel):
         for c in cols:
             x = out[r, c]
             out[r, c] = np.rint(x * 10.0) / 10.0 if np.isfinite(x) else sentinel
+
+
+@_jit
+def pattern_network(out, cols, wcols, nbr, sink, source, jam, noise, edges, top, t, ring_id,
+                    ring_chg, last, counts, unique, changes, windows):
+    """The network part of desim.patterns.PatternBuilder.update written into ``out`` (A, 49):
+    neighbourhood size (an agent never counts itself), sink and source node ids, the window
+    statistics (`push_windows`), jamming strength and noise state; ``cols`` = the columns of
+    the first five in that order, ``wcols`` those of the windows. Returns 0, or 1 without
+    touching anything when an id is not a counted node index (the caller grows the counts or
+    raises), or 2 after the update when a noise power is NaN (the caller raises)."""
+    A = out.shape[0]
+    K = counts.shape[2]
+    ids = np.empty(2 * A, np.int64)
+    for a in range(A):
+        ids[a] = sink[a] - A
+        ids[A + a] = source[a] - A
+    for r in range(2 * A):
+        if ids[r] < 0 or ids[r] >= K:
+            return 1
+    for a in range(A):
+        cnt = 0
+        for j in range(nbr.shape[1]):
+            if nbr[a, j]:
+                cnt += 1
+        if nbr[a, a]:
+            cnt -= 1
+        out[a, cols[0]] = cnt
+        out[a, cols[1]] = ids[a]
+        out[a, cols[2]] = ids[A + a]
+        out[a, cols[3]] = jam[a]
+    block = push_windows(ids, t, ring_id, ring_chg, last, counts, unique, changes, windows)
+    for a in range(A):
+        for w in range(wcols.shape[0]):
+            out[a, wcols[w]] = block[a, w]
+    states = noise_states(noise, edges, top)
+    status = 0
+    for a in range(A):
+        out[a, cols[4]] = states[a]
+        if states[a] < 0:
+            status = 2
+    return status

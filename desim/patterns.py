@@ -12,7 +12,8 @@ import numpy as np
 from radio import noise_state
 from radio.noise import _TOP_EDGE_DBM, NOISE_STATE_EDGES_DBM
 
-from ._kernels import noise_states, pattern_selections, push_windows, round_columns
+from ._kernels import (noise_states, pattern_network, pattern_selections, push_windows,
+                       round_columns)
 from .errors import DesimError
 from .sensing import Observation
 
@@ -96,6 +97,8 @@ _HAS_COLS = _cols([f"{k}_{r}_has_packet" for k, r in _SELECTIONS[:6]])
 _FULL_COLS = _cols([f"{k}_{r}_full" for k, r in _SELECTIONS[:6]])
 _DIST_COLS = _cols([f"{k}_{r}_distance" for k, r in _SELECTIONS])
 _RX_COLS = _cols([f"{k}_{r}_rx" for k, r in _SELECTIONS[:6]])
+_NET_COLS = _cols(["neighbourhood_size", "sink_id", "source_id", "jamming_strength",
+                   "noise_state"])
 _NBR_COLS = np.concatenate([_HAS_COLS, _FULL_COLS, _DIST_COLS, _RX_COLS])
 _NBR_COLS.setflags(write=False)
 _WINDOW_COLS = _cols([f"{q}_{w}" for w in WINDOWS for q in (
@@ -144,7 +147,19 @@ class PatternBuilder:
         if obs.n_agents != A:
             raise ValueError(f"obs.n_agents: {obs.n_agents} must equal the builder's {A}")
         out = np.empty((A, N_COMPONENTS), np.float64)
-        self._network(obs, out)
+        noise = np.ascontiguousarray(obs.noise_dbm, float)
+        status = pattern_network(
+            out, _NET_COLS, _WINDOW_COLS, np.ascontiguousarray(obs.nbr, bool),
+            np.ascontiguousarray(obs.sink, np.int64), np.ascontiguousarray(obs.source, np.int64),
+            np.ascontiguousarray(obs.jam_dbm, float), noise, _NOISE_EDGES, _TOP_EDGE_DBM,
+            self._t, self._ring_id, self._ring_chg, self._last, self._counts, self._unique,
+            self._changes, self._windows)
+        if status == 1:
+            self._network(obs, out)               # grows the counts first (or raises)
+        else:
+            self._t += 1
+            if status == 2:
+                noise_state(noise)                # raises: NaN is not a power
         self._neighbours(obs, out)
         # The parts write raw metres / dBm (±inf for no referent); one rounding pass for all.
         round_columns(out, _ROUND_COLS, SENTINEL)
@@ -154,6 +169,8 @@ class PatternBuilder:
     # -- network part -------------------------------------------------------------------------
 
     def _network(self, obs: Observation, out: np.ndarray) -> None:
+        """The network part on arrays (the compiled `desim._kernels.pattern_network` does the
+        same; this form runs when the window counts must first grow to a new node index)."""
         A = self.n_agents
         ar = np.arange(A)
         nbr = obs.nbr
