@@ -129,6 +129,7 @@ class Simulation:
         self.positions[:A] = self._place_agents(self.streams.placement)
         self.active_jammers = np.zeros(len(self.jammer_ids), bool)
         self._jamming = False          # some jammer is active
+        self._jam_off = np.zeros(0, np.intp)   # indices of the inactive jammers
         self.noise_dbm = np.full(A, self.noise_floor)
         self.undecoded_dbm = np.full(A, -np.inf)
         self.loud_dir = np.zeros((A, 2))
@@ -226,6 +227,7 @@ class Simulation:
         active = set(st.jammers_active)
         self.active_jammers = np.array([j in active for j in self.jammer_ids], bool)
         self._jamming = bool(self.active_jammers.any())
+        self._jam_off = np.flatnonzero(~self.active_jammers)   # inactive jammers
         self.shadowing.reset()
         self.sensing.set_default_pair(_primary_pair(out, inn))
         self._pair = tuple(self.A + i for i in _primary_pair(out, inn))
@@ -317,7 +319,9 @@ class Simulation:
             wd, wdir = self._no_walls                 # inf and (0, 0), never written
         if self._jamming:
             # The summed power of the active jammers and the direction of the strongest.
-            pw = self.jammers.power_dbm_at(pos, self.active_jammers)
+            pw = self.jammers._mean_dbm(pos)          # Jammers.power_dbm_at, unvalidated
+            if self._jam_off.size:
+                pw[:, self._jam_off] = -np.inf
             with np.errstate(divide="ignore"):
                 jdbm = 10.0 * np.log10(np.power(10.0, pw / 10.0).sum(axis=1))
             jdir = _kernels.strongest_direction(pw, self.jammers.positions, pos)
