@@ -22,11 +22,14 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
-def pattern_selections(P, nbr, nbr_dist, nbr_rx, fill, buffer, sink, src, A, rtol):
-    """(A, 25) float64: for each agent, the closest neighbour (ties: lower device) of the seven
-    pattern selections (swarm closest / sink-ward / source-ward, node closest / sink-ward /
-    source-ward, swarm roughly sink-ward) as has-packet (6), full (6), distance (7) and rx (6)
-    columns; -1 flags and inf values where a selection is empty (desim.patterns)."""
+def pattern_selections(res, cols, more, P, nbr, nbr_dist, nbr_rx, fill, buffer, sink, src,
+                       wall, A, rtol):
+    """Into ``res[:, cols]`` (25 columns): for each agent, the closest neighbour (ties: lower
+    device) of the seven pattern selections (swarm closest / sink-ward / source-ward, node
+    closest / sink-ward / source-ward, swarm roughly sink-ward) as has-packet (6), full (6),
+    distance (7) and rx (6) columns; -1 flags and inf values where a selection is empty; and
+    into ``res[:, more]`` packets held, source–sink distance and wall distance
+    (desim.patterns)."""
     n = P.shape[0]
     out = np.empty((A, 25))
     best = np.empty(7, np.int64)
@@ -81,7 +84,11 @@ def pattern_selections(P, nbr, nbr_dist, nbr_rx, fill, buffer, sink, src, A, rto
                 out[a, 19 + c] = nbr_rx[a, j]
         for c in range(7):
             out[a, 12 + c] = bd[c]
-    return out
+        for c in range(25):
+            res[a, cols[c]] = out[a, c]
+        res[a, more[0]] = fill[a]
+        res[a, more[1]] = math.hypot(skx - sox, sky - soy)
+        res[a, more[2]] = wall[a]
 
 
 @_jit

@@ -99,6 +99,7 @@ _DIST_COLS = _cols([f"{k}_{r}_distance" for k, r in _SELECTIONS])
 _RX_COLS = _cols([f"{k}_{r}_rx" for k, r in _SELECTIONS[:6]])
 _NET_COLS = _cols(["neighbourhood_size", "sink_id", "source_id", "jamming_strength",
                    "noise_state"])
+_MORE_COLS = _cols(["packets_held", "source_sink_distance", "wall_distance"])
 _NBR_COLS = np.concatenate([_HAS_COLS, _FULL_COLS, _DIST_COLS, _RX_COLS])
 _NBR_COLS.setflags(write=False)
 _WINDOW_COLS = _cols([f"{q}_{w}" for w in WINDOWS for q in (
@@ -217,14 +218,12 @@ class PatternBuilder:
         sink = np.ascontiguousarray(obs.sink_pos, float)
         src = np.ascontiguousarray(obs.source_pos, float)
         fill = np.ascontiguousarray(obs.fill, np.int64)
-        out[:, _NBR_COLS] = pattern_selections(
-            np.ascontiguousarray(obs.positions, float), np.ascontiguousarray(obs.nbr, bool),
+        pattern_selections(
+            out, _NBR_COLS, _MORE_COLS, np.ascontiguousarray(obs.positions, float),
+            np.ascontiguousarray(obs.nbr, bool),
             np.ascontiguousarray(obs.nbr_dist, float), np.ascontiguousarray(obs.nbr_rx, float),
-            fill, int(obs.buffer), sink, src, A, 1 - _ANGLE_RTOL)
-        out[:, _COL["packets_held"]] = fill[:A]
-        out[:, _COL["source_sink_distance"]] = np.hypot(sink[:, 0] - src[:, 0],
-                                                        sink[:, 1] - src[:, 1])
-        out[:, _COL["wall_distance"]] = obs.wall_dist
+            fill, int(obs.buffer), sink, src, np.ascontiguousarray(obs.wall_dist, float), A,
+            1 - _ANGLE_RTOL)
 
 
 class PatternRecorder:
