@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from desim._kernels import mb3_avoid
+from desim._kernels import mb3_step
 from desim.behaviour import Decision
 from desim.sensing import Observation
 
@@ -65,18 +65,16 @@ class MB3:
     def decide(self, obs: Observation, agents: np.ndarray) -> Decision:
         v = spacing_velocity(obs, agents, self.spacing, self.dt)
         v = wall_repulsion(obs, agents, v, self.spacing)
-        det = self.detecting(obs, agents)
-        # Detection memory and the avoidance rules, per agent (`desim._kernels.mb3_avoid`).
+        # Detection (as `detecting`), its memory and the avoidance rules, per agent
+        # (`desim._kernels.mb3_step`).
         v = np.ascontiguousarray(v, float)
-        last = self.last_detect[agents]
-        avoid = self.avoid_dir[agents]
-        mb3_avoid(v, np.ascontiguousarray(det, bool),
-                  np.ascontiguousarray(obs.jam_dir[agents], float),
-                  np.ascontiguousarray(obs.extra["loud_dir"][agents], float), last, avoid,
-                  int(obs.step), int(self.p.memory_steps),
-                  float(self.p.retreat * obs.max_speed))
-        self.last_detect[agents] = last
-        self.avoid_dir[agents] = avoid
+        mb3_step(v, np.ascontiguousarray(agents, np.int64),
+                 np.ascontiguousarray(obs.extra["undecoded_dbm"], float), self.streak,
+                 np.ascontiguousarray(obs.jam_dir, float),
+                 np.ascontiguousarray(obs.extra["loud_dir"], float), self.last_detect,
+                 self.avoid_dir, int(obs.step), float(self.p.detect_dbm),
+                 int(self.p.persist_steps), int(self.p.memory_steps),
+                 float(self.p.retreat * obs.max_speed))
         target, packet = obs.greedy_forward(agents)
         return Decision(v, target, packet)
 

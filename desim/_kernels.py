@@ -682,3 +682,32 @@ def pattern_network(out, cols, wcols, nbr, sink, source, jam, noise, edges, top,
         if states[a] < 0:
             status = 2
     return status
+
+
+@_jit
+def mb3_step(v, agents, undecoded, streak, jam_dir, loud_dir, last_detect, avoid_dir, step,
+             detect_dbm, persist_steps, memory_steps, retreat_speed):
+    """MB-3's detection and avoidance for ``agents`` on their velocities v (k, 2), in place,
+    reading and updating the swarm-wide memory arrays (streak, last_detect, avoid_dir) by agent
+    index: behaviours.mb3.MB3.detecting then `mb3_avoid`."""
+    k = agents.shape[0]
+    det = np.zeros(k, np.bool_)
+    for i in range(k):
+        a = agents[i]
+        streak[a] = streak[a] + 1 if undecoded[a] >= detect_dbm else 0
+        det[i] = streak[a] >= persist_steps
+    last = np.empty(k, np.int64)
+    avoid = np.empty((k, 2))
+    jd = np.empty((k, 2))
+    ld = np.empty((k, 2))
+    for i in range(k):
+        a = agents[i]
+        last[i] = last_detect[a]
+        avoid[i, 0], avoid[i, 1] = avoid_dir[a, 0], avoid_dir[a, 1]
+        jd[i, 0], jd[i, 1] = jam_dir[a, 0], jam_dir[a, 1]
+        ld[i, 0], ld[i, 1] = loud_dir[a, 0], loud_dir[a, 1]
+    mb3_avoid(v, det, jd, ld, last, avoid, step, memory_steps, retreat_speed)
+    for i in range(k):
+        a = agents[i]
+        last_detect[a] = last[i]
+        avoid_dir[a, 0], avoid_dir[a, 1] = avoid[i, 0], avoid[i, 1]
