@@ -1,7 +1,8 @@
 """Bit-identity check of whole runs: record digests of a fixed set of runs, or compare with a record.
 
     python benchmarks/identity_check.py --write ref.json     # record (e.g. before a change)
-    python benchmarks/identity_check.py --check ref.json     # re-run and compare, exit 1 on any difference
+    python benchmarks/identity_check.py --check ref.json     # re-run, compare; exit 1 on a difference
+    python benchmarks/identity_check.py --check ref.json --only env-2.2:mb1   # a subset
 
 Each run (scenario, controller, seed, steps) keeps: delivered data and acknowledgements, end and
 completed step, fitness, and sha256 digests of the final positions, of the trace arrays, of the
@@ -119,7 +120,12 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--only", nargs="*", help="run only these env:controller keys")
     args = ap.parse_args()
-    ref = json.loads(args.check.read_text())["runs"] if args.check else None
+    ref = None
+    if args.check:
+        record = json.loads(args.check.read_text())
+        if record["steps"] != args.steps:
+            sys.exit(f"{args.check}: recorded with --steps {record['steps']}, not {args.steps}")
+        ref = record["runs"]
     results, bad = {}, 0
     for env, ctl, pat in RUNS:
         for seed in SEEDS:

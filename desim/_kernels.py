@@ -15,8 +15,11 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["greedy_forward", "hearing", "hop_counts", "mb2_steer", "move_agents", "next_hops",
-           "pattern_selections", "spacing_targets"]
+__all__ = ["assumed_positions", "greedy_forward", "handover", "hearing", "hop_counts",
+           "lidar_view", "mb2_steer", "mb3_avoid", "mb3_step", "move_agents", "next_hops",
+           "noise_states", "observe_pairs", "pattern_network", "pattern_selections",
+           "push_windows", "room_table", "round_columns", "spacing_targets",
+           "strongest_direction"]
 
 _jit = numba.njit(cache=True, nogil=True)
 

@@ -1,7 +1,8 @@
-"""Compiled geometry loops of the radio package (numba, cached on disk after the first compile).
+"""Compiled loops of the radio package (numba, cached on disk after the first compile).
 
-Same contract as desim/_kernels.py: IEEE arithmetic, comparisons and sqrt only, no fast-math,
-so every value equals the array formulation it replaces to the last bit.
+Same contract as desim/_kernels.py: IEEE arithmetic, comparisons, sqrt and hypot (libm's, as
+np.hypot) only, no fast-math, so every value equals the array formulation it replaces to the
+last bit; logarithms and powers stay numpy ufuncs outside.
 """
 
 from __future__ import annotations
@@ -11,7 +12,8 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["nearest_wall_points"]
+__all__ = ["beacon_rows", "capture", "moved_rows", "nearest_wall_points", "row_distances",
+           "scatter_rows"]
 
 
 @numba.njit(cache=True, nogil=True)
