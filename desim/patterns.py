@@ -10,7 +10,10 @@ from typing import TYPE_CHECKING, Any, Mapping
 import numpy as np
 
 from radio import noise_state
+from radio.noise import _TOP_EDGE_DBM, NOISE_STATE_EDGES_DBM
 
+from ._kernels import (noise_states, pattern_network, pattern_selections, push_windows,
+                       round_columns)
 from .errors import DesimError
 from .sensing import Observation
 
@@ -71,6 +74,7 @@ PARTS: Mapping[str, tuple[int, int]] = MappingProxyType(
     {"network": (0, 21), "packets": (21, 34), "distance": (34, 49)})
 """Half-open component index range [start, stop) of each DHGN part."""
 
+_NOISE_EDGES = np.array(NOISE_STATE_EDGES_DBM, float)   # ascending
 _COL = MappingProxyType({name: i for i, (name, _) in enumerate(PATTERN_COMPONENTS)})
 _RING = max(WINDOWS)
 # Relative slack of the ±45° test so a neighbour exactly on the edge is inside despite rounding.
@@ -93,6 +97,9 @@ _HAS_COLS = _cols([f"{k}_{r}_has_packet" for k, r in _SELECTIONS[:6]])
 _FULL_COLS = _cols([f"{k}_{r}_full" for k, r in _SELECTIONS[:6]])
 _DIST_COLS = _cols([f"{k}_{r}_distance" for k, r in _SELECTIONS])
 _RX_COLS = _cols([f"{k}_{r}_rx" for k, r in _SELECTIONS[:6]])
+_NET_COLS = _cols(["neighbourhood_size", "sink_id", "source_id", "jamming_strength",
+                   "noise_state"])
+_MORE_COLS = _cols(["packets_held", "source_sink_distance", "wall_distance"])
 _NBR_COLS = np.concatenate([_HAS_COLS, _FULL_COLS, _DIST_COLS, _RX_COLS])
 _NBR_COLS.setflags(write=False)
 _WINDOW_COLS = _cols([f"{q}_{w}" for w in WINDOWS for q in (
@@ -141,34 +148,50 @@ class PatternBuilder:
         if obs.n_agents != A:
             raise ValueError(f"obs.n_agents: {obs.n_agents} must equal the builder's {A}")
         out = np.empty((A, N_COMPONENTS), np.float64)
-        self._network(obs, out)
+        noise = np.ascontiguousarray(obs.noise_dbm, float)
+        status = pattern_network(
+            out, _NET_COLS, _WINDOW_COLS, np.ascontiguousarray(obs.nbr, bool),
+            np.ascontiguousarray(obs.sink, np.int64), np.ascontiguousarray(obs.source, np.int64),
+            np.ascontiguousarray(obs.jam_dbm, float), noise, _NOISE_EDGES, _TOP_EDGE_DBM,
+            self._t, self._ring_id, self._ring_chg, self._last, self._counts, self._unique,
+            self._changes, self._windows)
+        if status == 1:
+            self._network(obs, out)               # grows the counts first (or raises)
+        else:
+            self._t += 1
+            if status == 2:
+                noise_state(noise)                # raises: NaN is not a power
         self._neighbours(obs, out)
         # The parts write raw metres / dBm (±inf for no referent); one rounding pass for all.
-        x = out[:, _ROUND_COLS]
-        out[:, _ROUND_COLS] = np.where(np.isfinite(x), x.round(1), SENTINEL)
+        round_columns(out, _ROUND_COLS, SENTINEL)
         self.latest = out
         return out
 
     # -- network part -------------------------------------------------------------------------
 
     def _network(self, obs: Observation, out: np.ndarray) -> None:
+        """The network part on arrays (the compiled `desim._kernels.pattern_network` does the
+        same; this form runs when the window counts must first grow to a new node index)."""
         A = self.n_agents
+        ar = np.arange(A)
+        nbr = obs.nbr
         # An agent never counts itself, whatever the link list held.
-        out[:, _COL["neighbourhood_size"]] = [len(js) - (a in js)
-                                              for a, js in enumerate(obs.lists().nbr)]
+        out[:, _COL["neighbourhood_size"]] = nbr.sum(axis=1) - nbr[ar, ar]
         ids = np.concatenate([obs.sink, obs.source]).astype(np.int64) - A
         out[:, _COL["sink_id"]] = ids[:A]
         out[:, _COL["source_id"]] = ids[A:]
-        self._push(ids)
         # Per window: unique sinks, sink changes, unique sources, source changes (§4.9 order).
-        u, c = self._unique, self._changes
-        block = np.stack([u[:, :A], c[:, :A], u[:, A:], c[:, A:]], axis=1)   # (4, 4, A)
-        out[:, _WINDOW_COLS] = block.reshape(-1, A).T
+        out[:, _WINDOW_COLS] = self._push(ids)
         out[:, _COL["jamming_strength"]] = obs.jam_dbm
-        out[:, _COL["noise_state"]] = noise_state(np.asarray(obs.noise_dbm, float))
+        noise = np.ascontiguousarray(obs.noise_dbm, float)
+        states = noise_states(noise, _NOISE_EDGES, _TOP_EDGE_DBM)
+        if states.min() < 0:
+            noise_state(noise)                       # raises: NaN is not a power
+        out[:, _COL["noise_state"]] = states
 
-    def _push(self, ids: np.ndarray) -> None:
-        """Add one step's (2A,) node indices to the ring and the window counts, O(A)."""
+    def _push(self, ids: np.ndarray) -> np.ndarray:
+        """Add one step's (2A,) node indices to the ring and the window counts, O(A) (compiled,
+        `desim._kernels.push_windows`); returns the (A, 16) window columns."""
         if ids.size and ids.min() < 0:
             bad = int(ids.min()) + self.n_agents
             raise ValueError(f"sink/source device {bad} must be a network node (index >= "
@@ -179,112 +202,28 @@ class PatternBuilder:
             grow = int(ids.max()) + 1 - K
             self._counts = np.concatenate(
                 [self._counts, np.zeros(self._counts.shape[:2] + (grow,), np.int32)], axis=2)
-        t = self._t
-        if t >= _RING:
-            # Steady state: when no index changed now and every window's leaving step holds the
-            # same indices with no change, the counts gain and lose the same entries: only the
-            # ring moves on (the usual step; the full update below gives the same state).
-            slots = (t - self._windows) % _RING
-            if (np.array_equal(ids, self._last) and not self._ring_chg[slots].any()
-                    and (self._ring_id[slots] == ids).all()):
-                slot = t % _RING
-                self._ring_id[slot] = ids
-                self._ring_chg[slot] = 0
-                self._t = t + 1
-                return
-        rows = np.arange(ids.size)
-        chg = (ids != self._last).astype(np.int32) if t else np.zeros(ids.size, np.int32)
-        # Add first, remove after: an index that both enters and leaves never touches zero.
-        self._counts[:, rows, ids] += 1
-        self._unique += self._counts[:, rows, ids] == 1
-        self._changes += chg
-        m = len(WINDOWS) if t >= _RING else int(np.searchsorted(self._windows, t, side="right"))
-        # m = windows already full, whose oldest step leaves now
-        if m:
-            slots = (t - self._windows[:m]) % _RING                # read before the slot is reused
-            old = self._ring_id[slots]                             # (m, 2A)
-            wi = np.arange(m)[:, None]
-            self._counts[wi, rows[None, :], old] -= 1
-            self._unique[:m] -= self._counts[wi, rows[None, :], old] == 0
-            self._changes[:m] -= self._ring_chg[slots]
-        slot = t % _RING
-        self._ring_id[slot] = ids
-        self._ring_chg[slot] = chg
-        self._last = ids
-        self._t = t + 1
+        block = push_windows(ids, self._t, self._ring_id, self._ring_chg, self._last,
+                             self._counts, self._unique, self._changes, self._windows)
+        self._t += 1
+        return block
 
     # -- packets and distance parts -----------------------------------------------------------
 
     def _neighbours(self, obs: Observation, out: np.ndarray) -> None:
         """The packets and distance parts: for each agent, the closest neighbour of each of the
-        seven selections (ties: the lower device index) and its packets, distance and signal.
-
-        Plain Python over each agent's neighbours (a few per agent), in the arithmetic the
-        array formulation used: squared distances as x·x sums, the ±45° test as dot products,
-        so every comparison and value is the same to the last bit."""
+        seven selections (ties: the lower device index) and its packets, distance and signal,
+        compiled (`desim._kernels.pattern_selections`): squared distances as x·x sums, the ±45°
+        test as dot products (exact on the edge, no arccos)."""
         A = self.n_agents
-        L = obs.lists()
-        P = L.pos
-        nbr, nbr_dist = L.nbr, L.nbr_dist
-        nbr_rx = np.asarray(obs.nbr_rx, float).tolist()
-        fill = np.asarray(obs.fill).tolist()
-        buffer = obs.buffer
-        sink = np.asarray(obs.sink_pos, float)
-        src = np.asarray(obs.source_pos, float)
-        inf = np.inf
-        rtol = 1 - _ANGLE_RTOL
-        rows = []
-        for a, ((ax, ay), (skx, sky), (sox, soy)) in enumerate(zip(P[:A], sink.tolist(),
-                                                                    src.tolist())):
-            da, ra = nbr_dist[a], nbr_rx[a]
-            self_sink = (ax - skx) * (ax - skx) + (ay - sky) * (ay - sky)
-            self_src = (ax - sox) * (ax - sox) + (ay - soy) * (ay - soy)
-            vx, vy = skx - ax, sky - ay
-            vv = vx * vx + vy * vy
-            best = [-1] * 7                         # device per selection (_SELECTIONS order)
-            bd = [inf] * 7
-            for j in nbr[a]:
-                if j == a:                          # an agent is never its own neighbour
-                    continue
-                d = da[j]
-                jx, jy = P[j]
-                sinkward = (jx - skx) * (jx - skx) + (jy - sky) * (jy - sky) < self_sink
-                sourceward = (jx - sox) * (jx - sox) + (jy - soy) * (jy - soy) < self_src
-                # The first candidate is taken even at an infinite distance, as a minimum is.
-                base = 3 if j >= A else 0           # swarm selections 0-2, node 3-5
-                if d < bd[base] or best[base] < 0:
-                    best[base], bd[base] = j, d
-                if sinkward and (d < bd[base + 1] or best[base + 1] < 0):
-                    best[base + 1], bd[base + 1] = j, d
-                if sourceward and (d < bd[base + 2] or best[base + 2] < 0):
-                    best[base + 2], bd[base + 2] = j, d
-                if j < A and (d < bd[6] or best[6] < 0):
-                    # Roughly sink-ward: angle between u = neighbour − agent and v = sink −
-                    # agent at most 45°, as dot ≥ 0 and 2·dot² ≥ |u|²|v|² (no arccos);
-                    # undefined, so not rough, when u or v is zero.
-                    ux, uy = jx - ax, jy - ay
-                    dot = ux * vx + uy * vy
-                    uu = ux * ux + uy * uy
-                    if dot >= 0 and 2 * dot * dot >= uu * vv * rtol and uu > 0 and vv > 0:
-                        best[6], bd[6] = j, d
-            has, full, rx = [], [], []
-            for c in range(6):
-                j = best[c]
-                if j < 0:
-                    has.append(SENTINEL)
-                    full.append(SENTINEL)
-                    rx.append(inf)
-                else:
-                    has.append(1.0 if fill[j] >= 1 else 0.0)
-                    full.append(1.0 if fill[j] >= buffer and j < A else 0.0)   # a node never is
-                    rx.append(ra[j])
-            rows.append(has + full + bd + rx)
-        out[:, _NBR_COLS] = np.array(rows, np.float64).reshape(A, len(_NBR_COLS))
-
-        out[:, _COL["packets_held"]] = fill[:A]
-        out[:, _COL["source_sink_distance"]] = np.hypot(sink[:, 0] - src[:, 0],
-                                                        sink[:, 1] - src[:, 1])
-        out[:, _COL["wall_distance"]] = obs.wall_dist
+        sink = np.ascontiguousarray(obs.sink_pos, float)
+        src = np.ascontiguousarray(obs.source_pos, float)
+        fill = np.ascontiguousarray(obs.fill, np.int64)
+        pattern_selections(
+            out, _NBR_COLS, _MORE_COLS, np.ascontiguousarray(obs.positions, float),
+            np.ascontiguousarray(obs.nbr, bool),
+            np.ascontiguousarray(obs.nbr_dist, float), np.ascontiguousarray(obs.nbr_rx, float),
+            fill, int(obs.buffer), sink, src, np.ascontiguousarray(obs.wall_dist, float), A,
+            1 - _ANGLE_RTOL)
 
 
 class PatternRecorder:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any, Callable
 
@@ -11,6 +10,7 @@ import simpy
 
 import radio
 
+from . import _kernels
 from .behaviour import NO_TX, ControllerContext, make_controller
 from .errors import DesimError
 from .linkstats import LinkStats
@@ -128,13 +128,20 @@ class Simulation:
         self.positions[A:] = np.array([nd.position for nd in sc.nodes], float)
         self.positions[:A] = self._place_agents(self.streams.placement)
         self.active_jammers = np.zeros(len(self.jammer_ids), bool)
+        self._jamming = False          # some jammer is active
+        self._jam_off = np.zeros(0, np.intp)   # indices of the inactive jammers
         self.noise_dbm = np.full(A, self.noise_floor)
         self.undecoded_dbm = np.full(A, -np.inf)
         self.loud_dir = np.zeros((A, 2))
         self.velocity = np.zeros((A, 2))
         self._pos_version = 0
         self._geom_key = None
-        self._base_key = None          # (channel generation, jammers) of _base_mw
+        self._base_key = None          # (channel generation or None, jammers) of _base_mw
+        # Sensed with no walls: distance inf, direction (0, 0) (shared, read-only).
+        self._no_walls = (np.full(A, np.inf), np.zeros((A, 2)))
+        for arr in self._no_walls:
+            arr.setflags(write=False)
+        self._wall_d, self._wall_dir = self._no_walls
         self._base_mw = np.zeros(A)    # floor + active jammers at each agent, mW (via dBm)
 
         # -- traffic ----------------------------------------------------------------------------
@@ -219,6 +226,8 @@ class Simulation:
         self.traffic.start_stage(index, int(st.packets), out, inn, self.streams.traffic)
         active = set(st.jammers_active)
         self.active_jammers = np.array([j in active for j in self.jammer_ids], bool)
+        self._jamming = bool(self.active_jammers.any())
+        self._jam_off = np.flatnonzero(~self.active_jammers)   # inactive jammers
         self.shadowing.reset()
         self.sensing.set_default_pair(_primary_pair(out, inn))
         self._pair = tuple(self.A + i for i in _primary_pair(out, inn))
@@ -302,18 +311,20 @@ class Simulation:
             nb = self.sensing.neighbours(self.positions, self._links)
         self._hops = None
         pos = self.positions[:A]
-        wd, wdir = self.walls.distance_to_nearest(pos)
-        self._wall_d, self._wall_dir = wd, wdir     # unclipped, for the move phase
-        far = wd > self.lidar_range
-        wd = np.where(far, np.inf, wd)
-        wdir = np.where(far[:, None], 0.0, wdir)
-        if len(self.jammer_ids) and self.active_jammers.any():
-            jmw, idx = self.jammers.sensed(pos, self.active_jammers)
+        if self.has_walls:
+            wd, wdir = self.walls._nearest(pos)     # positions validated by the channel
+            self._wall_d, self._wall_dir = wd, wdir     # unclipped, for the move phase
+            wd, wdir = _kernels.lidar_view(wd, wdir, self.lidar_range)
+        else:
+            wd, wdir = self._no_walls                 # inf and (0, 0), never written
+        if self._jamming:
+            # The summed power of the active jammers and the direction of the strongest.
+            pw = self.jammers._mean_dbm(pos)          # Jammers.power_dbm_at, unvalidated
+            if self._jam_off.size:
+                pw[:, self._jam_off] = -np.inf
             with np.errstate(divide="ignore"):
-                jdbm = 10.0 * np.log10(jmw)
-            vec = self.jammers.positions[np.maximum(idx, 0)] - pos
-            norm = np.linalg.norm(vec, axis=1, keepdims=True)
-            jdir = np.where((idx[:, None] >= 0) & (norm > 0), vec / np.maximum(norm, 1e-12), 0.0)
+                jdbm = 10.0 * np.log10(np.power(10.0, pw / 10.0).sum(axis=1))
+            jdir = _kernels.strongest_direction(pw, self.jammers.positions, pos)
         else:
             jdbm = np.full(A, -np.inf)
             jdir = np.zeros((A, 2))
@@ -323,34 +334,19 @@ class Simulation:
 
     def _hop_matrix(self) -> np.ndarray:
         """(n, N) hops from every device to every node over the beacon graph; cached with the
-        geometry (recomputed only after something moved). A breadth-first search from each node
-        over the reversed links (the graph has ~10 vertices: plain Python beats building a
-        sparse matrix); hop counts are small integers, exact as float64, inf where no route."""
+        geometry (recomputed only after something moved). Breadth-first from each node over
+        the reversed links (`desim._kernels.hop_counts`); hop counts are small integers, exact
+        as float64, inf where no route."""
         if self._hops is None:
-            if self._links is None:
-                self._links = self.channel.beacon_links(self.active_jammers)
-            src, dst, _ = self._links
-            A, n = self.A, self.n
-            into: list[list[int]] = [[] for _ in range(n)]   # into[v]: relays u with a link u → v
-            for u, v in zip(src.tolist(), dst.tolist()):
-                if u < A:                                  # network nodes do not forward
-                    into[v].append(u)
-            hops = np.full((n, self.N), np.inf)
-            for c in range(self.N):
-                seen = {A + c: 0}
-                frontier, h = [A + c], 0
-                while frontier:
-                    h += 1
-                    nxt = []
-                    for v in frontier:
-                        for u in into[v]:
-                            if u not in seen:
-                                seen[u] = h
-                                nxt.append(u)
-                    frontier = nxt
-                for u, k in seen.items():
-                    hops[u, c] = k
-            self._hops = hops
+            if self.channel.dense:
+                links = self.channel.beacon_adjacency(self.active_jammers)
+            else:
+                if self._links is None:
+                    self._links = self.channel.beacon_links(self.active_jammers)
+                src, dst, _ = self._links
+                links = np.zeros((self.n, self.n), bool)
+                links[src, dst] = True
+            self._hops = _kernels.hop_counts(links, self.A, self.N)
         return self._hops
 
     def _sense(self, step: int) -> Observation:
@@ -362,7 +358,7 @@ class Simulation:
             self.traffic.origins, self.traffic.dests, walls_sense, jam_sense,
             self.noise_dbm, self.buffer, self.max_speed, self.lidar_range,
             self.traffic.queues, self.traffic.room_for, self.traffic.by_dest,
-            self.traffic.room_table,
+            self.traffic.room_table, self.traffic.queued,
         )
         obs.extra["stage"] = self.stage
         obs.extra["hops"] = self._hop_matrix
@@ -381,49 +377,30 @@ class Simulation:
         self.velocity = dec.velocity
         intents: list[tuple[int, int, int]] = []
         bcast = self.controller.broadcasting(obs.step)
-        for a in range(A):
-            if bcast[a]:
+        for a, b, t, p in zip(range(A), np.asarray(bcast).tolist(),
+                              np.asarray(dec.target).tolist(), np.asarray(dec.packet).tolist()):
+            if b:
                 intents.append((a, radio.BROADCAST, -1))
-            elif dec.target[a] != NO_TX and dec.packet[a] >= 0:
-                intents.append((a, int(dec.target[a]), int(dec.packet[a])))
+            elif t != NO_TX and p >= 0:
+                intents.append((a, int(t), int(p)))
         intents.extend(self._node_intents(obs))
         return intents
 
     def _node_intents(self, obs: Observation) -> list[tuple[int, int, int]]:
         """Each node with waiting packets hands its head packet to the agent in range with room
-        that is closest to the packet's destination (or straight to the destination node).
-        Plain Python over the step's lists (ties: the lower agent index)."""
+        that is closest to the packet's destination (or straight to the destination node);
+        compiled (`desim._kernels.handover`)."""
         A = self.A
-        out = []
+        heads = [self.traffic.head(dev) for dev in range(A, self.n)]
+        if max(heads) < 0:
+            return []
         dests = self.traffic.dests
-        fwd = obs.lists()                    # neighbour rows and room table of this step
-        rx = self.channel.mean_rx_dbm
-        pos = None
-        for dev in range(A, self.n):
-            pkt = self.traffic.head(dev)
-            if pkt < 0:
-                continue
-            dst = int(dests[pkt])
-            r = rx.item(dev, dst)
-            if r >= self.sensitivity:            # -inf (out of range) never is
-                out.append((dev, dst, pkt))
-                continue
-            col = dst - A
-            cand = [a for a in range(A) if dev in fwd.nbr[a] and fwd.room[a][col]]
-            if not cand:
-                continue
-            if pos is None:
-                pos = self.positions.tolist()
-            tx, ty = pos[dst]
-            # |p_a − p_dst| as np.linalg.norm computes it: sqrt(dx² + dy²), summed in that order.
-            best, bd = -1, math.inf
-            for a in cand:
-                dx, dy = pos[a][0] - tx, pos[a][1] - ty
-                d = math.sqrt(dx * dx + dy * dy)
-                if d < bd:
-                    best, bd = a, d
-            out.append((dev, best, pkt))
-        return out
+        dst = np.array([dests[h] if h >= 0 else -1 for h in heads], np.int64)
+        targets = _kernels.handover(dst, self.channel.mean_rx_dbm,
+                                    np.ascontiguousarray(obs.nbr, bool), obs.room_array(),
+                                    np.ascontiguousarray(self.positions), self.sensitivity)
+        return [(A + c, t, h) for c, (t, h) in enumerate(zip(targets.tolist(), heads))
+                if t >= 0]
 
     def _contend(self, step: int, intents: list[tuple[int, int, int]]):
         """CSMA in mini-slots: each sender waits its backoff slot (a SimPy timeout at a fractional
@@ -459,13 +436,14 @@ class Simulation:
         self.transmissions = len(started)
         A = self.A
         rec = ch.resolve()
+        taken = rec.taken.tolist()
         for k, (snd, tgt, pkt) in enumerate(started):
             if tgt == radio.BROADCAST:
                 payload = self.controller.belief(snd)
                 for r in rec.decoded_by(k):
                     if r < A:
                         self.controller.receive_belief(int(r), payload)
-            elif rec.taken[tgt] == k and self.traffic.has_room(tgt, pkt):
+            elif taken[tgt] == k and self.traffic.has_room(tgt, pkt):
                 self.traffic.transfer(pkt, snd, tgt)
         self._hearing(rec)
 
@@ -475,10 +453,11 @@ class Simulation:
         decode (jammers, collisions, overheard weaker packets) with the direction of the
         strongest undecoded transmission — MB-3's jamming detector and its false positives.
 
-        Per agent in plain Python over the m transmissions (a few): sums run in transmission
-        order as numpy's column sum does, dB conversions stay numpy ufuncs."""
+        Per agent compiled (`desim._kernels.hearing`): sums run in transmission order as
+        numpy's column sum does; the dB conversions stay numpy ufuncs."""
         A = self.A
-        key = (self.channel._gen, self.active_jammers.tobytes())
+        # With no jammer active the noise is the floor wherever the agents are.
+        key = (self.channel._gen if self._jamming else None, self.active_jammers.tobytes())
         if self._base_key != key:
             self._base_mw = 10.0 ** (self.channel.noise_dbm(self.active_jammers)[:A] / 10.0)
             self._base_key = key
@@ -490,105 +469,49 @@ class Simulation:
             undecoded = base_mw - floor_mw
             loud = np.zeros((A, 2))
         else:
-            rows = rec.rx_mw[:, :A].tolist()
-            senders = rec.senders.tolist()
-            for k, s in enumerate(senders):
-                if s < A:
-                    rows[k][s] = 0.0                       # a sender does not hear itself
-            cap = rec.captured[:A].tolist()
-            base = base_mw.tolist()
-            pos = self.positions.tolist()
-            total, undecoded, loud = [], [], []
-            for j in range(A):
-                col = [r[j] for r in rows]
-                acc = col[0]
-                for x in col[1:]:
-                    acc += x
-                tot = base[j] + acc
-                c = cap[j]
-                decoded = 0.0
-                if c >= 0:
-                    decoded = col[c]
-                    col[c] = 0.0
-                total.append(tot)
-                undecoded.append(tot - decoded - floor_mw)
-                # The strongest transmission it did not decode (first on ties), if any.
-                best = max(range(m), key=col.__getitem__)
-                lx = ly = 0.0
-                if col[best] > 0:
-                    sx, sy = pos[senders[best]]
-                    vx, vy = sx - pos[j][0], sy - pos[j][1]
-                    norm = math.sqrt(vx * vx + vy * vy)
-                    if norm > 0:
-                        d = max(norm, 1e-12)
-                        lx, ly = vx / d, vy / d
-                loud.append((lx, ly))
-            total = np.array(total)
-            undecoded = np.array(undecoded)
-            loud = np.array(loud)
+            total, undecoded, loud = _kernels.hearing(
+                rec.rx_mw, np.asarray(rec.senders, np.int64), np.asarray(rec.captured, np.int64),
+                base_mw, floor_mw, np.ascontiguousarray(self.positions), A)
         with np.errstate(divide="ignore"):
             self.noise_dbm = 10.0 * np.log10(total)
             self.undecoded_dbm = 10.0 * np.log10(np.maximum(undecoded, 0.0))
         self.loud_dir = loud
 
     def _move(self) -> None:
-        """Clip each commanded velocity to max speed, step, stay in the arena and stop at walls.
-        Per agent in plain Python (lengths by np.hypot, as an array formulation would); the
-        rare agents near a wall take the exact swept-disc test on arrays."""
+        """Clip each commanded velocity to max speed, step, stay in the arena and stop at walls
+        (`desim._kernels.move_agents`); the rare agents near a wall take the exact swept-disc
+        test on arrays."""
         A = self.A
-        v = np.asarray(self.velocity, float)
-        speed = np.hypot(v[:, 0], v[:, 1]).tolist()
-        vmax, dt, r = self.max_speed, self.dt, self.radius
         w, h = self.arena
-        vel = v.tolist()
-        pos = self.positions[:A].tolist()
-        new, step_x, step_y = [], [], []
-        for (vx, vy), sp, (px, py) in zip(vel, speed, pos):
-            if sp > vmax:
-                f = vmax / sp
-                vx, vy = vx * f, vy * f
-            # Dead band: a commanded move under 0.1 mm is no move, so agents at equilibrium
-            # keep every position-dependent computation cached.
-            if min(sp, vmax) * dt < 1e-4:
-                vx = vy = 0.0
-            nx = min(max(px + vx * dt, r), w - r)
-            ny = min(max(py + vy * dt, r), h - r)
-            new.append([nx, ny])
-            step_x.append(nx - px)
-            step_y.append(ny - py)
-        if new == pos:              # nobody moves: no wall test, positions unchanged
-            return
-        step_len = np.hypot(step_x, step_y).tolist()
+        r = self.radius
+        pos = self.positions[:A]
+        # Dead band (in the kernel): a commanded move under 0.1 mm is no move, so agents at
+        # equilibrium keep every position-dependent computation cached.
+        new, v, step_len = _kernels.move_agents(
+            np.ascontiguousarray(self.velocity, float), np.ascontiguousarray(pos),
+            self.max_speed, self.dt, r, w, h)
+        self.velocity = v                  # as commanded after the speed limit and dead band
         # Only agents whose LIDAR wall distance (sensed this step from the same positions) is
         # within reach of this move need the exact swept-disc test; most steps none do.
-        wall_d = self._wall_d.tolist()
-        near = [a for a in range(A) if step_len[a] > 0 and wall_d[a] <= r + step_len[a] + 1e-6]
-        new_arr = np.array(new, float).reshape(A, 2)
-        if near and self.has_walls:
-            # The velocities as clipped above (speed limit and dead band), as arrays.
-            v = v.copy()
-            sp = np.asarray(speed)
-            over = sp > vmax
-            if over.any():
-                v[over] *= (vmax / sp[over])[:, None]
-            v[np.minimum(sp, vmax) * dt < 1e-4] = 0.0
-            p0 = self.positions[:A]
-            idx = np.array(near)
-            ok = self.walls.motion_clear(p0[idx], new_arr[idx], r)
-            blocked = idx[~ok]
-            if len(blocked):
-                # Slide along the wall: drop the velocity component toward the closest wall.
-                nrm = self._wall_dir[blocked]
-                vb = v[blocked]
-                into = np.sum(vb * nrm, axis=1, keepdims=True)
-                vt = vb - np.maximum(into, 0.0) * nrm
-                # ... and step 1 mm off it, so a slide at exactly the collision radius is not
-                # refused by the strict clearance test.
-                alt = p0[blocked] + vt * dt - 1e-3 * nrm
-                ok2 = self.walls.motion_clear(p0[blocked], alt, r)
-                new_arr[blocked] = np.where(ok2[:, None], alt, p0[blocked])
-        if np.any(new_arr != self.positions[:A]):
-            self.positions[:A] = new_arr
+        if self.has_walls:
+            near = (step_len > 0) & (self._wall_d <= r + step_len + 1e-6)
+            if near.any():
+                idx = np.flatnonzero(near)
+                ok = self.walls.motion_clear(pos[idx], new[idx], r)
+                blocked = idx[~ok]
+                if len(blocked):
+                    # Slide along the wall: drop the velocity component toward the closest wall.
+                    nrm = self._wall_dir[blocked]
+                    vb = v[blocked]
+                    into = np.sum(vb * nrm, axis=1, keepdims=True)
+                    vt = vb - np.maximum(into, 0.0) * nrm
+                    # ... and step 1 mm off it, so a slide at exactly the collision radius is
+                    # not refused by the strict clearance test.
+                    alt = pos[blocked] + vt * self.dt - 1e-3 * nrm
+                    ok2 = self.walls.motion_clear(pos[blocked], alt, r)
+                    new[blocked] = np.where(ok2[:, None], alt, pos[blocked])
+        if (new != pos).any():
+            self.positions[:A] = new
             self._pos_version += 1
 
     def _periodic(self, step: int, obs: Observation) -> None:

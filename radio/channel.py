@@ -8,6 +8,7 @@ import operator
 import numpy as np
 from scipy.spatial import cKDTree
 
+from radio._kernels import beacon_rows, capture, moved_rows, row_distances, scatter_rows
 from radio.jammers import Jammers
 from radio.propagation import Db, Dbm, LogDistance, Metres, Shadowing, _finite
 from radio.walls import Walls
@@ -15,7 +16,6 @@ from radio.walls import Walls
 __all__ = ["BROADCAST", "Channel", "StepChannel", "Reception"]
 
 BROADCAST = -1  # target of a transmission addressed to every device
-_SCALAR_N = 32  # up to this many devices, per-device bookkeeping runs as plain Python
 
 
 class Channel:
@@ -106,24 +106,26 @@ class Channel:
         p = np.asarray(positions, dtype=float)
         if p.ndim != 2 or p.shape[1] != 2:
             raise ValueError(f"positions: shape {p.shape} must be (n, 2) metres")
-        # One reduction instead of isfinite().all(): NaN and inf survive a sum.
-        if not math.isfinite(p.sum()) and not np.isfinite(p).all():
-            raise ValueError("positions: every coordinate must be finite")
         n = p.shape[0]
         first = n != self._n
         if first:
+            # One reduction instead of isfinite().all(): NaN and inf survive a sum.
+            if not math.isfinite(p.sum()) and not np.isfinite(p).all():
+                raise ValueError("positions: every coordinate must be finite")
             moved = np.ones(n, dtype=bool)
             idx = np.arange(n)
         else:
-            if p.flags.c_contiguous and self._pos.flags.c_contiguous:
-                # Rows compared as one complex number each: one pass instead of != then any().
-                moved = (p.view(np.complex128) != self._pos.view(np.complex128))[:, 0]
-            else:
-                moved = (p != self._pos).any(axis=1)
-            idx = np.flatnonzero(moved)
+            # One compiled pass: the finite check and the rows that moved.
+            idx, finite = moved_rows(np.ascontiguousarray(p), self._pos)
+            if not finite:
+                raise ValueError("positions: every coordinate must be finite")
             if idx.size == 0:
                 self._recomputed = 0
                 return
+            moved = None
+            if not self._dense:
+                moved = np.zeros(n, dtype=bool)
+                moved[idx] = True
         self._n = n
         self._gen += 1
         # With no jammer active the noise is the floor everywhere, whatever moved: keep that one.
@@ -153,28 +155,22 @@ class Channel:
         else:
             self._pos[...] = p  # n is small here: one copy beats gather + scatter
         P = self._P
-        a = P[idx]
-        u = P[None] - a[:, None]  # (q, n + j, 2), shared by distances and wall orientations
-        d = np.hypot(u[..., 0], u[..., 1])
+        d = row_distances(P, idx)  # (q, n + j): to every device, then to folded jammers
         v = self.path_loss._rx(self.tx_power_dbm, d)
         if self.walls is not None:
             # Sides of unmoved points stay valid across steps; the moved ones are refreshed inside.
+            a = P[idx]
+            u = P[None] - a[:, None]  # (q, n + j, 2), wall orientations
             v -= self.walls._rows(a, u, P, self._S, idx)
-        dv = v[:, :n]
-        if d.max() > self.interference_range_m:
-            np.putmask(dv, d[:, :n] > self.interference_range_m, -np.inf)
-        b = self._budget
-        b[idx] = dv
-        b[:, idx] = dv.T
-        b.flat[::n + 1] = -np.inf  # a device does not receive itself (one strided write)
-        dd = d[:, :n]
-        self._dist[idx] = dd  # kept for mean_rx_dbm's link-range cut (read every step by the core)
-        self._dist[:, idx] = dd.T
+        # Rows then columns idx of the budget (-inf beyond interference range and on the
+        # diagonal: a device does not receive itself) and of the distances (kept for
+        # mean_rx_dbm's link-range cut, read every step by the core).
+        scatter_rows(self._budget, self._dist, v, d, idx, self.interference_range_m)
         self._recomputed = q * (n - q) + q * (q - 1) // 2
         if self._fold:
             self._jam_mw[idx] = 10.0 ** ((v[:, n:] + self._jam_delta) / 10.0)
         elif len(self.jammers):
-            self._jam_mw[idx] = 10.0 ** (self.jammers._mean_dbm(a) / 10.0)
+            self._jam_mw[idx] = 10.0 ** (self.jammers._mean_dbm(P[idx]) / 10.0)
 
     def _update_sparse(self, p: np.ndarray, moved: np.ndarray, first: bool) -> None:
         """Rebuild the pair list within link range; reuse budgets of pairs with both ends still."""
@@ -302,11 +298,15 @@ class Channel:
         self._need_positions()
         if not self._dense:
             raise RuntimeError("Channel.beacon_matrix: only for the dense form (n <= dense_max_n)")
-        need = self._noise_mw_dbm(active_jammers)[2]
-        b = self._budget[:, :k]                    # (n, k): sender s at receiver r
-        ok = np.ascontiguousarray((b >= need[:k]).T)
         # _dist is symmetric to the bit (|p_s − p_r| by hypot either way round).
-        return ok, np.where(ok, b.T, -np.inf), np.where(ok, self._dist[:k], np.inf)
+        return beacon_rows(self._budget, self._dist, self._noise_mw_dbm(active_jammers)[2], k)
+
+    def beacon_adjacency(self, active_jammers) -> np.ndarray:
+        """(n, n) bool, [s, r]: r decodes s's beacon (the links of `beacon_links`); dense only."""
+        self._need_positions()
+        if not self._dense:
+            raise RuntimeError("Channel.beacon_adjacency: only for the dense form")
+        return self._budget >= self._noise_mw_dbm(active_jammers)[2]
 
     @property
     def dense(self) -> bool:
@@ -469,10 +469,8 @@ class Reception:
                  base_mw: np.ndarray, others: np.ndarray | None, sensitivity_dbm: Dbm,
                  snir_threshold_db: Db) -> None:
         m, n = rx_dbm.shape
-        # One array with a trailing sentinel: index −1 (nothing captured) reads n, no device.
-        tx = np.array(targets + [n], dtype=np.intp)
         self.senders = np.array(senders, dtype=np.intp)
-        self.targets = tx[:m]
+        self.targets = np.array(targets, dtype=np.intp)
         self.rx_dbm = rx_dbm
         self._success = None
         self._rx_mw = None
@@ -484,22 +482,10 @@ class Reception:
         interference = base_mw if others is None else base_mw + others @ self.rx_mw
         # rx − 10·log10(I) is 10·log10(P / I) without a log of 0 where k does not reach j.
         self.snir_db = rx_dbm - 10.0 * np.log10(interference)
-        ok = (rx_dbm >= sensitivity_dbm) & (self.snir_db >= snir_threshold_db)
-        ok[:, self.senders] = False  # half duplex: a transmitting device receives nothing
-        if m == 1:
-            captured = np.where(ok[0], 0, -1)
-        else:
-            best = np.where(ok, rx_dbm, -np.inf).argmax(axis=0)
-            captured = np.where(ok.any(axis=0), best, -1)
-        self.captured = captured
-        if n <= _SCALAR_N:
-            # A few devices: a list comprehension beats five small numpy passes.
-            t = tx.tolist()
-            self.taken = np.array([c if c >= 0 and (t[c] == BROADCAST or t[c] == j) else -1
-                                   for j, c in enumerate(captured.tolist())], dtype=np.intp)
-        else:
-            tgt = tx[captured]
-            self.taken = np.where((tgt == BROADCAST) | (tgt == np.arange(n)), captured, -1)
+        # Per device (compiled, radio._kernels.capture): decodable = not transmitting (half
+        # duplex), rx >= sensitivity and SNIR >= threshold; the strongest such is captured.
+        self.captured, self.taken = capture(rx_dbm, self.snir_db, self.senders, self.targets,
+                                            sensitivity_dbm, snir_threshold_db, BROADCAST)
 
     @property
     def rx_mw(self) -> np.ndarray:

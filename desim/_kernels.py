@@ -1,0 +1,728 @@
+"""Compiled per-agent searches of a step (numba, cached on disk after the first compile).
+
+At swarm sizes of ~10 devices a step is dominated by the fixed cost of numpy calls on tiny
+arrays; these loops replace dozens of such calls each. They use only IEEE arithmetic,
+comparisons, sqrt and hypot (the same libm hypot numpy's np.hypot calls), never fast-math, so
+every value and every choice is the same to the last bit as the array formulations they
+replace (benchmarks/identity_check.py checks whole runs). Ties go to the lower device index,
+as np.argmin's first minimum.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["assumed_positions", "greedy_forward", "handover", "hearing", "hop_counts",
+           "lidar_view", "mb2_steer", "mb3_avoid", "mb3_step", "move_agents", "next_hops",
+           "noise_states", "observe_pairs", "pattern_network", "pattern_selections",
+           "push_windows", "room_table", "round_columns", "spacing_targets",
+           "strongest_direction"]
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def pattern_selections(res, cols, more, P, nbr, nbr_dist, nbr_rx, fill, buffer, sink, src,
+                       wall, A, rtol):
+    """Into ``res[:, cols]`` (25 columns): for each agent, the closest neighbour (ties: lower
+    device) of the seven pattern selections (swarm closest / sink-ward / source-ward, node
+    closest / sink-ward / source-ward, swarm roughly sink-ward) as has-packet (6), full (6),
+    distance (7) and rx (6) columns; -1 flags and inf values where a selection is empty; and
+    into ``res[:, more]`` packets held, source–sink distance and wall distance
+    (desim.patterns)."""
+    n = P.shape[0]
+    out = np.empty((A, 25))
+    best = np.empty(7, np.int64)
+    bd = np.empty(7)
+    for a in range(A):
+        ax, ay = P[a, 0], P[a, 1]
+        skx, sky = sink[a, 0], sink[a, 1]
+        sox, soy = src[a, 0], src[a, 1]
+        self_sink = (ax - skx) * (ax - skx) + (ay - sky) * (ay - sky)
+        self_src = (ax - sox) * (ax - sox) + (ay - soy) * (ay - soy)
+        vx, vy = skx - ax, sky - ay
+        vv = vx * vx + vy * vy
+        for c in range(7):
+            best[c] = -1
+            bd[c] = np.inf
+        for j in range(n):
+            if not nbr[a, j] or j == a:          # an agent is never its own neighbour
+                continue
+            d = nbr_dist[a, j]
+            jx, jy = P[j, 0], P[j, 1]
+            sinkward = (jx - skx) * (jx - skx) + (jy - sky) * (jy - sky) < self_sink
+            sourceward = (jx - sox) * (jx - sox) + (jy - soy) * (jy - soy) < self_src
+            # The first candidate is taken even at an infinite distance, as a minimum is.
+            base = 3 if j >= A else 0             # swarm selections 0-2, node 3-5
+            if d < bd[base] or best[base] < 0:
+                best[base] = j
+                bd[base] = d
+            if sinkward and (d < bd[base + 1] or best[base + 1] < 0):
+                best[base + 1] = j
+                bd[base + 1] = d
+            if sourceward and (d < bd[base + 2] or best[base + 2] < 0):
+                best[base + 2] = j
+                bd[base + 2] = d
+            if j < A and (d < bd[6] or best[6] < 0):
+                # Roughly sink-ward: angle between u = neighbour − agent and v = sink − agent
+                # at most 45°, as dot ≥ 0 and 2·dot² ≥ |u|²|v|²; not rough when u or v is 0.
+                ux, uy = jx - ax, jy - ay
+                dot = ux * vx + uy * vy
+                uu = ux * ux + uy * uy
+                if dot >= 0 and 2 * dot * dot >= uu * vv * rtol and uu > 0 and vv > 0:
+                    best[6] = j
+                    bd[6] = d
+        for c in range(6):
+            j = best[c]
+            if j < 0:
+                out[a, c] = -1.0
+                out[a, 6 + c] = -1.0
+                out[a, 19 + c] = np.inf
+            else:
+                out[a, c] = 1.0 if fill[j] >= 1 else 0.0
+                out[a, 6 + c] = 1.0 if (fill[j] >= buffer and j < A) else 0.0   # nodes never
+                out[a, 19 + c] = nbr_rx[a, j]
+        for c in range(7):
+            out[a, 12 + c] = bd[c]
+        for c in range(25):
+            res[a, cols[c]] = out[a, c]
+        res[a, more[0]] = fill[a]
+        res[a, more[1]] = math.hypot(skx - sox, sky - soy)
+        res[a, more[2]] = wall[a]
+
+
+@_jit
+def _ward(P, nbr_a, nd_a, a, ax, ay, anchor_dev, A):
+    """Agent a's closest neighbour closer than a to the anchor (ax, ay), or -1: swarm
+    neighbours and the anchor device itself (spacing_velocity)."""
+    n = P.shape[0]
+    mine = math.hypot(P[a, 0] - ax, P[a, 1] - ay)
+    best = -1
+    bv = np.inf
+    for j in range(n):
+        if nbr_a[j] and (j < A or j == anchor_dev) and nd_a[j] < bv:
+            if math.hypot(P[j, 0] - ax, P[j, 1] - ay) < mine:
+                best = j
+                bv = nd_a[j]
+    return best
+
+
+@_jit
+def spacing_targets(P, nbr, nbr_dist, agents, sink_pos, src_pos, sinks, sources, A,
+                    max_speed, dt, separation):
+    """MB-1's chain rule for `agents`: velocity (k, 2) toward the midpoint of the source-ward and
+    sink-ward neighbours (else the sink, else the source) at up to max_speed without overshoot,
+    (k,) "linked both ways", and whether any agent is within ``separation`` of a swarm
+    neighbour (the separation push is then the caller's, behaviours.spacing)."""
+    k = agents.shape[0]
+    v = np.zeros((k, 2))
+    both = np.zeros(k, np.bool_)
+    close = False
+    for i in range(k):
+        a = agents[i]
+        for j in range(A):
+            if nbr_dist[a, j] < separation:
+                close = True
+        sw = _ward(P, nbr[a], nbr_dist[a], a, sink_pos[i, 0], sink_pos[i, 1], sinks[i], A)
+        rw = _ward(P, nbr[a], nbr_dist[a], a, src_pos[i, 0], src_pos[i, 1], sources[i], A)
+        if sw >= 0 and rw >= 0:
+            both[i] = True
+            tx = 0.5 * (P[sw, 0] + P[rw, 0])
+            ty = 0.5 * (P[sw, 1] + P[rw, 1])
+        elif rw >= 0:                             # lacks sink-ward → go to the sink
+            tx, ty = sink_pos[i, 0], sink_pos[i, 1]
+        else:
+            tx, ty = src_pos[i, 0], src_pos[i, 1]
+        x = tx - P[a, 0]
+        y = ty - P[a, 1]
+        d = math.hypot(x, y)
+        if d > 1e-9:
+            m = max(d, 1e-12)
+            speed = min(max_speed, d / dt)
+            v[i, 0] = x / m * speed
+            v[i, 1] = y / m * speed
+    return v, both, close
+
+
+@_jit
+def _hop(a, dest, nbr, P, known, room, hops, gradient):
+    """Next hop of agent a for a packet bound for node ``dest``, or -1 (see `next_hops`)."""
+    A = nbr.shape[0]
+    n = P.shape[0]
+    c = dest - A
+    kx, ky = known[a, c, 0], known[a, c, 1]
+    best = -1
+    if gradient:
+        mine = hops[a, c]
+        bv = np.inf
+        for j in range(n):
+            if not nbr[a, j] or not hops[j, c] < mine:
+                continue
+            if (room[j, c] if j < A else j == dest):
+                v = hops[j, c] + min(math.hypot(P[j, 0] - kx, P[j, 1] - ky), 1e6) * 1e-7
+                if v < bv:
+                    best = j
+                    bv = v
+    else:
+        bv = math.hypot(P[a, 0] - kx, P[a, 1] - ky)       # a hop must be closer than the agent
+        for j in range(n):
+            if nbr[a, j] and (room[j, c] if j < A else j == dest):
+                d = math.hypot(P[j, 0] - kx, P[j, 1] - ky)
+                if d < bv:
+                    best = j
+                    bv = d
+    return best
+
+
+@_jit
+def next_hops(agents, dests, nbr, P, known, room, hops, gradient):
+    """(k,) next hop of a packet bound for node ``dests[i]`` held by ``agents[i]``, or -1
+    (``dests[i]`` < 0: no packet). Candidates: neighbouring agents with room (``room[j, c]``
+    for node A + c) and the destination node itself. Geographic: the closest to where the
+    agent assumes the destination is (``known[a, c]``), closer than the agent. Gradient: fewest
+    hops (``hops[j, c]``) below the agent's own, the distance breaking ties at 1e-7 per metre
+    (desim.sensing.Observation.next_hops)."""
+    k = agents.shape[0]
+    out = np.full(k, -1, np.int64)
+    for i in range(k):
+        if dests[i] >= 0:
+            out[i] = _hop(agents[i], dests[i], nbr, P, known, room, hops, gradient)
+    return out
+
+
+@_jit
+def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, gradient):
+    """(target (k,), packet (k,)) of `desim.sensing.Observation.greedy_forward`: the head's next
+    hop, else that of the first packet of each other destination among ``queued[i]`` (the
+    agent's first packets, -1 padded), in queue order, until one has a hop; -1 where nothing
+    can go."""
+    k = agents.shape[0]
+    target = np.full(k, -1, np.int64)
+    packet = np.full(k, -1, np.int64)
+    for i in range(k):
+        h = heads[i]
+        if h < 0:
+            continue
+        a = agents[i]
+        t = _hop(a, pdest[h], nbr, P, known, room, hops, gradient)
+        if t >= 0:
+            target[i] = t
+            packet[i] = h
+            continue
+        if queued.shape[1] == 0:
+            continue
+        tried = np.empty(queued.shape[1] + 1, np.int64)
+        tried[0] = pdest[queued[i, 0]]
+        n_tried = 1
+        for j in range(queued.shape[1]):
+            pk = queued[i, j]
+            if pk < 0:
+                break
+            d = pdest[pk]
+            seen = False
+            for q in range(n_tried):
+                if tried[q] == d:
+                    seen = True
+                    break
+            if seen:
+                continue
+            tried[n_tried] = d
+            n_tried += 1
+            t = _hop(a, d, nbr, P, known, room, hops, gradient)
+            if t >= 0:
+                target[i] = t
+                packet[i] = pk
+                break
+    return target, packet
+
+
+@_jit
+def move_agents(v, P, max_speed, dt, r, w, h):
+    """The kernel's move of A agents: velocity clipped to max speed (a dead band below 0.1 mm
+    per step is no move), step, clip into the arena [r, w − r] × [r, h − r]. Returns (new (A, 2),
+    clipped velocity (A, 2), step length (A,)) (desim.simulation.Simulation._move)."""
+    A = v.shape[0]
+    new = np.empty((A, 2))
+    vel = np.empty((A, 2))
+    step = np.empty(A)
+    for a in range(A):
+        vx, vy = v[a, 0], v[a, 1]
+        sp = math.hypot(vx, vy)
+        if sp > max_speed:
+            f = max_speed / sp
+            vx, vy = vx * f, vy * f
+        if min(sp, max_speed) * dt < 1e-4:
+            vx, vy = 0.0, 0.0
+        px, py = P[a, 0], P[a, 1]
+        nx = min(max(px + vx * dt, r), w - r)
+        ny = min(max(py + vy * dt, r), h - r)
+        new[a, 0], new[a, 1] = nx, ny
+        vel[a, 0], vel[a, 1] = vx, vy
+        step[a] = math.hypot(nx - px, ny - py)
+    return new, vel, step
+
+
+@_jit
+def hearing(rx_mw, senders, captured, base_mw, floor_mw, P, A):
+    """What each of the first A devices heard in one step from m transmissions (rx_mw (m, n)):
+    total power (A,) mW (base + the transmissions summed in order, a sender not hearing
+    itself), the part above the floor not decoded (A,) mW, and the unit vector (A, 2) toward
+    the strongest transmission it did not decode (first on ties; 0 if none)
+    (desim.simulation.Simulation._hearing)."""
+    m = rx_mw.shape[0]
+    total = np.empty(A)
+    undecoded = np.empty(A)
+    loud = np.zeros((A, 2))
+    col = np.empty(m)
+    for j in range(A):
+        for k in range(m):
+            col[k] = 0.0 if senders[k] == j else rx_mw[k, j]
+        acc = col[0]
+        for k in range(1, m):
+            acc += col[k]
+        tot = base_mw[j] + acc
+        c = captured[j]
+        decoded = 0.0
+        if c >= 0:
+            decoded = col[c]
+            col[c] = 0.0
+        total[j] = tot
+        undecoded[j] = tot - decoded - floor_mw
+        best = 0
+        for k in range(1, m):
+            if col[k] > col[best]:
+                best = k
+        if col[best] > 0:
+            vx = P[senders[best], 0] - P[j, 0]
+            vy = P[senders[best], 1] - P[j, 1]
+            norm = math.sqrt(vx * vx + vy * vy)
+            if norm > 0:
+                d = max(norm, 1e-12)
+                loud[j, 0] = vx / d
+                loud[j, 1] = vy / d
+    return total, undecoded, loud
+
+
+@_jit
+def hop_counts(links, A, N):
+    """(n, N) hops from every device to each node A + c over the directed beacon links
+    (``links[s, r]``: r decodes s), relayed by agents only; inf where no route. Breadth-first
+    from each node over the reversed links (hop counts are exact small integers)."""
+    n = links.shape[0]
+    hops = np.full((n, N), np.inf)
+    frontier = np.empty(n, np.int64)
+    nxt = np.empty(n, np.int64)
+    for c in range(N):
+        hops[A + c, c] = 0.0
+        frontier[0] = A + c
+        nf = 1
+        h = 0.0
+        while nf:
+            h += 1.0
+            nn = 0
+            for f in range(nf):
+                v = frontier[f]
+                for u in range(A):                 # network nodes do not forward
+                    if links[u, v] and hops[u, c] == np.inf and u != A + c:
+                        hops[u, c] = h
+                        nxt[nn] = u
+                        nn += 1
+            for f in range(nn):
+                frontier[f] = nxt[f]
+            nf = nn
+    return hops
+
+
+@_jit
+def mb2_steer(v, pos, last_pos, last_speed, wd, n, orbit, odist, goal_in_range, linked,
+              max_speed, keep_m, radial_gain, release_cos):
+    """MB-2's wall circumvention applied to the chain-rule velocity v (k, 2), in place: orbit
+    state updates and the orbit, repulsion and hold-still rules of behaviours.mb2.MB2.decide.
+    ``orbit`` (int64) and ``odist`` are updated in place; returns the speeds (k,)."""
+    k = v.shape[0]
+    speeds = np.empty(k)
+    for i in range(k):
+        vx, vy = v[i, 0], v[i, 1]
+        speed = math.sqrt(vx * vx + vy * vy)
+        gx = gy = 0.0
+        if speed > 1e-9:
+            m = max(speed, 1e-12)
+            gx, gy = vx / m, vy / m
+        nx, ny = n[i, 0], n[i, 1]
+        w = wd[i]
+        seen = np.isfinite(w)
+        o = orbit[i]
+        od = odist[i]
+        dx, dy = pos[i, 0] - last_pos[i, 0], pos[i, 1] - last_pos[i, 1]
+        moved = math.sqrt(dx * dx + dy * dy)
+        blocked = last_speed[i] > 0.2 * max_speed and moved < 1e-6
+        facing = gx * nx + gy * ny
+        # The orbit direction whose tangent (−ny, nx)·sign points closer to the goal.
+        t = -ny * gx + nx * gy
+        ccw = 1 if t >= 0 else -1                  # sign, 0 counted as counter-clockwise
+        start = seen and o == 0 and facing > release_cos
+        closer = seen and o != 0 and w < od - keep_m
+        if start or closer:
+            o = ccw
+        if blocked and o != 0:
+            o = -o
+        if (not seen) or goal_in_range[i] or facing < release_cos:
+            o = 0
+        if o != 0:
+            od = w if (start or closer) else min(od, w)
+        else:
+            od = np.inf
+        orbit[i] = o
+        odist[i] = od
+        if o != 0:
+            tx, ty = -ny * o, nx * o
+            radial = min(max(radial_gain * (w - keep_m), -1.0), 1.0)
+            ox, oy = tx + radial * nx, ty + radial * ny
+            norm = max(math.sqrt(ox * ox + oy * oy), 1e-12)
+            vx, vy = ox / norm * max_speed, oy / norm * max_speed
+        elif seen:
+            # Plain repulsion from a wall seen but not orbited (it does not lie toward the goal).
+            push = min(max(radial_gain * (keep_m - w), 0.0), 1.0)
+            vx, vy = vx - push * nx * max_speed, vy - push * ny * max_speed
+        if linked[i] and seen:
+            vx, vy = 0.0, 0.0
+        v[i, 0], v[i, 1] = vx, vy
+        speeds[i] = math.sqrt(vx * vx + vy * vy)
+    return speeds
+
+
+@_jit
+def push_windows(ids, t, ring_id, ring_chg, last, counts, unique, changes, windows):
+    """One step of desim.patterns.PatternBuilder's window statistics, in place: add this step's
+    (2A,) node indices (first the sinks then the sources of the A agents) to every window's
+    counts, distinct-index and change tallies, remove the step leaving each full window, and
+    store the step in the ring. Returns the (A, 4·W) block of the pattern's window columns:
+    per window unique sinks, sink changes, unique sources, source changes. Integer work only."""
+    R = ring_id.shape[0]
+    W = windows.shape[0]
+    r2 = ids.shape[0]
+    A = r2 // 2
+    chg = np.zeros(r2, np.int32)
+    if t:
+        for r in range(r2):
+            chg[r] = 1 if ids[r] != last[r] else 0
+    # Add first, remove after: an index that both enters and leaves never touches zero.
+    for w in range(W):
+        for r in range(r2):
+            counts[w, r, ids[r]] += 1
+            if counts[w, r, ids[r]] == 1:
+                unique[w, r] += 1
+            changes[w, r] += chg[r]
+    for w in range(W):
+        if windows[w] > t:                        # not full yet: nothing leaves
+            continue
+        slot = (t - windows[w]) % R               # read before the slot is reused
+        for r in range(r2):
+            old = ring_id[slot, r]
+            counts[w, r, old] -= 1
+            if counts[w, r, old] == 0:
+                unique[w, r] -= 1
+            changes[w, r] -= ring_chg[slot, r]
+    slot = t % R
+    for r in range(r2):
+        ring_id[slot, r] = ids[r]
+        ring_chg[slot, r] = chg[r]
+        last[r] = ids[r]
+    block = np.empty((A, 4 * W))
+    for w in range(W):
+        for a in range(A):
+            block[a, 4 * w] = unique[w, a]
+            block[a, 4 * w + 1] = changes[w, a]
+            block[a, 4 * w + 2] = unique[w, A + a]
+            block[a, 4 * w + 3] = changes[w, A + a]
+    return block
+
+
+@_jit
+def mb3_avoid(v, det, jam_dir, loud_dir, last_detect, avoid_dir, step, memory_steps,
+              retreat_speed):
+    """MB-3's jammer avoidance applied to v (k, 2) in place (behaviours.mb3.MB3.decide): a
+    detecting agent records the step and the source direction (the strongest jammer's, else the
+    loudest undecoded transmission's, if any); while within memory it drops the velocity
+    component toward the source, and a detecting one retreats from it. ``last_detect`` and
+    ``avoid_dir`` (the agents' rows) are updated in place."""
+    k = v.shape[0]
+    for i in range(k):
+        if det[i]:
+            last_detect[i] = step
+            sx, sy = jam_dir[i, 0], jam_dir[i, 1]
+            if sx == 0 and sy == 0:
+                sx, sy = loud_dir[i, 0], loud_dir[i, 1]
+            if sx != 0 or sy != 0:
+                avoid_dir[i, 0], avoid_dir[i, 1] = sx, sy
+    any_avoiding = False
+    for i in range(k):
+        if step - last_detect[i] < memory_steps:
+            any_avoiding = True
+    if not any_avoiding:
+        return
+    for i in range(k):
+        ux, uy = avoid_dir[i, 0], avoid_dir[i, 1]
+        vx, vy = v[i, 0], v[i, 1]
+        if step - last_detect[i] < memory_steps:
+            toward = max(vx * ux + vy * uy, 0.0)
+            vx, vy = vx - toward * ux, vy - toward * uy
+        if det[i]:
+            vx, vy = vx - retreat_speed * ux, vy - retreat_speed * uy
+        v[i, 0], v[i, 1] = vx, vy
+
+
+@_jit
+def handover(dests, rx, nbr, room, P, sensitivity):
+    """Target of each network node's head packet (``dests[c]``: its destination, -1 for no
+    packet), node c being device A + c: the destination itself when its mean link budget
+    ``rx[A + c, dest]`` reaches sensitivity, else the agent in range (``nbr[a, A + c]``) with room
+    closest to the destination (ties: the lower index), else -1
+    (desim.simulation.Simulation._node_intents)."""
+    A = nbr.shape[0]
+    N = dests.shape[0]
+    out = np.full(N, -1, np.int64)
+    for c in range(N):
+        dst = dests[c]
+        if dst < 0:
+            continue
+        dev = A + c
+        if rx[dev, dst] >= sensitivity:           # -inf (out of range) never is
+            out[c] = dst
+            continue
+        tx, ty = P[dst, 0], P[dst, 1]
+        bd = np.inf
+        for a in range(A):
+            if nbr[a, dev] and room[a, dst - A]:
+                # |p_a − p_dst| as np.linalg.norm computes it: sqrt(dx² + dy²) in that order.
+                dx, dy = P[a, 0] - tx, P[a, 1] - ty
+                d = math.sqrt(dx * dx + dy * dy)
+                if d < bd:
+                    out[c] = a
+                    bd = d
+    return out
+
+
+@_jit
+def observe_pairs(nbr, P, known, heads, pdest, porigin, sink, source, by_dest, queued):
+    """The per-agent sensing memory of one step (desim.sensing.Sensing.observe), in place:
+    nodes heard are where they are (``known``), a held head packet sets the agent's handled
+    pair (``sink``, ``source``). Returns the served pair (copies): the destination an agent
+    holds most packets for, with the origin of its first such packet in ``queued`` (each
+    agent's whole queue, -1 padded), and per agent that destination where the queue was not
+    given (``queued`` with no columns) or did not hold it (-1 else: the caller looks it up),
+    and how many such agents there are."""
+    A = nbr.shape[0]
+    N = known.shape[1]
+    serve_sink = np.empty(A, np.int64)
+    serve_source = np.empty(A, np.int64)
+    maj = np.full(A, -1, np.int64)
+    for a in range(A):
+        for c in range(N):
+            if nbr[a, A + c]:
+                known[a, c, 0] = P[A + c, 0]
+                known[a, c, 1] = P[A + c, 1]
+        h = heads[a]
+        if h >= 0:
+            sink[a] = pdest[h]
+            source[a] = porigin[h]
+        serve_sink[a] = sink[a]
+        serve_source[a] = source[a]
+        top = 0
+        best = 0
+        for c in range(N):                        # first maximum, as argmax
+            if by_dest[a, c] > by_dest[a, best]:
+                best = c
+        top = by_dest[a, best] if N else 0
+        if top > 0 and best + A != serve_sink[a]:
+            maj[a] = best + A
+            for j in range(queued.shape[1]):
+                pk = queued[a, j]
+                if pk < 0:
+                    break
+                if pdest[pk] == best + A:
+                    serve_sink[a] = best + A
+                    serve_source[a] = porigin[pk]
+                    maj[a] = -1
+                    break
+    unresolved = 0
+    for a in range(A):
+        if maj[a] >= 0:
+            unresolved += 1
+    return serve_sink, serve_source, maj, unresolved
+
+
+@_jit
+def assumed_positions(known, P, devs):
+    """(k, 2): where agent a assumes device devs[a] is — a node at its remembered position, an
+    agent where it is (desim.sensing.Observation.sink_pos_for for agents 0..k−1)."""
+    k = devs.shape[0]
+    A = known.shape[0]
+    out = np.empty((k, 2))
+    for a in range(k):
+        d = devs[a]
+        if d >= A:
+            out[a, 0] = known[a, d - A, 0]
+            out[a, 1] = known[a, d - A, 1]
+        else:
+            out[a, 0] = P[d, 0]
+            out[a, 1] = P[d, 1]
+    return out
+
+
+@_jit
+def lidar_view(wd, wdir, lidar_range):
+    """Wall distance (A,) and direction (A, 2) as LIDAR senses them: inf and (0, 0) beyond
+    ``lidar_range``."""
+    A = wd.shape[0]
+    d = np.empty(A)
+    u = np.empty((A, 2))
+    for a in range(A):
+        if wd[a] > lidar_range:
+            d[a] = np.inf
+            u[a, 0] = u[a, 1] = 0.0
+        else:
+            d[a] = wd[a]
+            u[a, 0], u[a, 1] = wdir[a, 0], wdir[a, 1]
+    return d, u
+
+
+@_jit
+def strongest_direction(pw, jpos, pos):
+    """Unit vector (A, 2) from each agent toward its strongest jammer (``pw`` (A, J) dBm, -inf
+    for inactive; ties: the lower index), (0, 0) where none is active or it sits on the agent
+    (desim.simulation.Simulation._geometry)."""
+    A, J = pw.shape
+    out = np.zeros((A, 2))
+    for a in range(A):
+        best = 0
+        for j in range(1, J):
+            if pw[a, j] > pw[a, best]:
+                best = j
+        if J == 0 or not np.isfinite(pw[a, best]):
+            continue
+        vx, vy = jpos[best, 0] - pos[a, 0], jpos[best, 1] - pos[a, 1]
+        norm = math.sqrt(vx * vx + vy * vy)
+        if norm > 0:
+            m = max(norm, 1e-12)
+            out[a, 0], out[a, 1] = vx / m, vy / m
+    return out
+
+
+@_jit
+def room_table(fill, by_dest, A, buffer):
+    """(A, N) bool: agent j can take a packet bound for node A + c under the buffer reservation
+    of desim.traffic.Traffic.room_for (fill + 1 + other destinations held none of ≤ buffer)."""
+    N = by_dest.shape[1]
+    out = np.empty((A, N), np.bool_)
+    for j in range(A):
+        empty = 0
+        for c in range(N):
+            if by_dest[j, c] <= 0:
+                empty += 1
+        for c in range(N):
+            others = empty - (1 if by_dest[j, c] <= 0 else 0)
+            out[j, c] = fill[j] + 1 + others <= buffer
+    return out
+
+
+@_jit
+def noise_states(x, edges, top):
+    """(A,) float64 noise state of each sensed power (radio.noise.noise_state: the number of
+    edges at or below it, plus one above ``top``); -1 for NaN (the caller raises)."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        v = x[i]
+        if np.isnan(v):
+            out[i] = -1.0
+            continue
+        s = 0
+        for e in edges:
+            if e <= v:
+                s += 1
+        out[i] = s + (1 if v > top else 0)
+    return out
+
+
+@_jit
+def round_columns(out, cols, sentinel):
+    """In place: the columns ``cols`` of ``out`` rounded to 0.1 as ndarray.round(1) does
+    (rint(x · 10) / 10), non-finite values (no referent) replaced by ``sentinel``."""
+    for r in range(out.shape[0]):
+        for c in cols:
+            x = out[r, c]
+            out[r, c] = np.rint(x * 10.0) / 10.0 if np.isfinite(x) else sentinel
+
+
+@_jit
+def pattern_network(out, cols, wcols, nbr, sink, source, jam, noise, edges, top, t, ring_id,
+                    ring_chg, last, counts, unique, changes, windows):
+    """The network part of desim.patterns.PatternBuilder.update written into ``out`` (A, 49):
+    neighbourhood size (an agent never counts itself), sink and source node ids, the window
+    statistics (`push_windows`), jamming strength and noise state; ``cols`` = the columns of
+    the first five in that order, ``wcols`` those of the windows. Returns 0, or 1 without
+    touching anything when an id is not a counted node index (the caller grows the counts or
+    raises), or 2 after the update when a noise power is NaN (the caller raises)."""
+    A = out.shape[0]
+    K = counts.shape[2]
+    ids = np.empty(2 * A, np.int64)
+    for a in range(A):
+        ids[a] = sink[a] - A
+        ids[A + a] = source[a] - A
+    for r in range(2 * A):
+        if ids[r] < 0 or ids[r] >= K:
+            return 1
+    for a in range(A):
+        cnt = 0
+        for j in range(nbr.shape[1]):
+            if nbr[a, j]:
+                cnt += 1
+        if nbr[a, a]:
+            cnt -= 1
+        out[a, cols[0]] = cnt
+        out[a, cols[1]] = ids[a]
+        out[a, cols[2]] = ids[A + a]
+        out[a, cols[3]] = jam[a]
+    block = push_windows(ids, t, ring_id, ring_chg, last, counts, unique, changes, windows)
+    for a in range(A):
+        for w in range(wcols.shape[0]):
+            out[a, wcols[w]] = block[a, w]
+    states = noise_states(noise, edges, top)
+    status = 0
+    for a in range(A):
+        out[a, cols[4]] = states[a]
+        if states[a] < 0:
+            status = 2
+    return status
+
+
+@_jit
+def mb3_step(v, agents, undecoded, streak, jam_dir, loud_dir, last_detect, avoid_dir, step,
+             detect_dbm, persist_steps, memory_steps, retreat_speed):
+    """MB-3's detection and avoidance for ``agents`` on their velocities v (k, 2), in place,
+    reading and updating the swarm-wide memory arrays (streak, last_detect, avoid_dir) by agent
+    index: behaviours.mb3.MB3.detecting then `mb3_avoid`."""
+    k = agents.shape[0]
+    det = np.zeros(k, np.bool_)
+    for i in range(k):
+        a = agents[i]
+        streak[a] = streak[a] + 1 if undecoded[a] >= detect_dbm else 0
+        det[i] = streak[a] >= persist_steps
+    last = np.empty(k, np.int64)
+    avoid = np.empty((k, 2))
+    jd = np.empty((k, 2))
+    ld = np.empty((k, 2))
+    for i in range(k):
+        a = agents[i]
+        last[i] = last_detect[a]
+        avoid[i, 0], avoid[i, 1] = avoid_dir[a, 0], avoid_dir[a, 1]
+        jd[i, 0], jd[i, 1] = jam_dir[a, 0], jam_dir[a, 1]
+        ld[i, 0], ld[i, 1] = loud_dir[a, 0], loud_dir[a, 1]
+    mb3_avoid(v, det, jd, ld, last, avoid, step, memory_steps, retreat_speed)
+    for i in range(k):
+        a = agents[i]
+        last_detect[a] = last[i]
+        avoid_dir[a, 0], avoid_dir[a, 1] = avoid[i, 0], avoid[i, 1]

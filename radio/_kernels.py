@@ -1,0 +1,148 @@
+"""Compiled loops of the radio package (numba, cached on disk after the first compile).
+
+Same contract as desim/_kernels.py: IEEE arithmetic, comparisons, sqrt and hypot (libm's, as
+np.hypot) only, no fast-math, so every value equals the array formulation it replaces to the
+last bit; logarithms and powers stay numpy ufuncs outside.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["beacon_rows", "capture", "moved_rows", "nearest_wall_points", "row_distances",
+           "scatter_rows"]
+
+
+@numba.njit(cache=True, nogil=True)
+def nearest_wall_points(p, cx, cy, wx, wy, ww):
+    """Distance (n,) from each point to its nearest wall point and the unit vector (n, 2)
+    toward it ((0, 0) on a wall); walls are segments c + t·w, t in [0, 1], ww = |w|² (a
+    zero-length wall is a point). Ties go to the lower wall index (radio.walls.Walls
+    .distance_to_nearest)."""
+    n = p.shape[0]
+    k = cx.shape[0]
+    dist = np.empty(n)
+    unit = np.zeros((n, 2))
+    for i in range(n):
+        px, py = p[i, 0], p[i, 1]
+        best = np.inf
+        bx = by = 0.0
+        for w in range(k):
+            num = (px - cx[w]) * wx[w] + (py - cy[w]) * wy[w]
+            t = num / ww[w] if ww[w] != 0 else 0.0
+            if not np.isfinite(t):
+                t = 0.0                              # nan_to_num
+            t = t if t > 0.0 else 0.0                # clip to [0, 1] as np.clip does
+            t = t if t < 1.0 else 1.0
+            qx = cx[w] + t * wx[w]
+            qy = cy[w] + t * wy[w]
+            d2 = (qx - px) * (qx - px) + (qy - py) * (qy - py)
+            if d2 < best or w == 0:
+                best = d2
+                bx, by = qx, qy
+        d = math.sqrt(best)
+        dist[i] = d
+        if d > 0:
+            unit[i, 0] = (bx - px) / d
+            unit[i, 1] = (by - py) / d
+    return dist, unit
+
+
+@numba.njit(cache=True, nogil=True)
+def row_distances(P, idx):
+    """(q, m) distances |P[j] − P[idx[i]]| (np.hypot of the coordinate differences)."""
+    q, m = idx.shape[0], P.shape[0]
+    d = np.empty((q, m))
+    for i in range(q):
+        ax, ay = P[idx[i], 0], P[idx[i], 1]
+        for j in range(m):
+            d[i, j] = math.hypot(P[j, 0] - ax, P[j, 1] - ay)
+    return d
+
+
+@numba.njit(cache=True, nogil=True)
+def scatter_rows(budget, dist, v, d, idx, reach):
+    """Write the recomputed rows of the dense (n, n) budget and distances, in place: rows idx
+    then columns idx (the column write wins where both ends moved), -inf beyond ``reach`` m and
+    on the diagonal (radio.channel.Channel._update_dense)."""
+    n = budget.shape[0]
+    q = idx.shape[0]
+    for i in range(q):
+        r = idx[i]
+        for j in range(n):
+            x = v[i, j] if d[i, j] <= reach else -np.inf
+            budget[r, j] = x
+            dist[r, j] = d[i, j]
+    for i in range(q):
+        c = idx[i]
+        for j in range(n):
+            budget[j, c] = v[i, j] if d[i, j] <= reach else -np.inf
+            dist[j, c] = d[i, j]
+    for j in range(n):
+        budget[j, j] = -np.inf
+
+
+@numba.njit(cache=True, nogil=True)
+def capture(rx_dbm, snir_db, senders, targets, sensitivity_dbm, snir_threshold_db, broadcast):
+    """(captured (n,), taken (n,)) of radio.channel.Reception: at each device that does not
+    transmit (half duplex), the strongest transmission with rx >= sensitivity and SNIR >=
+    threshold (ties: lower k), -1 if none; taken where it is a broadcast or addressed to j."""
+    m, n = rx_dbm.shape
+    captured = np.full(n, -1, np.intp)
+    taken = np.full(n, -1, np.intp)
+    for j in range(n):
+        sending = False
+        for k in range(m):
+            if senders[k] == j:
+                sending = True
+        if sending:
+            continue
+        best = -1
+        bv = -np.inf
+        for k in range(m):
+            if rx_dbm[k, j] >= sensitivity_dbm and snir_db[k, j] >= snir_threshold_db:
+                if best < 0 or rx_dbm[k, j] > bv:
+                    best = k
+                    bv = rx_dbm[k, j]
+        captured[j] = best
+        if best >= 0 and (targets[best] == broadcast or targets[best] == j):
+            taken[j] = best
+    return captured, taken
+
+
+@numba.njit(cache=True, nogil=True)
+def beacon_rows(budget, dist, need, k):
+    """(decoded, rx_dbm, distance), each (k, n): receiver r < k decodes sender s when
+    ``budget[s, r] >= need[r]``; -inf and inf where it does not (radio.channel.Channel
+    .beacon_matrix)."""
+    n = budget.shape[0]
+    ok = np.zeros((k, n), np.bool_)
+    rx = np.full((k, n), -np.inf)
+    d = np.full((k, n), np.inf)
+    for r in range(k):
+        for s in range(n):
+            if budget[s, r] >= need[r]:
+                ok[r, s] = True
+                rx[r, s] = budget[s, r]
+                d[r, s] = dist[r, s]
+    return ok, rx, d
+
+
+@numba.njit(cache=True, nogil=True)
+def moved_rows(p, old):
+    """(indices of the rows of p that differ from old (q,), all of p finite)."""
+    n = p.shape[0]
+    idx = np.empty(n, np.intp)
+    q = 0
+    finite = True
+    for i in range(n):
+        x, y = p[i, 0], p[i, 1]
+        if not (np.isfinite(x) and np.isfinite(y)):
+            finite = False
+        if x != old[i, 0] or y != old[i, 1]:
+            idx[q] = i
+            q += 1
+    return idx[:q], finite
