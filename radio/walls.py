@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiLineString
@@ -12,6 +14,7 @@ from radio.propagation import Metres
 __all__ = ["Walls"]
 
 _CHUNK = 1 << 20  # max (links × walls) elements per vectorised pass: bounds temporaries to ~8 MB
+_SCALAR_PAIRS = 24  # motion tests of at most this many (segment, wall) pairs run in plain Python
 _ROT = np.array([1.0, -1.0])  # (x, y)[::-1] * _ROT = (y, −x), the rotation used by _rows
 
 
@@ -38,6 +41,20 @@ def _segment_point_sq(px, py, cx, cy, wx, wy, ww):
     qx = cx + t * wx
     qy = cy + t * wy
     return (qx - px) ** 2 + (qy - py) ** 2, qx, qy
+
+
+def _point_segment_sq_py(px: float, py: float, cx: float, cy: float, wx: float, wy: float,
+                         ww: float) -> float:
+    """`_segment_point_sq`'s squared distance for one point and one segment, in Python floats
+    (the same operations in the same order, so the same bits)."""
+    num = (px - cx) * wx + (py - cy) * wy
+    t = num / ww if ww != 0 else 0.0
+    if not math.isfinite(t):
+        t = 0.0
+    t = min(max(t, 0.0), 1.0)
+    dx = (cx + t * wx) - px
+    dy = (cy + t * wy) - py
+    return dx * dx + dy * dy
 
 
 def _segments_cross(ax, ay, bx, by, cx, cy, ex, ey, sa, sb) -> np.ndarray:
@@ -84,7 +101,7 @@ class Walls:
     """
 
     __slots__ = ("_seg", "_att", "_cx", "_cy", "_ex", "_ey", "_wx", "_wy", "_ww", "_ends_rot",
-                 "_nw", "_geometry")
+                 "_nw", "_geometry", "_py")
 
     def __init__(self, segments, attenuation_db) -> None:
         seg = np.array(segments, dtype=float)  # a private copy: it is frozen below
@@ -114,6 +131,7 @@ class Walls:
         self._ends_rot = np.stack([ends[:, 1], -ends[:, 0]])  # (2, 2k): (y, −x) per wall end
         self._nw = np.stack([-self._wx, -self._wy])  # (2, k): −w, for _rows' side test
         self._geometry = None
+        self._py = None
 
     def __len__(self) -> int:
         return self._seg.shape[0]
@@ -304,7 +322,49 @@ class Walls:
             raise ValueError(f"radius: {radius} must be finite and >= 0 metres")
         if len(self) == 0:
             return np.ones(s.shape[0], dtype=bool)
+        if s.shape[0] * len(self) <= _SCALAR_PAIRS:
+            # A few agents by a few walls (every step of a swarm at a wall): the same arithmetic
+            # in plain Python floats, in the same order, costs a fraction of ~40 numpy passes.
+            return np.array([self._segment_distance_py(*a, *b) > r
+                             for a, b in zip(s.tolist(), e.tolist())], dtype=bool)
         return self._segment_distance(s, e) > r
+
+    def _segment_distance_py(self, sx: float, sy: float, ex: float, ey: float) -> float:
+        """`_segment_distance` of one motion segment, in Python floats: bit-identical to it
+        (same operations in the same order; x ** 2 of a float64 array is x·x)."""
+        mx, my = ex - sx, ey - sy
+        mm = mx * mx + my * my
+        best = math.inf
+        for cx, cy, wex, wey, wx, wy, ww in self._flat():
+            sa = (wx * (sy - cy)) - (wy * (sx - cx))
+            sb = (wx * (ey - cy)) - (wy * (ex - cx))
+            o1 = mx * (cy - sy) - my * (cx - sx)
+            o2 = mx * (wey - sy) - my * (wex - sx)
+            p12 = o1 * o2
+            if p12 <= 0 and sa * sb <= 0:
+                if not (o1 == 0 and o2 == 0 and sa == 0 and sb == 0):
+                    return 0.0
+                # Collinear: the bounding boxes decide.
+                lo_x = max(min(sx, ex), min(cx, wex))
+                hi_x = min(max(sx, ex), max(cx, wex))
+                lo_y = max(min(sy, ey), min(cy, wey))
+                hi_y = min(max(sy, ey), max(cy, wey))
+                if lo_x <= hi_x and lo_y <= hi_y:
+                    return 0.0
+            d2 = min(_point_segment_sq_py(sx, sy, cx, cy, wx, wy, ww),
+                     _point_segment_sq_py(ex, ey, cx, cy, wx, wy, ww))
+            d2 = min(d2, _point_segment_sq_py(cx, cy, sx, sy, mx, my, mm))
+            d2 = min(d2, _point_segment_sq_py(wex, wey, sx, sy, mx, my, mm))
+            best = min(best, math.sqrt(d2))
+        return best
+
+    def _flat(self) -> list[tuple[float, ...]]:
+        """Per wall (cx, cy, ex, ey, wx, wy, |w|²) as Python floats, built once."""
+        if self._py is None:
+            self._py = list(zip(self._cx.tolist(), self._cy.tolist(), self._ex.tolist(),
+                                self._ey.tolist(), self._wx.tolist(), self._wy.tolist(),
+                                self._ww.tolist()))
+        return self._py
 
     def _segment_distance(self, s: np.ndarray, e: np.ndarray) -> np.ndarray:
         """Min distance from each segment s[i]→e[i] to the walls: (n,) metres."""

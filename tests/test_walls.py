@@ -183,3 +183,26 @@ def test_bad_walls():
         Walls([[[0, 0], [1, 1]]], [-5.0])
     with pytest.raises(ValueError, match="radius"):
         _two_walls().motion_clear([[0, 0]], [[1, 0]], -1.0)
+
+
+def test_scalar_motion_distance_is_bit_identical_to_the_vectorised_one():
+    """The plain-Python motion test (a few segments by a few walls) returns exactly the numpy
+    distances, on random floats and on an integer grid full of touches and collinear cases."""
+    rng = np.random.default_rng(7)
+    for grid in (False, True):
+        for _ in range(40):
+            k = int(rng.integers(1, 9))
+            if grid:
+                seg = rng.integers(0, 6, size=(k, 2, 2)).astype(float)
+                s = rng.integers(0, 6, size=(5, 2)).astype(float)
+                e = rng.integers(0, 6, size=(5, 2)).astype(float)
+            else:
+                seg = rng.uniform(0, 10, size=(k, 2, 2))
+                s = rng.uniform(0, 10, size=(5, 2))
+                e = s + rng.normal(0, 0.5, size=(5, 2))
+            w = Walls(seg, np.full(k, 5.0))
+            ref = w._segment_distance(s, e)
+            got = np.array([w._segment_distance_py(*a, *b) for a, b in zip(s, e)])
+            assert np.array_equal(ref, got), (seg, s, e, ref, got)
+            for r in (0.0, 0.2, 1.0):
+                assert np.array_equal(w.motion_clear(s[:2], e[:2], r), ref[:2] > r)
