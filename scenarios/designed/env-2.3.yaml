@@ -2,7 +2,9 @@
 # Env 2.2 with its jammer switched on: a −1 dBm jammer at the triangle's centre whose zone
 # (about 36 m radius, where its power exceeds sensitivity − SNIR threshold = −80 dBm) covers the
 # centre and the middle of every edge (29 m from it) but no node (58 m). MB-1 and MB-2 keep relaying through the zone and
-# lose their links; MB-3 detects the jamming, retreats and stays out.
+# lose their links; MB-3 detects the jamming, retreats and stays out. The zone is also where the
+# -80 dBm carrier sense finds the channel busy for ever, so chains must bow around it: MB-3
+# beats MB-1 and MB-2 here but does not complete within T (docs/calibration.md).
 name: env-2.3
 label: "2.3"
 description: nodes on a 100 m triangle, all-to-all traffic, −1 dBm jammer at the centre active
