@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from desim._kernels import mb2_steer
+from ._kernels import mb2_steer
 from desim.behaviour import Decision
 from desim.sensing import Observation
 
@@ -66,7 +66,7 @@ class MB2:
         target, packet = obs.greedy_forward(agents, rule="gradient")
         # The chain rule of MB-1 (toward the midpoint of source-ward and sink-ward neighbours,
         # the front toward the sink) sets where the agent wants to go; walls then take over:
-        # the orbit rules run compiled (`desim._kernels.mb2_steer`), per agent:
+        # the orbit rules run compiled (`behaviours._kernels.mb2_steer`), per agent:
         #  - blocked: it wanted to move last step but did not (the kernel stopped it at a wall);
         #  - the orbit starts (direction whose tangent points closer to the goal) when a wall is
         #    seen that the goal direction faces, restarts when a closer wall appears, reverses

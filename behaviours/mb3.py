@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from desim._kernels import mb3_step
+from ._kernels import mb3_step
 from desim.behaviour import Decision
 from desim.sensing import Observation
 
@@ -66,7 +66,7 @@ class MB3:
         v = spacing_velocity(obs, agents, self.spacing, self.dt)
         v = wall_repulsion(obs, agents, v, self.spacing)
         # Detection (as `detecting`), its memory and the avoidance rules, per agent
-        # (`desim._kernels.mb3_step`).
+        # (`behaviours._kernels.mb3_step`).
         v = np.ascontiguousarray(v, float)
         mb3_step(v, np.ascontiguousarray(agents, np.int64),
                  np.ascontiguousarray(obs.extra["undecoded_dbm"], float), self.streak,

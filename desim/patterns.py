@@ -12,8 +12,8 @@ import numpy as np
 from radio import noise_state
 from radio.noise import _TOP_EDGE_DBM, NOISE_STATE_EDGES_DBM
 
-from ._kernels import (noise_states, pattern_network, pattern_selections, push_windows,
-                       round_columns)
+from ._pattern_kernels import (noise_states, pattern_network, pattern_selections,
+                              push_windows, round_columns)
 from .errors import DesimError
 from .sensing import Observation
 
@@ -170,7 +170,7 @@ class PatternBuilder:
     # -- network part -------------------------------------------------------------------------
 
     def _network(self, obs: Observation, out: np.ndarray) -> None:
-        """The network part on arrays (the compiled `desim._kernels.pattern_network` does the
+        """The network part on arrays (the compiled `desim._pattern_kernels.pattern_network` does the
         same; this form runs when the window counts must first grow to a new node index)."""
         A = self.n_agents
         ar = np.arange(A)
@@ -191,7 +191,7 @@ class PatternBuilder:
 
     def _push(self, ids: np.ndarray) -> np.ndarray:
         """Add one step's (2A,) node indices to the ring and the window counts, O(A) (compiled,
-        `desim._kernels.push_windows`); returns the (A, 16) window columns."""
+        `desim._pattern_kernels.push_windows`); returns the (A, 16) window columns."""
         if ids.size and ids.min() < 0:
             bad = int(ids.min()) + self.n_agents
             raise ValueError(f"sink/source device {bad} must be a network node (index >= "
@@ -212,7 +212,7 @@ class PatternBuilder:
     def _neighbours(self, obs: Observation, out: np.ndarray) -> None:
         """The packets and distance parts: for each agent, the closest neighbour of each of the
         seven selections (ties: the lower device index) and its packets, distance and signal,
-        compiled (`desim._kernels.pattern_selections`): squared distances as x·x sums, the ±45°
+        compiled (`desim._pattern_kernels.pattern_selections`): squared distances as x·x sums, the ±45°
         test as dot products (exact on the edge, no arccos)."""
         A = self.n_agents
         sink = np.ascontiguousarray(obs.sink_pos, float)

@@ -1,0 +1,135 @@
+"""Compiled per-agent rules of MB-2 (orbit around walls) and MB-3 (detection, memory and
+avoidance). Same rules as desim._kernels: IEEE arithmetic only, never fast-math, so the
+velocities are the ones the array formulation gives."""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ['mb2_steer', 'mb3_avoid', 'mb3_step']
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def mb2_steer(v, pos, last_pos, last_speed, wd, n, orbit, odist, goal_in_range, linked,
+              max_speed, keep_m, radial_gain, release_cos):
+    """MB-2's wall circumvention applied to the chain-rule velocity v (k, 2), in place: orbit
+    state updates and the orbit, repulsion and hold-still rules of behaviours.mb2.MB2.decide.
+    ``orbit`` (int64) and ``odist`` are updated in place; returns the speeds (k,)."""
+    k = v.shape[0]
+    speeds = np.empty(k)
+    for i in range(k):
+        vx, vy = v[i, 0], v[i, 1]
+        speed = math.sqrt(vx * vx + vy * vy)
+        gx = gy = 0.0
+        if speed > 1e-9:
+            m = max(speed, 1e-12)
+            gx, gy = vx / m, vy / m
+        nx, ny = n[i, 0], n[i, 1]
+        w = wd[i]
+        seen = np.isfinite(w)
+        o = orbit[i]
+        od = odist[i]
+        dx, dy = pos[i, 0] - last_pos[i, 0], pos[i, 1] - last_pos[i, 1]
+        moved = math.sqrt(dx * dx + dy * dy)
+        blocked = last_speed[i] > 0.2 * max_speed and moved < 1e-6
+        facing = gx * nx + gy * ny
+        # The orbit direction whose tangent (−ny, nx)·sign points closer to the goal.
+        t = -ny * gx + nx * gy
+        ccw = 1 if t >= 0 else -1                  # sign, 0 counted as counter-clockwise
+        start = seen and o == 0 and facing > release_cos
+        closer = seen and o != 0 and w < od - keep_m
+        if start or closer:
+            o = ccw
+        if blocked and o != 0:
+            o = -o
+        if (not seen) or goal_in_range[i] or facing < release_cos:
+            o = 0
+        if o != 0:
+            od = w if (start or closer) else min(od, w)
+        else:
+            od = np.inf
+        orbit[i] = o
+        odist[i] = od
+        if o != 0:
+            tx, ty = -ny * o, nx * o
+            radial = min(max(radial_gain * (w - keep_m), -1.0), 1.0)
+            ox, oy = tx + radial * nx, ty + radial * ny
+            norm = max(math.sqrt(ox * ox + oy * oy), 1e-12)
+            vx, vy = ox / norm * max_speed, oy / norm * max_speed
+        elif seen:
+            # Plain repulsion from a wall seen but not orbited (it does not lie toward the goal).
+            push = min(max(radial_gain * (keep_m - w), 0.0), 1.0)
+            vx, vy = vx - push * nx * max_speed, vy - push * ny * max_speed
+        if linked[i] and seen:
+            vx, vy = 0.0, 0.0
+        v[i, 0], v[i, 1] = vx, vy
+        speeds[i] = math.sqrt(vx * vx + vy * vy)
+    return speeds
+
+
+@_jit
+def mb3_avoid(v, det, jam_dir, loud_dir, last_detect, avoid_dir, step, memory_steps,
+              retreat_speed):
+    """MB-3's jammer avoidance applied to v (k, 2) in place (behaviours.mb3.MB3.decide): a
+    detecting agent records the step and the source direction (the strongest jammer's, else the
+    loudest undecoded transmission's, if any); while within memory it drops the velocity
+    component toward the source, and a detecting one retreats from it. ``last_detect`` and
+    ``avoid_dir`` (the agents' rows) are updated in place."""
+    k = v.shape[0]
+    for i in range(k):
+        if det[i]:
+            last_detect[i] = step
+            sx, sy = jam_dir[i, 0], jam_dir[i, 1]
+            if sx == 0 and sy == 0:
+                sx, sy = loud_dir[i, 0], loud_dir[i, 1]
+            if sx != 0 or sy != 0:
+                avoid_dir[i, 0], avoid_dir[i, 1] = sx, sy
+    any_avoiding = False
+    for i in range(k):
+        if step - last_detect[i] < memory_steps:
+            any_avoiding = True
+    if not any_avoiding:
+        return
+    for i in range(k):
+        ux, uy = avoid_dir[i, 0], avoid_dir[i, 1]
+        vx, vy = v[i, 0], v[i, 1]
+        if step - last_detect[i] < memory_steps:
+            toward = max(vx * ux + vy * uy, 0.0)
+            vx, vy = vx - toward * ux, vy - toward * uy
+        if det[i]:
+            vx, vy = vx - retreat_speed * ux, vy - retreat_speed * uy
+        v[i, 0], v[i, 1] = vx, vy
+
+
+@_jit
+def mb3_step(v, agents, undecoded, streak, jam_dir, loud_dir, last_detect, avoid_dir, step,
+             detect_dbm, persist_steps, memory_steps, retreat_speed):
+    """MB-3's detection and avoidance for ``agents`` on their velocities v (k, 2), in place,
+    reading and updating the swarm-wide memory arrays (streak, last_detect, avoid_dir) by agent
+    index: behaviours.mb3.MB3.detecting then `mb3_avoid`."""
+    k = agents.shape[0]
+    det = np.zeros(k, np.bool_)
+    for i in range(k):
+        a = agents[i]
+        streak[a] = streak[a] + 1 if undecoded[a] >= detect_dbm else 0
+        det[i] = streak[a] >= persist_steps
+    last = np.empty(k, np.int64)
+    avoid = np.empty((k, 2))
+    jd = np.empty((k, 2))
+    ld = np.empty((k, 2))
+    for i in range(k):
+        a = agents[i]
+        last[i] = last_detect[a]
+        avoid[i, 0], avoid[i, 1] = avoid_dir[a, 0], avoid_dir[a, 1]
+        jd[i, 0], jd[i, 1] = jam_dir[a, 0], jam_dir[a, 1]
+        ld[i, 0], ld[i, 1] = loud_dir[a, 0], loud_dir[a, 1]
+    mb3_avoid(v, det, jd, ld, last, avoid, step, memory_steps, retreat_speed)
+    for i in range(k):
+        a = agents[i]
+        last_detect[a] = last[i]
+        avoid_dir[a, 0], avoid_dir[a, 1] = avoid[i, 0], avoid[i, 1]
