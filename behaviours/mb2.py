@@ -14,7 +14,7 @@ __all__ = ["MB2", "MB2Params"]
 
 
 class MB2Params:
-    """Calibrated constants of MB-2 (docs/calibration.md lists them with reasons).
+    """Calibrated constants of MB-2 (docs/behaviours.md, "Calibrated constants", gives the reasons).
 
     keep_m: distance the orbit holds from the wall it circles (m). An opening narrower than
         twice this cannot be passed: the repulsion from both jambs wins (paper: MB-2 "cannot

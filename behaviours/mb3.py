@@ -14,12 +14,15 @@ __all__ = ["MB3", "MB3Params"]
 
 
 class MB3Params:
-    """Calibrated constants of MB-3 (docs/calibration.md lists them with reasons).
+    """Calibrated constants of MB-3 (docs/behaviours.md, "Calibrated constants", gives the reasons).
 
-    detect_dbm: jamming is detected when the energy an agent heard last step that it could not
-        decode (jammers plus undecodable or overheard transmissions, above the floor) reaches
-        this. Collisions and busy channels also produce undecodable energy: those are MB-3's
-        false positives.
+    detect_margin_db: jamming is detected when the energy an agent heard last step that it
+        could not decode (jammers plus undecodable or overheard transmissions, above the floor)
+        reaches the radio's noise limit (``obs.noise_limit_dbm``: sensitivity − SNIR threshold,
+        the noise at which links at the edge of range fail) minus this margin, so detection
+        starts just outside the zone where the noise would spoil links (−78 dBm with the default
+        radio, −83 dBm with Env 2.x's). Collisions and busy channels also produce undecodable
+        energy: those are MB-3's false positives.
     memory_steps: the agent avoids the noise source until this many steps pass with no
         detection (paper: 500).
     retreat: speed of the retreat away from the source while detecting, fraction of max speed.
@@ -27,9 +30,9 @@ class MB3Params:
         step, a collision is not, so only runs of busy steps give false positives.
     """
 
-    def __init__(self, detect_dbm: float = -78.0, memory_steps: int = 500,
+    def __init__(self, detect_margin_db: float = 3.0, memory_steps: int = 500,
                  retreat: float = 1.0, persist_steps: int = 50) -> None:
-        self.detect_dbm = detect_dbm
+        self.detect_margin_db = detect_margin_db
         self.memory_steps = memory_steps
         self.retreat = retreat
         self.persist_steps = persist_steps
@@ -57,10 +60,14 @@ class MB3:
 
     def detecting(self, obs: Observation, agents: np.ndarray) -> np.ndarray:
         """(k,) bool: the agent senses jamming this step (true or false positive): undecodable
-        energy at or above ``detect_dbm`` on ``persist_steps`` consecutive steps."""
-        loud = obs.extra["undecoded_dbm"][agents] >= self.p.detect_dbm
+        energy at or above `detect_dbm` on ``persist_steps`` consecutive steps."""
+        loud = obs.extra["undecoded_dbm"][agents] >= self.detect_dbm(obs)
         self.streak[agents] = np.where(loud, self.streak[agents] + 1, 0)
         return self.streak[agents] >= self.p.persist_steps
+
+    def detect_dbm(self, obs: Observation) -> float:
+        """The detection threshold: the radio's noise limit minus ``detect_margin_db``."""
+        return float(obs.noise_limit_dbm - self.p.detect_margin_db)
 
     def decide(self, obs: Observation, agents: np.ndarray) -> Decision:
         v = spacing_velocity(obs, agents, self.spacing, self.dt)
@@ -72,7 +79,7 @@ class MB3:
                  np.ascontiguousarray(obs.extra["undecoded_dbm"], float), self.streak,
                  np.ascontiguousarray(obs.jam_dir, float),
                  np.ascontiguousarray(obs.extra["loud_dir"], float), self.last_detect,
-                 self.avoid_dir, int(obs.step), float(self.p.detect_dbm),
+                 self.avoid_dir, int(obs.step), self.detect_dbm(obs),
                  int(self.p.persist_steps), int(self.p.memory_steps),
                  float(self.p.retreat * obs.max_speed))
         target, packet = obs.greedy_forward(agents)

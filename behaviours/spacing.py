@@ -11,7 +11,7 @@ __all__ = ["SpacingParams", "spacing_velocity", "wall_repulsion", "toward"]
 
 
 class SpacingParams:
-    """Calibrated constants of the spacing force (docs/calibration-constants.md gives reasons).
+    """Calibrated constants of the spacing force (docs/behaviours.md, "Calibrated constants", gives the reasons).
 
     separation_m: agents closer than this push each other apart, so a chain never collapses
         onto one point (m).
@@ -40,7 +40,9 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
     a sink-ward neighbour heads for the sink (the chain's front stretches toward it), one that
     lacks a source-ward neighbour heads back for the source. A source- or sink-ward neighbour is
     the closest neighbour (ties: the lower index) closer than the agent to the source or sink;
-    candidates are swarm neighbours plus that node itself when it is a neighbour. Agents within
+    candidates are the swarm neighbours that serve the same pair of nodes (either way round:
+    one chain per pair, so chains to different nodes do not pull each other off course) plus
+    that node itself when it is a neighbour. Agents within
     ``separation_m`` of each other are pushed apart. Cost O(k·n).
 
     ``linked``: a list that, when given, receives the (k,) bool "has both a source-ward and a
@@ -55,7 +57,8 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
         np.ascontiguousarray(obs.nbr_dist, float), agents, obs.sink_pos[agents],
         obs.source_pos[agents], np.ascontiguousarray(obs.sink[agents], np.int64),
         np.ascontiguousarray(obs.source[agents], np.int64), A, float(obs.max_speed), float(dt),
-        float(params.separation_m))
+        float(params.separation_m), np.ascontiguousarray(obs.sink, np.int64),
+        np.ascontiguousarray(obs.source, np.int64))
     if linked is not None:
         linked.append(both)
     # Separation among swarm neighbours (rare: only when some are that close).

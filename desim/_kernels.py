@@ -23,15 +23,20 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
-def _ward(P, nbr_a, nd_a, a, ax, ay, anchor_dev, A):
+def _ward(P, nbr_a, nd_a, a, ax, ay, anchor_dev, A, all_sink, all_source):
     """Agent a's closest neighbour closer than a to the anchor (ax, ay), or -1: swarm
-    neighbours and the anchor device itself (spacing_velocity)."""
+    neighbours that serve a's node pair (either orientation: the same chain) and the anchor
+    device itself (spacing_velocity)."""
     n = P.shape[0]
     mine = math.hypot(P[a, 0] - ax, P[a, 1] - ay)
     best = -1
     bv = np.inf
     for j in range(n):
         if nbr_a[j] and (j < A or j == anchor_dev) and nd_a[j] < bv:
+            if j < A and not (
+                    (all_sink[j] == all_sink[a] and all_source[j] == all_source[a])
+                    or (all_sink[j] == all_source[a] and all_source[j] == all_sink[a])):
+                continue
             if math.hypot(P[j, 0] - ax, P[j, 1] - ay) < mine:
                 best = j
                 bv = nd_a[j]
@@ -40,9 +45,11 @@ def _ward(P, nbr_a, nd_a, a, ax, ay, anchor_dev, A):
 
 @_jit
 def spacing_targets(P, nbr, nbr_dist, agents, sink_pos, src_pos, sinks, sources, A,
-                    max_speed, dt, separation):
+                    max_speed, dt, separation, all_sink, all_source):
     """MB-1's chain rule for `agents`: velocity (k, 2) toward the midpoint of the source-ward and
     sink-ward neighbours (else the sink, else the source) at up to max_speed without overshoot,
+    the wards taken among the agents serving the same pair (``all_sink``, ``all_source``: the
+    served pair of every agent, by agent index),
     (k,) "linked both ways", and whether any agent is within ``separation`` of a swarm
     neighbour (the separation push is then the caller's, behaviours.spacing)."""
     k = agents.shape[0]
@@ -54,8 +61,10 @@ def spacing_targets(P, nbr, nbr_dist, agents, sink_pos, src_pos, sinks, sources,
         for j in range(A):
             if nbr_dist[a, j] < separation:
                 close = True
-        sw = _ward(P, nbr[a], nbr_dist[a], a, sink_pos[i, 0], sink_pos[i, 1], sinks[i], A)
-        rw = _ward(P, nbr[a], nbr_dist[a], a, src_pos[i, 0], src_pos[i, 1], sources[i], A)
+        sw = _ward(P, nbr[a], nbr_dist[a], a, sink_pos[i, 0], sink_pos[i, 1], sinks[i], A,
+                   all_sink, all_source)
+        rw = _ward(P, nbr[a], nbr_dist[a], a, src_pos[i, 0], src_pos[i, 1], sources[i], A,
+                   all_sink, all_source)
         if sw >= 0 and rw >= 0:
             both[i] = True
             tx = 0.5 * (P[sw, 0] + P[rw, 0])
@@ -296,52 +305,62 @@ def handover(dests, rx, nbr, room, P, sensitivity):
 
 
 @_jit
-def observe_pairs(nbr, P, known, heads, pdest, porigin, sink, source, by_dest, queued):
-    """The per-agent sensing memory of one step (desim.sensing.Sensing.observe), in place:
-    nodes heard are where they are (``known``), a held head packet sets the agent's handled
-    pair (``sink``, ``source``). Returns the served pair (copies): the destination an agent
-    holds most packets for, with the origin of its first such packet in ``queued`` (each
-    agent's whole queue, -1 padded), and per agent that destination where the queue was not
-    given (``queued`` with no columns) or did not hold it (-1 else: the caller looks it up),
-    and how many such agents there are."""
+def observe_pairs(nbr, P, known, pdest, porigin, by_dest, queued, home_sink, home_source):
+    """The per-agent sensing memory of one step (desim.sensing.Sensing.observe): nodes heard
+    are where they are (``known``, in place). Returns the pair each agent serves (sink and
+    source device per agent), from its queue ``queued`` (the whole queue, head first, -1
+    padded):
+
+    - holding a packet of its home pair (``home_source`` → ``home_sink`` or back), that pair,
+      oriented as most of those packets are (ties: as the first of them in the queue);
+    - else, holding packets, the destination it holds most packets for (``by_dest``; first
+      maximum) with the origin of its first such packet;
+    - else, its home pair."""
     A = nbr.shape[0]
     N = known.shape[1]
-    serve_sink = np.empty(A, np.int64)
-    serve_source = np.empty(A, np.int64)
-    maj = np.full(A, -1, np.int64)
+    serve_sink = home_sink.copy()
+    serve_source = home_source.copy()
     for a in range(A):
         for c in range(N):
             if nbr[a, A + c]:
                 known[a, c, 0] = P[A + c, 0]
                 known[a, c, 1] = P[A + c, 1]
-        h = heads[a]
-        if h >= 0:
-            sink[a] = pdest[h]
-            source[a] = porigin[h]
-        serve_sink[a] = sink[a]
-        serve_source[a] = source[a]
-        top = 0
+        if queued.shape[1] == 0 or queued[a, 0] < 0:
+            continue
+        hs, hk = home_source[a], home_sink[a]
+        fwd = 0
+        back = 0
+        first = 0                                 # 1: a forward packet came first, -1: back
+        for j in range(queued.shape[1]):
+            pk = queued[a, j]
+            if pk < 0:
+                break
+            if porigin[pk] == hs and pdest[pk] == hk:
+                fwd += 1
+                if first == 0:
+                    first = 1
+            elif porigin[pk] == hk and pdest[pk] == hs:
+                back += 1
+                if first == 0:
+                    first = -1
+        if fwd + back > 0:
+            if back > fwd or (back == fwd and first < 0):
+                serve_sink[a] = hs
+                serve_source[a] = hk
+            continue
         best = 0
         for c in range(N):                        # first maximum, as argmax
             if by_dest[a, c] > by_dest[a, best]:
                 best = c
-        top = by_dest[a, best] if N else 0
-        if top > 0 and best + A != serve_sink[a]:
-            maj[a] = best + A
-            for j in range(queued.shape[1]):
-                pk = queued[a, j]
-                if pk < 0:
-                    break
-                if pdest[pk] == best + A:
-                    serve_sink[a] = best + A
-                    serve_source[a] = porigin[pk]
-                    maj[a] = -1
-                    break
-    unresolved = 0
-    for a in range(A):
-        if maj[a] >= 0:
-            unresolved += 1
-    return serve_sink, serve_source, maj, unresolved
+        serve_sink[a] = best + A
+        for j in range(queued.shape[1]):
+            pk = queued[a, j]
+            if pk < 0:
+                break
+            if pdest[pk] == best + A:
+                serve_source[a] = porigin[pk]
+                break
+    return serve_sink, serve_source
 
 
 @_jit

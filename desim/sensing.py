@@ -36,12 +36,15 @@ class Observation:
     jam_dir: np.ndarray              # (A, 2) unit vector toward the strongest active jammer, or 0
     noise_dbm: np.ndarray            # (A,) dBm, floor + jammers + transmissions heard last step
     head: np.ndarray                 # (A,) packet at the head of the buffer, -1 if empty
-    sink: np.ndarray                 # (A,) device index of the handled packet's destination
-    source: np.ndarray               # (A,) device index of the handled packet's origin
+    sink: np.ndarray                 # (A,) device index of the served pair's destination
+    source: np.ndarray               # (A,) device index of the served pair's origin
     sink_pos: np.ndarray             # (A, 2) assumed position of the sink
     source_pos: np.ndarray           # (A, 2) assumed position of the source
     packet_dest: np.ndarray          # (P,) destination device of every packet so far
     extra: dict = field(default_factory=dict)
+    # dBm: the noise at which a signal at the sensitivity no longer decodes (sensitivity − SNIR
+    # threshold): the edge of a jammer's zone for links at the edge of range
+    noise_limit_dbm: float = -75.0
 
     @property
     def agent_pos(self) -> np.ndarray:
@@ -148,23 +151,30 @@ class Observation:
 
 
 class Sensing:
-    """Per-agent sensing memory that persists between steps (assumed node positions, last
-    handled packet) and the construction of each step's `Observation`."""
+    """Per-agent sensing memory that persists between steps (assumed node positions, the
+    stage's home pair) and the construction of each step's `Observation`."""
 
-    def __init__(self, n_agents: int, node_positions: np.ndarray, default_pair: tuple[int, int]):
+    def __init__(self, n_agents: int, node_positions: np.ndarray,
+                 default_pairs: list[tuple[int, int]], noise_limit_dbm: float = -75.0):
         self.n_agents = n_agents
+        self.noise_limit_dbm = float(noise_limit_dbm)
         n_nodes = len(node_positions)
         # Agents start knowing where the network nodes were at deployment; a node they hear
         # updates its entry (mobile nodes are otherwise assumed where last heard).
         self.known_pos = np.repeat(node_positions[None, :, :], n_agents, axis=0).astype(float)
-        self.sink = np.full(n_agents, n_agents + default_pair[1], np.int64)
-        self.source = np.full(n_agents, n_agents + default_pair[0], np.int64)
         self.n_nodes = n_nodes
+        self.set_default_pairs(default_pairs)
 
-    def set_default_pair(self, pair: tuple[int, int]) -> None:
-        """New stage: agents that hold nothing assume the stage's main origin → destination."""
-        self.sink[:] = self.n_agents + pair[1]
-        self.source[:] = self.n_agents + pair[0]
+    def set_default_pairs(self, pairs: list[tuple[int, int]]) -> None:
+        """New stage: agent ``i``'s home pair is ``pairs[i mod len(pairs)]`` (origin,
+        destination; node indices from 0). It serves that pair while it holds nothing or any
+        packet of the pair, so a stage with several traffic pairs keeps agents in reach of
+        every node (with every idle agent on one pair, the other pairs' chains drain and a
+        node off that pair can wait for ever for its acknowledgements to leave)."""
+        idx = np.arange(self.n_agents) % len(pairs)
+        p = np.asarray(pairs, np.int64)
+        self.home_source = self.n_agents + p[idx, 0]
+        self.home_sink = self.n_agents + p[idx, 1]
 
     def neighbours(self, positions: np.ndarray, links) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(nbr, nbr_rx, nbr_dist), each (A, n), from the channel's directed beacon links
@@ -195,25 +205,22 @@ class Sensing:
         agent holds at most ``buffer``)."""
         A = self.n_agents
         nbr, nbr_rx, nbr_dist = neighbours
-        # Nodes heard refresh the memory; a held head packet sets the handled pair; the pair an
-        # agent serves (spacing) is the destination it holds most packets for, so an agent
-        # carrying mixed traffic does not swing between chains with every new head (compiled,
-        # `desim._kernels.observe_pairs`; queue look-ups here without `queued`).
-        serve_sink, serve_source, maj, unresolved = _kernels.observe_pairs(
+        # Nodes heard refresh the memory. The pair an agent serves is its home pair while it
+        # holds any packet of that pair (or nothing), else the destination it holds most
+        # packets for, so an agent carrying mixed traffic does not swing between chains with
+        # every new head, and each chain keeps its agents (`desim._kernels.observe_pairs`).
+        if queued is not None:
+            held = queued(buffer)
+        else:
+            held = np.full((A, buffer), -1, np.int64)
+            for a in range(A):
+                q = list(queues[a])[:buffer]
+                held[a, :len(q)] = q
+        serve_sink, serve_source = _kernels.observe_pairs(
             np.ascontiguousarray(nbr, bool), np.ascontiguousarray(positions, float),
-            self.known_pos, np.ascontiguousarray(heads, np.int64),
-            np.ascontiguousarray(packet_dest, np.int64),
-            np.ascontiguousarray(packet_origin, np.int64), self.sink, self.source,
-            np.ascontiguousarray(by_dest, np.int64),
-            queued(buffer) if queued is not None else np.zeros((A, 0), np.int64))
-        if unresolved:
-            for a in np.flatnonzero(maj >= 0).tolist():
-                m = maj[a]
-                for pk in queues[a]:
-                    if packet_dest[pk] == m:
-                        serve_sink[a] = m
-                        serve_source[a] = packet_origin[pk]
-                        break
+            self.known_pos, np.ascontiguousarray(packet_dest, np.int64),
+            np.ascontiguousarray(packet_origin, np.int64),
+            np.ascontiguousarray(by_dest, np.int64), held, self.home_sink, self.home_source)
         P = np.ascontiguousarray(positions, float)
         obs = Observation(
             step=step, n_agents=A, buffer=buffer, max_speed=max_speed, lidar_range=lidar_range,
@@ -226,5 +233,6 @@ class Sensing:
             packet_dest=packet_dest, extra={"known_pos": self.known_pos, "queues": queues,
                                          "room_for": room_for, "room_table": room_table,
                                          "queued": queued},
+            noise_limit_dbm=self.noise_limit_dbm,
         )
         return obs

@@ -31,12 +31,31 @@ _PERIODIC = 0.90
 
 def _primary_pair(out_pct: np.ndarray, in_pct: np.ndarray) -> tuple[int, int]:
     """The stage's main origin → destination (highest out %, highest in % among the others;
-    first in file order on ties). Agents holding no packet assume it; traces report its
-    connectivity."""
+    first in file order on ties). Traces report its connectivity."""
     o = int(np.argmax(out_pct))
     w = in_pct.astype(float).copy()
     w[o] = -1.0
     return o, int(np.argmax(w))
+
+
+def _served_pairs(out_pct: np.ndarray, in_pct: np.ndarray) -> list[tuple[int, int]]:
+    """The stage's traffic pairs that idle agents are spread over: every origin → destination
+    with traffic both ways of the percentages, heaviest first (out % × in %, file order on
+    ties), one orientation per pair of nodes (A→B and B→A are the same chain). The first is
+    `_primary_pair`'s when the main origin's heaviest destination is unique."""
+    cand = []
+    for o in np.flatnonzero(out_pct > 0):
+        for d in np.flatnonzero(in_pct > 0):
+            if d != o:
+                cand.append((-float(out_pct[o] * in_pct[d]), int(o), int(d)))
+    cand.sort()
+    pairs: list[tuple[int, int]] = []
+    seen: set[frozenset] = set()
+    for _, o, d in cand:
+        if frozenset((o, d)) not in seen:
+            seen.add(frozenset((o, d)))
+            pairs.append((o, d))
+    return pairs or [_primary_pair(out_pct, in_pct)]
 
 
 class Simulation:
@@ -153,7 +172,8 @@ class Simulation:
             out = np.array([self._pct(st, nid, "out") for nid in self.node_ids], float)
             inn = np.array([self._pct(st, nid, "in") for nid in self.node_ids], float)
             self._stage_pcts.append((out, inn))
-        self.sensing = Sensing(A, self.positions[A:], _primary_pair(*self._stage_pcts[0]))
+        self.sensing = Sensing(A, self.positions[A:], _served_pairs(*self._stage_pcts[0]),
+                               noise_limit_dbm=float(r.sensitivity_dbm - r.snir_threshold_db))
         self._waypoints: dict[int, list[np.ndarray]] = {}
 
         # -- controller -------------------------------------------------------------------------
@@ -229,7 +249,7 @@ class Simulation:
         self._jamming = bool(self.active_jammers.any())
         self._jam_off = np.flatnonzero(~self.active_jammers)   # inactive jammers
         self.shadowing.reset()
-        self.sensing.set_default_pair(_primary_pair(out, inn))
+        self.sensing.set_default_pairs(_served_pairs(out, inn))
         self._pair = tuple(self.A + i for i in _primary_pair(out, inn))
         self._waypoints = {}
         for nid, pts in (st.waypoints or {}).items():
