@@ -21,9 +21,8 @@ from .trace import Trace
 
 __all__ = ["Simulation"]
 
-# Phase offsets inside a step (SimPy's clock counts steps). Contention mini-slots fall in
-# [_CONTEND, _RECEIVE); the remaining phases follow in DESIGN §3 order.
-_CONTEND = 0.05
+# Phase offsets inside a step (SimPy's clock counts steps), in DESIGN §3 order. Contention
+# (its mini-slots ordered within one call, see Simulation._contend) runs at the step's start.
 _RECEIVE = 0.60
 _MOVE = 0.70
 _PERIODIC = 0.90
@@ -121,7 +120,6 @@ class Simulation:
         self.noise_floor = float(r.noise_floor_dbm)
         self.backoff_base = int(r.backoff_slots)
         self.cw = np.full(self.n, self.backoff_base, np.int64)
-        self._slot_dt = (_RECEIVE - _CONTEND) / (4 * self.backoff_base + 1)
 
         # -- world ------------------------------------------------------------------------------
         self.positions = np.zeros((self.n, 2))
@@ -273,7 +271,7 @@ class Simulation:
         for k in range(self.T):
             obs = self._sense(k)
             intents = self._decide(obs)
-            yield from self._contend(k, intents)
+            self._contend(intents)
             yield env.timeout(k + _RECEIVE - env.now)
             self._receive(intents)
             yield env.timeout(k + _MOVE - env.now)
@@ -402,30 +400,29 @@ class Simulation:
         return [(A + c, t, h) for c, (t, h) in enumerate(zip(targets.tolist(), heads))
                 if t >= 0]
 
-    def _contend(self, step: int, intents: list[tuple[int, int, int]]):
-        """CSMA in mini-slots: each sender waits its backoff slot (a SimPy timeout at a fractional
-        time), senses, and transmits if the channel is clear, else defers to the next step."""
+    def _contend(self, intents: list[tuple[int, int, int]]) -> None:
+        """CSMA in mini-slots: each sender draws a backoff slot; slot by slot, in slot order, the
+        slot's senders sense the channel (floor, jammers and the transmissions started in earlier
+        slots) and transmit if it is clear, else defer to the next step. Same-slot senders sense
+        before any of them starts: they collide, as in CSMA. The slots are resolved here in one
+        call, with no SimPy event each: no other process acts between them."""
         self._step_channel = ch = self.channel.begin_step(self.streams.radio, self.active_jammers)
-        self._started: list[tuple[int, int, int]] = []
+        self._started = started = []
         if not intents:
             return
-        rng = self.streams.mac
         senders = [i[0] for i in intents]
-        slots = rng.integers(0, self.cw[senders]).tolist()
+        slots = self.streams.mac.integers(0, self.cw[senders]).tolist()
         groups: dict[int, list[tuple[int, int, int]]] = {}
         for s, it in zip(slots, intents):
             groups.setdefault(s, []).append(it)
-        env = self.env
         cw = self.cw
         for s in sorted(groups):
-            yield env.timeout(step + _CONTEND + s * self._slot_dt - env.now)
             group = groups[s]
-            # Same-slot senders sense before any of them starts: they collide, as in CSMA.
             clear = [ch.clear_to_send(g[0]) for g in group]
             for g, ok in zip(group, clear):
                 if ok:
                     ch.start(g[0], g[1])
-                    self._started.append(g)
+                    started.append(g)
                     cw[g[0]] = self.backoff_base
                 else:
                     cw[g[0]] = min(cw[g[0]] * 2, 4 * self.backoff_base)
