@@ -38,6 +38,52 @@ def _primary_pair(out_pct: np.ndarray, in_pct: np.ndarray) -> tuple[int, int]:
     return o, int(np.argmax(w))
 
 
+class BackoffSlots:
+    """Backoff slot draws from the run's mac stream: successive ``draw(windows)`` calls return
+    what successive ``rng.integers(0, windows)`` calls would (one slot per sender, in order),
+    without a numpy call each.
+
+    numpy bounds a window w < 2³² by Lemire's method on the generator's 32-bit outputs: the
+    slot is the top half of u·w for the next output u, redrawn while the low half is below
+    2³² mod w (never for a power of two); a window of 1 draws nothing. Here the 32-bit outputs
+    are read in blocks (``rng.integers(0, 2**32, dtype=np.uint32)`` yields exactly them) and
+    consumed in that same order (the generator itself runs up to a block ahead: the mac stream
+    serves nothing else). Windows of 2³² or more
+    (``max_window``) take numpy's own call every time."""
+
+    def __init__(self, rng: np.random.Generator, max_window: int, block: int = 1024) -> None:
+        self._rng = rng
+        self._direct = max_window >= 1 << 32
+        self._block = block
+        self._buf: list[int] = []
+        self._next = 0
+
+    def _u32(self) -> int:
+        if self._next == len(self._buf):
+            self._buf = self._rng.integers(0, 1 << 32, self._block, np.uint32).tolist()
+            self._next = 0
+        u = self._buf[self._next]
+        self._next += 1
+        return u
+
+    def draw(self, windows: list[int]) -> list[int]:
+        """A slot in [0, w) for each window w (each >= 1), drawn in order."""
+        if self._direct:
+            return self._rng.integers(0, np.array(windows, np.int64)).tolist()
+        out = []
+        for w in windows:
+            if w == 1:
+                out.append(0)
+                continue
+            m = self._u32() * w
+            if (m & 0xFFFFFFFF) < w:
+                threshold = (1 << 32) % w
+                while (m & 0xFFFFFFFF) < threshold:
+                    m = self._u32() * w
+            out.append(m >> 32)
+        return out
+
+
 class Simulation:
     """Everything of one run: world state as numpy arrays over devices, the radio channel, the
     traffic, the controller and the SimPy environment that orders their work.
@@ -119,7 +165,8 @@ class Simulation:
         self.sensitivity = float(r.sensitivity_dbm)
         self.noise_floor = float(r.noise_floor_dbm)
         self.backoff_base = int(r.backoff_slots)
-        self.cw = np.full(self.n, self.backoff_base, np.int64)
+        self.cw = [self.backoff_base] * self.n     # contention window of every device
+        self._slots = BackoffSlots(self.streams.mac, 4 * self.backoff_base)
 
         # -- world ------------------------------------------------------------------------------
         self.positions = np.zeros((self.n, 2))
@@ -410,12 +457,11 @@ class Simulation:
         self._started = started = []
         if not intents:
             return
-        senders = [i[0] for i in intents]
-        slots = self.streams.mac.integers(0, self.cw[senders]).tolist()
+        cw = self.cw
+        slots = self._slots.draw([cw[i[0]] for i in intents])
         groups: dict[int, list[tuple[int, int, int]]] = {}
         for s, it in zip(slots, intents):
             groups.setdefault(s, []).append(it)
-        cw = self.cw
         for s in sorted(groups):
             group = groups[s]
             clear = [ch.clear_to_send(g[0]) for g in group]

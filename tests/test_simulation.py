@@ -131,3 +131,17 @@ def test_unknown_controller_is_a_one_line_error(small):
     """A controller that does not exist is refused with the known names listed."""
     with pytest.raises(desim.DesimError, match="controller: 'mb9' is not known"):
         desim.run(small, "mb9")
+
+
+def test_backoff_slots_equal_numpy_integers_draws():
+    """BackoffSlots reproduces rng.integers(0, windows) call after call: powers of two, other
+    windows (Lemire's redraws), windows of 1 (no draw) and block refills."""
+    from desim.simulation import BackoffSlots
+
+    for seed in range(20):
+        cases = np.random.default_rng(100 + seed)
+        ref, rng = np.random.default_rng(seed), np.random.default_rng(seed)
+        slots = BackoffSlots(rng, 64, block=7)
+        for _ in range(200):
+            windows = cases.choice([1, 3, 5, 16, 32, 64, 1 << 31 | 1], int(cases.integers(1, 6)))
+            assert slots.draw(windows.tolist()) == ref.integers(0, windows).tolist()
