@@ -12,8 +12,8 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["beacon_rows", "capture", "moved_rows", "nearest_wall_points", "row_distances",
-           "scatter_rows"]
+__all__ = ["beacon_rows", "budget_rows", "capture", "moved_rows", "nearest_wall_points",
+           "point_ratios", "row_distances", "rx_from_log"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -52,29 +52,70 @@ def nearest_wall_points(p, cx, cy, wx, wy, ww):
 
 
 @numba.njit(cache=True, nogil=True)
-def row_distances(P, idx):
-    """(q, m) distances |P[j] − P[idx[i]]| (np.hypot of the coordinate differences)."""
+def row_distances(P, idx, d0):
+    """(q, m) distances |P[j] − P[idx[i]]| (np.hypot of the coordinate differences) and the
+    (q, m) path-loss ratios max(d, d0) / d0 of radio.propagation.LogDistance (not divided when
+    d0 is 1, as there)."""
     q, m = idx.shape[0], P.shape[0]
     d = np.empty((q, m))
+    ratio = np.empty((q, m))
     for i in range(q):
         ax, ay = P[idx[i], 0], P[idx[i], 1]
         for j in range(m):
-            d[i, j] = math.hypot(P[j, 0] - ax, P[j, 1] - ay)
-    return d
+            x = math.hypot(P[j, 0] - ax, P[j, 1] - ay)
+            d[i, j] = x
+            x = max(x, d0)
+            ratio[i, j] = x / d0 if d0 != 1.0 else x
+    return d, ratio
 
 
 @numba.njit(cache=True, nogil=True)
-def scatter_rows(budget, dist, v, d, idx, reach):
-    """Write the recomputed rows of the dense (n, n) budget and distances, in place: rows idx
-    then columns idx (the column write wins where both ends moved), -inf beyond ``reach`` m and
-    on the diagonal (radio.channel.Channel._update_dense)."""
+def point_ratios(p, q, d0):
+    """(n, m) path-loss ratios max(d, d0) / d0 (see `row_distances`) of the distances
+    |p[i] − q[j]| (np.hypot)."""
+    n, m = p.shape[0], q.shape[0]
+    ratio = np.empty((n, m))
+    for i in range(n):
+        for j in range(m):
+            x = max(math.hypot(p[i, 0] - q[j, 0], p[i, 1] - q[j, 1]), d0)
+            ratio[i, j] = x / d0 if d0 != 1.0 else x
+    return ratio
+
+
+@numba.njit(cache=True, nogil=True)
+def rx_from_log(log_ratio, neg_slope, offset, add):
+    """(n, m) mean received power ``log_ratio · neg_slope + offset + add[j]`` in dBm, in that
+    order (radio.propagation.LogDistance._rx, ``offset`` = tx − PL(d0), plus a per-column
+    term such as a jammer's power)."""
+    n, m = log_ratio.shape
+    out = np.empty((n, m))
+    for i in range(n):
+        for j in range(m):
+            out[i, j] = log_ratio[i, j] * neg_slope + offset + add[j]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def budget_rows(budget, dist, log_ratio, d, idx, reach, neg_slope, offset, loss, jam_delta):
+    """The dense budget's moved rows, in place (radio.channel.Channel._update_dense): the mean
+    received power v = log_ratio · neg_slope + offset (LogDistance._rx) minus the wall
+    ``loss`` (q, m) when it has rows, written into rows idx then columns idx of the (n, n)
+    budget and distances (the column write wins where both ends moved), -inf beyond ``reach``
+    m and on the diagonal. Columns n.. of the (q, m) inputs are folded jammers: returns their
+    (v + jam_delta) / 10 (q, m − n), the exponent of their power in mW at the moved devices."""
     n = budget.shape[0]
-    q = idx.shape[0]
+    q, m = d.shape
+    v = np.empty((q, m))
+    for i in range(q):
+        for j in range(m):
+            x = log_ratio[i, j] * neg_slope + offset
+            if loss.shape[0]:
+                x -= loss[i, j]
+            v[i, j] = x
     for i in range(q):
         r = idx[i]
         for j in range(n):
-            x = v[i, j] if d[i, j] <= reach else -np.inf
-            budget[r, j] = x
+            budget[r, j] = v[i, j] if d[i, j] <= reach else -np.inf
             dist[r, j] = d[i, j]
     for i in range(q):
         c = idx[i]
@@ -83,6 +124,11 @@ def scatter_rows(budget, dist, v, d, idx, reach):
             dist[j, c] = d[i, j]
     for j in range(n):
         budget[j, j] = -np.inf
+    jam = np.empty((q, m - n))
+    for i in range(q):
+        for j in range(m - n):
+            jam[i, j] = (v[i, n + j] + jam_delta[j]) / 10.0
+    return jam
 
 
 @numba.njit(cache=True, nogil=True)

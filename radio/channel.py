@@ -8,7 +8,7 @@ import operator
 import numpy as np
 from scipy.spatial import cKDTree
 
-from radio._kernels import beacon_rows, capture, moved_rows, row_distances, scatter_rows
+from radio._kernels import beacon_rows, budget_rows, capture, moved_rows, row_distances
 from radio.jammers import Jammers
 from radio.propagation import Db, Dbm, LogDistance, Metres, Shadowing, _finite
 from radio.walls import Walls
@@ -16,6 +16,7 @@ from radio.walls import Walls
 __all__ = ["BROADCAST", "Channel", "StepChannel", "Reception"]
 
 BROADCAST = -1  # target of a transmission addressed to every device
+_NO_LOSS = np.zeros((0, 0))  # no walls: the budget kernel subtracts nothing
 
 
 class Channel:
@@ -155,20 +156,24 @@ class Channel:
         else:
             self._pos[...] = p  # n is small here: one copy beats gather + scatter
         P = self._P
-        d = row_distances(P, idx)  # (q, n + j): to every device, then to folded jammers
-        v = self.path_loss._rx(self.tx_power_dbm, d)
+        pl = self.path_loss
+        # (q, n + j) distances and path-loss ratios: to every device, then to folded jammers.
+        d, ratio = row_distances(P, idx, pl.reference_distance_m)
+        loss = _NO_LOSS
         if self.walls is not None:
             # Sides of unmoved points stay valid across steps; the moved ones are refreshed inside.
             a = P[idx]
             u = P[None] - a[:, None]  # (q, n + j, 2), wall orientations
-            v -= self.walls._rows(a, u, P, self._S, idx)
-        # Rows then columns idx of the budget (-inf beyond interference range and on the
-        # diagonal: a device does not receive itself) and of the distances (kept for
-        # mean_rx_dbm's link-range cut, read every step by the core).
-        scatter_rows(self._budget, self._dist, v, d, idx, self.interference_range_m)
+            loss = self.walls._rows(a, u, P, self._S, idx)
+        # Rows then columns idx of the budget (LogDistance._rx minus the walls; -inf beyond
+        # interference range and on the diagonal: a device does not receive itself) and of the
+        # distances (kept for mean_rx_dbm's link-range cut, read every step by the core).
+        jam = budget_rows(self._budget, self._dist, np.log10(ratio), d, idx,
+                          self.interference_range_m, -pl._slope,
+                          self.tx_power_dbm - pl.reference_loss_db, loss, self._jam_delta)
         self._recomputed = q * (n - q) + q * (q - 1) // 2
         if self._fold:
-            self._jam_mw[idx] = 10.0 ** ((v[:, n:] + self._jam_delta) / 10.0)
+            self._jam_mw[idx] = 10.0 ** jam
         elif len(self.jammers):
             self._jam_mw[idx] = 10.0 ** (self.jammers._mean_dbm(P[idx]) / 10.0)
 

@@ -6,6 +6,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
+from radio._kernels import point_ratios, rx_from_log
 from radio.propagation import Dbm, LogDistance
 from radio.walls import Walls, _points
 
@@ -71,8 +72,10 @@ class Jammers:
 
     def _mean_dbm(self, points: np.ndarray) -> np.ndarray:
         """(n, j) power in dBm of every jammer, all taken as active (validated points)."""
-        d = np.hypot(points[:, 0:1] - self._pos[:, 0], points[:, 1:2] - self._pos[:, 1])
-        out = self.path_loss._rx(0.0, d) + self._power
+        pl = self.path_loss
+        # LogDistance._rx(0, d) + power: compiled but for the logarithm (a numpy ufunc).
+        ratio = point_ratios(np.ascontiguousarray(points), self._pos, pl.reference_distance_m)
+        out = rx_from_log(np.log10(ratio), -pl._slope, 0.0 - pl.reference_loss_db, self._power)
         if self.walls is not None and len(self.walls):
             out -= self.walls._loss_block(points, self._pos)
         return out

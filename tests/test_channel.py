@@ -289,3 +289,41 @@ def test_noise_is_floor_plus_jammers(dense):
         ch.update(pos2)
         expected = 10 * np.log10(FLOOR_MW + jam.total_mw_at(pos2, [True, True]))
         np.testing.assert_allclose(ch.noise_dbm([True, True]), expected, atol=1e-9)
+
+
+@pytest.mark.parametrize("d0", [1.0, 2.5])
+def test_budget_kernels_equal_the_array_formulation(d0):
+    """The compiled link-budget pieces give, to the last bit, what LogDistance._rx and the
+    row/column scatter on arrays give: random points (some closer than d0), random moved rows,
+    walls' loss and folded jammer columns."""
+    from radio._kernels import budget_rows, point_ratios, row_distances, rx_from_log
+
+    pl = LogDistance(reference_distance_m=d0)
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        n, j = int(rng.integers(2, 9)), int(rng.integers(0, 3))
+        P = rng.uniform(0, 30, (n + j, 2))
+        P[1] = P[0] + 0.3                                    # a pair closer than d0
+        idx = np.sort(rng.choice(n, int(rng.integers(1, n + 1)), replace=False))
+        d_ref = np.hypot(P[None, :, 0] - P[idx, None, 0], P[None, :, 1] - P[idx, None, 1])
+        d, ratio = row_distances(P, idx, d0)
+        assert np.array_equal(d, d_ref)
+        loss = rng.uniform(0, 20, d.shape) if seed % 2 else np.zeros((0, 0))
+        v_ref = pl._rx(12.0, d_ref) - (loss if loss.size else 0.0)
+        delta = rng.uniform(-20, 0, j)
+        budget, dist = rng.normal(size=(n, n)), rng.normal(size=(n, n))
+        b_ref, dist_ref = budget.copy(), dist.copy()
+        jam = budget_rows(budget, dist, np.log10(ratio), d, idx, 25.0, -pl._slope,
+                          12.0 - pl.reference_loss_db, loss, delta)
+        cut = np.where(d_ref[:, :n] <= 25.0, v_ref[:, :n], -np.inf)
+        b_ref[idx], dist_ref[idx] = cut, d_ref[:, :n]
+        b_ref[:, idx], dist_ref[:, idx] = cut.T, d_ref[:, :n].T
+        np.fill_diagonal(b_ref, -np.inf)
+        assert np.array_equal(budget, b_ref) and np.array_equal(dist, dist_ref)
+        assert np.array_equal(jam, (v_ref[:, n:] + delta) / 10.0)
+        power = rng.uniform(-10, 10, j)
+        q = rng.uniform(0, 30, (j, 2))
+        got = rx_from_log(np.log10(point_ratios(P[:n], q, d0)), -pl._slope,
+                          0.0 - pl.reference_loss_db, power)
+        d_pq = np.hypot(P[:n, 0:1] - q[:, 0], P[:n, 1:2] - q[:, 1])
+        assert np.array_equal(got, pl._rx(0.0, d_pq) + power)
