@@ -21,10 +21,11 @@ from .trace import Trace
 
 __all__ = ["Simulation"]
 
-# Phase offsets inside a step (SimPy's clock counts steps), in DESIGN §3 order. Contention
-# (its mini-slots ordered within one call, see Simulation._contend) runs at the step's start.
-_RECEIVE = 0.60
-_MOVE = 0.70
+# Phase offsets inside a step (SimPy's clock counts steps), in DESIGN §3 order. Sensing,
+# decisions, contention (its mini-slots ordered within one call, see Simulation._contend),
+# reception and the agents' move run at the step's start in one resumption of the step
+# process: no other process acts before the mobile nodes move at _NODES.
+_NODES = 0.75
 _PERIODIC = 0.90
 
 
@@ -293,7 +294,7 @@ class Simulation:
     def _node_motion(self):
         """Mobile nodes follow their stage's waypoints in straight lines at node_speed."""
         step_len = float(self.scenario.node_speed) * self.dt
-        yield self.env.timeout(_MOVE + 0.05)
+        yield self.env.timeout(_NODES)
         while True:
             for dev, pts in self._waypoints.items():
                 budget = step_len
@@ -319,18 +320,16 @@ class Simulation:
             obs = self._sense(k)
             intents = self._decide(obs)
             self._contend(intents)
-            yield env.timeout(k + _RECEIVE - env.now)
             self._receive(intents)
-            yield env.timeout(k + _MOVE - env.now)
             self._move()
             yield env.timeout(k + _PERIODIC - env.now)
-            self._periodic(k, obs)
-            # Let the stage process react to a finished stage within this step (next stage's
-            # packets exist from step k+1; a finished run ends at T_s = k+1).
-            yield env.timeout(0)
-            if self._finished.triggered:
-                self.end_step = k + 1
-                return
+            if self._periodic(k, obs):
+                # Let the stage process react to the finished stage within this step (next
+                # stage's packets exist from step k+1; a finished run ends at T_s = k+1).
+                yield env.timeout(0)
+                if self._finished.triggered:
+                    self.end_step = k + 1
+                    return
             if self.progress is not None and (k + 1) % 500 == 0:
                 self.progress(k + 1, self.T)
             yield env.timeout(k + 1 - env.now)
@@ -557,7 +556,9 @@ class Simulation:
             self.positions[:A] = new
             self._pos_version += 1
 
-    def _periodic(self, step: int, obs: Observation) -> None:
+    def _periodic(self, step: int, obs: Observation) -> bool:
+        """End of step: the controller's, the trace and link statistics; True when the stage
+        finished this step (its event is then triggered)."""
         self.controller.end_step(obs)
         self.trace.record(step, self.stage, self.controller, self.positions[: self.A])
         self.links.record(step, self.stage, lambda: self.channel.mean_rx_dbm, self._pair,
@@ -568,6 +569,8 @@ class Simulation:
             if self.stage == len(self.scenario.stages) - 1 and self.completed_step is None:
                 self.completed_step = step + 1
             self._stage_done.succeed()
+            return True
+        return False
 
     # -- running --------------------------------------------------------------------------------
     def run(self) -> "Simulation":
