@@ -10,7 +10,8 @@ import math
 import numba
 import numpy as np
 
-__all__ = ['noise_states', 'pattern_network', 'pattern_selections', 'push_windows', 'round_columns']
+__all__ = ['noise_states', 'pattern_network', 'pattern_selections', 'pattern_step', 'push_windows',
+           'round_columns']
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -199,4 +200,23 @@ def pattern_network(out, cols, wcols, nbr, sink, source, jam, noise, edges, top,
         out[a, cols[4]] = states[a]
         if states[a] < 0:
             status = 2
+    return status
+
+
+@_jit
+def pattern_step(out, net_cols, wcols, nbr_cols, more_cols, round_cols, sentinel, P, nbr,
+                 nbr_dist, nbr_rx, fill, buffer, sink, source, sink_pos, src_pos, wall, jam,
+                 noise, edges, top, t, ring_id, ring_chg, last, counts, unique, changes,
+                 windows, rtol):
+    """One step's whole (A, 49) pattern into ``out`` in one call: `pattern_network` (network
+    part and window statistics), then `pattern_selections` (packets and distance parts) and
+    `round_columns` (``round_cols`` to 0.1, no referent → ``sentinel``). Returns the status
+    of `pattern_network`; on 1 nothing was written (the caller takes the array path)."""
+    status = pattern_network(out, net_cols, wcols, nbr, sink, source, jam, noise, edges, top, t,
+                             ring_id, ring_chg, last, counts, unique, changes, windows)
+    if status == 1:
+        return 1
+    pattern_selections(out, nbr_cols, more_cols, P, nbr, nbr_dist, nbr_rx, fill, buffer,
+                       sink_pos, src_pos, wall, out.shape[0], rtol)
+    round_columns(out, round_cols, sentinel)
     return status

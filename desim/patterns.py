@@ -12,8 +12,8 @@ import numpy as np
 from radio import noise_state
 from radio.noise import _TOP_EDGE_DBM, NOISE_STATE_EDGES_DBM
 
-from ._pattern_kernels import (noise_states, pattern_network, pattern_selections,
-                              push_windows, round_columns)
+from ._pattern_kernels import (noise_states, pattern_selections, pattern_step, push_windows,
+                              round_columns)
 from .errors import DesimError
 from .sensing import Observation
 
@@ -149,21 +149,27 @@ class PatternBuilder:
             raise ValueError(f"obs.n_agents: {obs.n_agents} must equal the builder's {A}")
         out = np.empty((A, N_COMPONENTS), np.float64)
         noise = np.ascontiguousarray(obs.noise_dbm, float)
-        status = pattern_network(
-            out, _NET_COLS, _WINDOW_COLS, np.ascontiguousarray(obs.nbr, bool),
+        # The three parts in one compiled call (`desim._pattern_kernels.pattern_step`); the
+        # parts write raw metres / dBm (±inf for no referent) and one pass rounds them all.
+        status = pattern_step(
+            out, _NET_COLS, _WINDOW_COLS, _NBR_COLS, _MORE_COLS, _ROUND_COLS, SENTINEL,
+            np.ascontiguousarray(obs.positions, float), np.ascontiguousarray(obs.nbr, bool),
+            np.ascontiguousarray(obs.nbr_dist, float), np.ascontiguousarray(obs.nbr_rx, float),
+            np.ascontiguousarray(obs.fill, np.int64), int(obs.buffer),
             np.ascontiguousarray(obs.sink, np.int64), np.ascontiguousarray(obs.source, np.int64),
-            np.ascontiguousarray(obs.jam_dbm, float), noise, _NOISE_EDGES, _TOP_EDGE_DBM,
-            self._t, self._ring_id, self._ring_chg, self._last, self._counts, self._unique,
-            self._changes, self._windows)
+            np.ascontiguousarray(obs.sink_pos, float), np.ascontiguousarray(obs.source_pos, float),
+            np.ascontiguousarray(obs.wall_dist, float), np.ascontiguousarray(obs.jam_dbm, float),
+            noise, _NOISE_EDGES, _TOP_EDGE_DBM, self._t, self._ring_id, self._ring_chg,
+            self._last, self._counts, self._unique, self._changes, self._windows,
+            1 - _ANGLE_RTOL)
         if status == 1:
             self._network(obs, out)               # grows the counts first (or raises)
+            self._neighbours(obs, out)
+            round_columns(out, _ROUND_COLS, SENTINEL)
         else:
             self._t += 1
             if status == 2:
                 noise_state(noise)                # raises: NaN is not a power
-        self._neighbours(obs, out)
-        # The parts write raw metres / dBm (±inf for no referent); one rounding pass for all.
-        round_columns(out, _ROUND_COLS, SENTINEL)
         self.latest = out
         return out
 
@@ -171,7 +177,8 @@ class PatternBuilder:
 
     def _network(self, obs: Observation, out: np.ndarray) -> None:
         """The network part on arrays (the compiled `desim._pattern_kernels.pattern_network` does the
-        same; this form runs when the window counts must first grow to a new node index)."""
+        same; this form runs, with `_neighbours`, when the window counts must first grow to a new
+        node index)."""
         A = self.n_agents
         ar = np.arange(A)
         nbr = obs.nbr
