@@ -183,9 +183,11 @@ class Simulation:
         self._pos_version = 0
         self._geom_key = None
         self._base_key = None          # (channel generation or None, jammers) of _base_mw
-        # Sensed with no walls: distance inf, direction (0, 0) (shared, read-only).
+        # Sensed with no walls: distance inf, direction (0, 0); with no jammer active: power
+        # -inf, direction (0, 0) (shared, read-only).
         self._no_walls = (np.full(A, np.inf), np.zeros((A, 2)))
-        for arr in self._no_walls:
+        self._no_jamming = (np.full(A, -np.inf), np.zeros((A, 2)))
+        for arr in self._no_walls + self._no_jamming:
             arr.setflags(write=False)
         self._wall_d, self._wall_dir = self._no_walls
         self._base_mw = np.zeros(A)    # floor + active jammers at each agent, mW (via dBm)
@@ -370,8 +372,7 @@ class Simulation:
                 jdbm = 10.0 * np.log10(np.power(10.0, pw / 10.0).sum(axis=1))
             jdir = _kernels.strongest_direction(pw, self.jammers.positions, pos)
         else:
-            jdbm = np.full(A, -np.inf)
-            jdir = np.zeros((A, 2))
+            jdbm, jdir = self._no_jamming
         self._geom = (nb, (wd, wdir), (jdbm, jdir))
         self._geom_key = key
         return self._geom
@@ -477,6 +478,9 @@ class Simulation:
         started = self._started
         self.transmissions = len(started)
         A = self.A
+        if not started:
+            self._hearing(None)
+            return
         rec = ch.resolve()
         taken = rec.taken.tolist()
         for k, (snd, tgt, pkt) in enumerate(started):
@@ -489,14 +493,15 @@ class Simulation:
                 self.traffic.transfer(pkt, snd, tgt)
         self._hearing(rec)
 
-    def _hearing(self, rec) -> None:
+    def _hearing(self, rec: radio.Reception | None) -> None:
         """What each agent heard this step, sensed at the next: total noise (floor + jammers +
         other transmissions, DESIGN §4.3) and the part of it above the floor that it could not
         decode (jammers, collisions, overheard weaker packets) with the direction of the
         strongest undecoded transmission — MB-3's jamming detector and its false positives.
 
         Per agent compiled (`desim._kernels.hearing`): sums run in transmission order as
-        numpy's column sum does; the dB conversions stay numpy ufuncs."""
+        numpy's column sum does; the dB conversions stay numpy ufuncs. ``rec`` None: nothing
+        was transmitted."""
         A = self.A
         # With no jammer active the noise is the floor wherever the agents are.
         key = (self.channel._gen if self._jamming else None, self.active_jammers.tobytes())
@@ -505,8 +510,7 @@ class Simulation:
             self._base_key = key
         base_mw = self._base_mw
         floor_mw = 10.0 ** (self.noise_floor / 10.0)
-        m = len(rec.senders)
-        if m == 0:
+        if rec is None:
             total = base_mw
             undecoded = base_mw - floor_mw
             loud = np.zeros((A, 2))
