@@ -397,7 +397,8 @@ class Simulation:
     def _sense(self, step: int) -> Observation:
         A = self.A
         nb, walls_sense, jam_sense = self._geometry()
-        heads = np.array([self.traffic.head(a) for a in range(A)], np.int64)
+        # Traffic.head of every agent, read off the queues directly.
+        heads = np.array([q[0] if q else -1 for q in self.traffic.queues[:A]], np.int64)
         obs = self.sensing.observe(
             step, self.positions, nb, self.traffic.fill, heads,
             self.traffic.origins, self.traffic.dests, walls_sense, jam_sense,
@@ -436,7 +437,7 @@ class Simulation:
         that is closest to the packet's destination (or straight to the destination node);
         compiled (`desim._kernels.handover`)."""
         A = self.A
-        heads = [self.traffic.head(dev) for dev in range(A, self.n)]
+        heads = [q[0] if q else -1 for q in self.traffic.queues[A:]]     # Traffic.head
         if max(heads) < 0:
             return []
         dests = self.traffic.dests
