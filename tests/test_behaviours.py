@@ -160,18 +160,39 @@ def test_mb2_starts_an_orbit_along_the_wall_and_reverses_when_blocked():
 # -- MB-3 ------------------------------------------------------------------------------------
 
 
-def _mb3(undecoded, step, state, v=(0.0, 0.0)):
-    """mb3_step for one agent with the jammer due east (jam_dir (1, 0))."""
+def _mb3(undecoded, step, state, v=(0.0, 0.0), jam_dir=(1.0, 0.0), loud_dir=(0.0, 0.0)):
+    """mb3_step for one agent; by default the jammer is due east (jam_dir (1, 0))."""
     vel = np.array([v], float)
     mb3_step(vel, np.array([0], np.int64), np.array([undecoded], float), state["streak"],
-             np.array([[1.0, 0.0]]), np.zeros((1, 2)), state["last"], state["dir"], step,
-             -78.0, 50, 500, 0.022)
+             np.array([jam_dir], float), np.array([loud_dir], float), state["last"],
+             state["dir"], step, -78.0, 50, 500, 0.022)
     return vel[0]
 
 
+def _fresh():
+    return {"streak": np.zeros(1, np.int64), "last": np.full(1, -10**9, np.int64),
+            "dir": np.zeros((1, 2))}
+
+
+def test_mb3_busy_channel_is_a_false_positive_and_a_gap_resets_the_count():
+    """No jammer, but 50 steps of undecodable energy from a transmitter due north (a busy
+    channel): MB-3 takes it for jamming and retreats south. 49 loud steps, one quiet one and
+    49 loud ones again never trigger."""
+    state = _fresh()
+    for step in range(49):
+        _mb3(-70.0, step, state, jam_dir=(0.0, 0.0), loud_dir=(0.0, 1.0))
+    _mb3(-90.0, 49, state, jam_dir=(0.0, 0.0), loud_dir=(0.0, 1.0))
+    for step in range(50, 99):
+        v = _mb3(-70.0, step, state, jam_dir=(0.0, 0.0), loud_dir=(0.0, 1.0))
+        np.testing.assert_allclose(v, [0.0, 0.0])
+    assert state["last"][0] < 0
+    v = _mb3(-70.0, 99, state, jam_dir=(0.0, 0.0), loud_dir=(0.0, 1.0))
+    np.testing.assert_allclose(v, [0.0, -0.022])
+    assert state["last"][0] == 99
+
+
 def test_mb3_detects_after_persist_steps_retreats_and_remembers_500_steps():
-    state = {"streak": np.zeros(1, np.int64), "last": np.full(1, -10**9, np.int64),
-             "dir": np.zeros((1, 2))}
+    state = _fresh()
     toward = (0.022, 0.0)                           # the spacing pulls it toward the jammer
     for step in range(49):                          # 49 loud steps: not yet a detection
         np.testing.assert_allclose(_mb3(-70.0, step, state, toward), toward)
@@ -183,6 +204,18 @@ def test_mb3_detects_after_persist_steps_retreats_and_remembers_500_steps():
         np.testing.assert_allclose(_mb3(-90.0, step, state, (0.0, 0.01)), [0.0, 0.01])
     # 500 steps after the last detection the memory has lapsed.
     np.testing.assert_allclose(_mb3(-90.0, 549, state, toward), toward)
+
+
+def test_mb3_detection_threshold_follows_the_radio():
+    """Sensitivity − SNIR threshold − 3 dB: −78 dBm with the default radio, −83 with Env 2.x's."""
+    from behaviours.mb3 import MB3
+
+    mb3 = MB3(1, np.random.default_rng(0))
+    for name, want in [("env-1.1", -78.0), ("env-2.3", -83.0)]:
+        sc = desim.load_scenario(ROOT / "scenarios" / "designed" / f"{name}.yaml")
+        sim = Simulation(sc, "mb3", 0, steps=1)
+        sim.run()
+        assert mb3.detect_dbm(sim.last_obs) == want
 
 
 def test_mb3_leaves_a_jammer_zone_and_stays_out_while_it_remembers():
