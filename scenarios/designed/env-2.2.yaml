@@ -2,7 +2,7 @@
 # Nodes A, B and C on an equilateral triangle of 100 m edges, a jammer at its centre that stays
 # inactive. Every node sends and receives a third of the packets, so agents serve three pairs
 # at once. Non-jamming behaviours (MB-1, MB-2) do best. MB-3 could only be triggered by busy
-# channels (false positives); with carrier sense at -80 dBm no run of 50 busy steps occurs here,
+# channels (false positives); with carrier sense at -80 dBm no run of 50 steps above -83 dBm occurs here,
 # so MB-3 runs exactly as MB-1 (docs/calibration.md). It differs from Env 2.1 only in its
 # traffic and from Env 2.3 only in the jammer being off.
 name: env-2.2

@@ -4,7 +4,8 @@
 # centre and the middle of every edge (29 m from it) but no node (58 m). MB-1 and MB-2 keep relaying through the zone and
 # lose their links; MB-3 detects the jamming, retreats and stays out. The zone is also where the
 # -80 dBm carrier sense finds the channel busy for ever, so chains must bow around it: MB-3
-# beats MB-1 and MB-2 here but does not complete within T (docs/calibration.md).
+# detects 3 dB outside that edge (-83 dBm) and completes 19 of 20 seeds; MB-1 and MB-2
+# complete none (docs/calibration.md).
 name: env-2.3
 label: "2.3"
 description: nodes on a 100 m triangle, all-to-all traffic, −1 dBm jammer at the centre active
