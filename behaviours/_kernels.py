@@ -16,9 +16,11 @@ _jit = numba.njit(cache=True, nogil=True)
 
 @_jit
 def mb2_steer(v, pos, last_pos, last_speed, wd, n, orbit, odist, goal_in_range, linked,
-              max_speed, keep_m, radial_gain, release_cos):
+              on_route, max_speed, keep_m, radial_gain, release_cos):
     """MB-2's wall circumvention applied to the chain-rule velocity v (k, 2), in place: orbit
-    state updates and the orbit, repulsion and hold-still rules of behaviours.mb2.MB2.decide.
+    state updates and the orbit, repulsion and hold-still rules of behaviours.mb2.MB2.decide
+    (an agent linked both ways holds near a wall, or anywhere once it is on a route to both
+    ends, ``on_route``).
     ``orbit`` (int64) and ``odist`` are updated in place; returns the speeds (k,)."""
     k = v.shape[0]
     speeds = np.empty(k)
@@ -65,7 +67,7 @@ def mb2_steer(v, pos, last_pos, last_speed, wd, n, orbit, odist, goal_in_range, 
             # Plain repulsion from a wall seen but not orbited (it does not lie toward the goal).
             push = min(max(radial_gain * (keep_m - w), 0.0), 1.0)
             vx, vy = vx - push * nx * max_speed, vy - push * ny * max_speed
-        if linked[i] and seen:
+        if linked[i] and (seen or on_route[i]):
             vx, vy = 0.0, 0.0
         v[i, 0], v[i, 1] = vx, vy
         speeds[i] = math.sqrt(vx * vx + vy * vy)

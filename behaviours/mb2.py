@@ -36,7 +36,8 @@ class MB2:
     """Ferrying with wall circumvention (paper §4.3, DESIGN §4.10).
 
     Agents follow the swarm's chain rule (toward the neighbours that lead to the packet's origin
-    and destination, the front toward the destination) and forward each packet along the
+    and destination, the front toward the destination) until they lie on a route between the
+    two, then hold where they are (no even spacing), and forward each packet along the
     hop-count gradient, carrying it while no route exists. When a wall
     is within LIDAR range the motion is dominated by an orbit around it at ``keep_m``: the orbit
     direction is chosen toward the goal when the wall is first seen or when a closer wall
@@ -75,16 +76,23 @@ class MB2:
         #  - orbiting, it moves along the wall at full speed, correcting toward ``keep_m``;
         #  - a wall seen but not orbited (not toward the goal) only repels;
         #  - near a wall, an agent linked both ways stays put: the chain's straightening pull
-        #    would drag it into the wall's radio shadow and break the arc around the wall.
+        #    would drag it into the wall's radio shadow and break the arc around the wall;
+        #  - anywhere, an agent linked both ways that has a route (finite hop count) to both
+        #    its source and its sink stays put: MB-2 moves until the data has a way through,
+        #    then holds where it is, without evening out the chain (DESIGN §4.10).
         linked: list = []
         v = spacing_velocity(obs, agents, self.spacing, self.dt, linked)
+        hops = obs.hops_to_nodes()
+        A = obs.n_agents
+        on_route = (np.isfinite(hops[agents, obs.sink[agents] - A])
+                    & np.isfinite(hops[agents, obs.source[agents] - A]))
         orbit = self.orbit[agents].astype(np.int64)
         odist = self.orbit_dist[agents]
         speeds = mb2_steer(
             v, pos, self.last_pos[agents], self.last_speed[agents],
             np.ascontiguousarray(obs.wall_dist[agents], float),
             np.ascontiguousarray(obs.wall_dir[agents], float), orbit, odist,
-            np.ascontiguousarray(obs.nbr[agents, obs.sink[agents]], bool), linked[0],
+            np.ascontiguousarray(obs.nbr[agents, obs.sink[agents]], bool), linked[0], on_route,
             float(obs.max_speed), float(p.keep_m), float(p.radial_gain), float(p.release_cos))
         self.orbit[agents] = orbit
         self.orbit_dist[agents] = odist

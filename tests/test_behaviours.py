@@ -104,6 +104,22 @@ def test_idle_agents_serve_their_home_pair_and_held_home_packets_keep_it():
 # -- MB-2 ------------------------------------------------------------------------------------
 
 
+def test_mb2_holds_once_on_a_route_without_evening_the_chain():
+    """In open space MB-2 moves by the chain rule only until data has a route from source to
+    sink, then every agent holds where it is: the chain stays uneven, unlike MB-1's."""
+    rec = {}
+    sim = Simulation(_world(), "mb2", 0, early_stop=False, observers=[
+        lambda sim, obs: rec.__setitem__(obs.step, sim.positions[:3].copy())
+        if obs.step in (4000, 7999) else None])
+    sim.run()
+    np.testing.assert_array_equal(rec[4000], rec[7999])     # nobody moved in 400 s
+    hops = sim.last_obs.hops_to_nodes()
+    assert np.all(np.isfinite(hops[:3, :]))                # every agent on the route
+    x = np.sort(np.concatenate([[10.0, 70.0], rec[7999][:, 0]]))
+    gaps = np.diff(x)
+    assert gaps.max() - gaps.min() > 3.0, gaps             # MB-1 ends with 15 m gaps ± 0.5
+
+
 def test_mb2_orbits_a_long_wall_and_ends_linked_around_it():
     """One agent whose goal lies behind a 40 m signal-blocking wall: it reaches the wall, runs
     along it at the orbit distance (2 m) past its end without crossing it, and stops where it
@@ -141,8 +157,20 @@ def _steer(last_pos, orbit):
     od = np.array([2.0 if orbit else np.inf])
     sp = mb2_steer(v, np.zeros((1, 2)), np.asarray([last_pos], float), np.array([0.022]),
                    np.array([2.0]), np.array([[1.0, 0.0]]), o, od, np.array([False]),
-                   np.array([False]), 0.022, 2.0, 1.0, -0.3)
+                   np.array([False]), np.array([False]), 0.022, 2.0, 1.0, -0.3)
     return v[0], int(o[0]), sp[0]
+
+
+def test_mb2_linked_both_ways_and_on_a_route_holds_anywhere():
+    """No wall in sight: linked both ways and on a route, the chain-rule velocity is dropped;
+    linked but off a route, it is kept."""
+    for on_route, want in [(True, [0.0, 0.0]), (False, [0.022, 0.0])]:
+        v = np.array([[0.022, 0.0]])
+        mb2_steer(v, np.zeros((1, 2)), np.array([[-0.022, 0.0]]), np.array([0.022]),
+                  np.array([np.inf]), np.zeros((1, 2)), np.zeros(1, np.int64),
+                  np.array([np.inf]), np.array([False]), np.array([True]),
+                  np.array([on_route]), 0.022, 2.0, 1.0, -0.3)
+        np.testing.assert_allclose(v[0], want)
 
 
 def test_mb2_starts_an_orbit_along_the_wall_and_reverses_when_blocked():
