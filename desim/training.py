@@ -72,11 +72,14 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     for env in TRAINING_ENVIRONMENTS:
         rows = table[table.env == env]
         if len(rows):
-            best = rows.sort_values("median", ascending=False).iloc[0].controller
+            best = rows.sort_values(["median", "controller"], ascending=[False, True],
+                                    kind="stable").iloc[0].controller
             bmap[env] = int(best[-1])
     side = os.path.splitext(model_path)[0] + ".map.json"
-    with open(side, "w") as f:
-        json.dump({"map": bmap, "seeds": seeds, "every": every,
-                   "note": "environment -> behaviour by best median fitness of the MB runs"}, f,
-                  indent=2)
+    from .results import write_atomic_text
+
+    write_atomic_text(Path(side), json.dumps(
+        {"map": bmap, "seeds": seeds, "every": every,
+         "note": "environment -> behaviour by best median fitness of the MB runs (ties: the "
+                 "lower-numbered MB)"}, indent=2) + "\n")
     return {"patterns": int(len(X)), "runs": len(runs), "map": bmap, "stats": model.stats()}
