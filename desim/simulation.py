@@ -21,11 +21,11 @@ from .trace import Trace
 
 __all__ = ["Simulation"]
 
-# Phase offsets inside a step (SimPy's clock counts steps). Contention mini-slots fall in
-# [_CONTEND, _RECEIVE); the remaining phases follow in DESIGN §3 order.
-_CONTEND = 0.05
-_RECEIVE = 0.60
-_MOVE = 0.70
+# Phase offsets inside a step (SimPy's clock counts steps), in DESIGN §3 order. Sensing,
+# decisions, contention (its mini-slots ordered within one call, see Simulation._contend),
+# reception and the agents' move run at the step's start in one resumption of the step
+# process: no other process acts before the mobile nodes move at _NODES.
+_NODES = 0.75
 _PERIODIC = 0.90
 
 
@@ -139,8 +139,8 @@ class Simulation:
         self.sensitivity = float(r.sensitivity_dbm)
         self.noise_floor = float(r.noise_floor_dbm)
         self.backoff_base = int(r.backoff_slots)
-        self.cw = np.full(self.n, self.backoff_base, np.int64)
-        self._slot_dt = (_RECEIVE - _CONTEND) / (4 * self.backoff_base + 1)
+        self.cw = [self.backoff_base] * self.n     # contention window of every device
+        self._slots = radio.BackoffSlots(self.streams.mac, 4 * self.backoff_base)
 
         # -- world ------------------------------------------------------------------------------
         self.positions = np.zeros((self.n, 2))
@@ -156,9 +156,11 @@ class Simulation:
         self._pos_version = 0
         self._geom_key = None
         self._base_key = None          # (channel generation or None, jammers) of _base_mw
-        # Sensed with no walls: distance inf, direction (0, 0) (shared, read-only).
+        # Sensed with no walls: distance inf, direction (0, 0); with no jammer active: power
+        # -inf, direction (0, 0) (shared, read-only).
         self._no_walls = (np.full(A, np.inf), np.zeros((A, 2)))
-        for arr in self._no_walls:
+        self._no_jamming = (np.full(A, -np.inf), np.zeros((A, 2)))
+        for arr in self._no_walls + self._no_jamming:
             arr.setflags(write=False)
         self._wall_d, self._wall_dir = self._no_walls
         self._base_mw = np.zeros(A)    # floor + active jammers at each agent, mW (via dBm)
@@ -268,7 +270,7 @@ class Simulation:
     def _node_motion(self):
         """Mobile nodes follow their stage's waypoints in straight lines at node_speed."""
         step_len = float(self.scenario.node_speed) * self.dt
-        yield self.env.timeout(_MOVE + 0.05)
+        yield self.env.timeout(_NODES)
         while True:
             for dev, pts in self._waypoints.items():
                 budget = step_len
@@ -293,19 +295,17 @@ class Simulation:
         for k in range(self.T):
             obs = self._sense(k)
             intents = self._decide(obs)
-            yield from self._contend(k, intents)
-            yield env.timeout(k + _RECEIVE - env.now)
+            self._contend(intents)
             self._receive(intents)
-            yield env.timeout(k + _MOVE - env.now)
             self._move()
             yield env.timeout(k + _PERIODIC - env.now)
-            self._periodic(k, obs)
-            # Let the stage process react to a finished stage within this step (next stage's
-            # packets exist from step k+1; a finished run ends at T_s = k+1).
-            yield env.timeout(0)
-            if self._finished.triggered:
-                self.end_step = k + 1
-                return
+            if self._periodic(k, obs):
+                # Let the stage process react to the finished stage within this step (next
+                # stage's packets exist from step k+1; a finished run ends at T_s = k+1).
+                yield env.timeout(0)
+                if self._finished.triggered:
+                    self.end_step = k + 1
+                    return
             if self.progress is not None and (k + 1) % 500 == 0:
                 self.progress(k + 1, self.T)
             yield env.timeout(k + 1 - env.now)
@@ -346,8 +346,7 @@ class Simulation:
                 jdbm = 10.0 * np.log10(np.power(10.0, pw / 10.0).sum(axis=1))
             jdir = _kernels.strongest_direction(pw, self.jammers.positions, pos)
         else:
-            jdbm = np.full(A, -np.inf)
-            jdir = np.zeros((A, 2))
+            jdbm, jdir = self._no_jamming
         self._geom = (nb, (wd, wdir), (jdbm, jdir))
         self._geom_key = key
         return self._geom
@@ -372,7 +371,8 @@ class Simulation:
     def _sense(self, step: int) -> Observation:
         A = self.A
         nb, walls_sense, jam_sense = self._geometry()
-        heads = np.array([self.traffic.head(a) for a in range(A)], np.int64)
+        # Traffic.head of every agent, read off the queues directly.
+        heads = np.array([q[0] if q else -1 for q in self.traffic.queues[:A]], np.int64)
         obs = self.sensing.observe(
             step, self.positions, nb, self.traffic.fill, heads,
             self.traffic.origins, self.traffic.dests, walls_sense, jam_sense,
@@ -411,7 +411,7 @@ class Simulation:
         that is closest to the packet's destination (or straight to the destination node);
         compiled (`desim._kernels.handover`)."""
         A = self.A
-        heads = [self.traffic.head(dev) for dev in range(A, self.n)]
+        heads = [q[0] if q else -1 for q in self.traffic.queues[A:]]     # Traffic.head
         if max(heads) < 0:
             return []
         dests = self.traffic.dests
@@ -422,30 +422,28 @@ class Simulation:
         return [(A + c, t, h) for c, (t, h) in enumerate(zip(targets.tolist(), heads))
                 if t >= 0]
 
-    def _contend(self, step: int, intents: list[tuple[int, int, int]]):
-        """CSMA in mini-slots: each sender waits its backoff slot (a SimPy timeout at a fractional
-        time), senses, and transmits if the channel is clear, else defers to the next step."""
+    def _contend(self, intents: list[tuple[int, int, int]]) -> None:
+        """CSMA in mini-slots: each sender draws a backoff slot; slot by slot, in slot order, the
+        slot's senders sense the channel (floor, jammers and the transmissions started in earlier
+        slots) and transmit if it is clear, else defer to the next step. Same-slot senders sense
+        before any of them starts: they collide, as in CSMA. The slots are resolved here in one
+        call, with no SimPy event each: no other process acts between them."""
         self._step_channel = ch = self.channel.begin_step(self.streams.radio, self.active_jammers)
-        self._started: list[tuple[int, int, int]] = []
+        self._started = started = []
         if not intents:
             return
-        rng = self.streams.mac
-        senders = [i[0] for i in intents]
-        slots = rng.integers(0, self.cw[senders]).tolist()
+        cw = self.cw
+        slots = self._slots.draw([cw[i[0]] for i in intents])
         groups: dict[int, list[tuple[int, int, int]]] = {}
         for s, it in zip(slots, intents):
             groups.setdefault(s, []).append(it)
-        env = self.env
-        cw = self.cw
         for s in sorted(groups):
-            yield env.timeout(step + _CONTEND + s * self._slot_dt - env.now)
             group = groups[s]
-            # Same-slot senders sense before any of them starts: they collide, as in CSMA.
             clear = [ch.clear_to_send(g[0]) for g in group]
             for g, ok in zip(group, clear):
                 if ok:
                     ch.start(g[0], g[1])
-                    self._started.append(g)
+                    started.append(g)
                     cw[g[0]] = self.backoff_base
                 else:
                     cw[g[0]] = min(cw[g[0]] * 2, 4 * self.backoff_base)
@@ -455,6 +453,9 @@ class Simulation:
         started = self._started
         self.transmissions = len(started)
         A = self.A
+        if not started:
+            self._hearing(None)
+            return
         rec = ch.resolve()
         taken = rec.taken.tolist()
         for k, (snd, tgt, pkt) in enumerate(started):
@@ -467,14 +468,15 @@ class Simulation:
                 self.traffic.transfer(pkt, snd, tgt)
         self._hearing(rec)
 
-    def _hearing(self, rec) -> None:
+    def _hearing(self, rec: radio.Reception | None) -> None:
         """What each agent heard this step, sensed at the next: total noise (floor + jammers +
         other transmissions, DESIGN §4.3) and the part of it above the floor that it could not
         decode (jammers, collisions, overheard weaker packets) with the direction of the
         strongest undecoded transmission — MB-3's jamming detector and its false positives.
 
         Per agent compiled (`desim._kernels.hearing`): sums run in transmission order as
-        numpy's column sum does; the dB conversions stay numpy ufuncs."""
+        numpy's column sum does; the dB conversions stay numpy ufuncs. ``rec`` None: nothing
+        was transmitted."""
         A = self.A
         # With no jammer active the noise is the floor wherever the agents are.
         key = (self.channel._gen if self._jamming else None, self.active_jammers.tobytes())
@@ -483,8 +485,7 @@ class Simulation:
             self._base_key = key
         base_mw = self._base_mw
         floor_mw = 10.0 ** (self.noise_floor / 10.0)
-        m = len(rec.senders)
-        if m == 0:
+        if rec is None:
             total = base_mw
             undecoded = base_mw - floor_mw
             loud = np.zeros((A, 2))
@@ -534,7 +535,9 @@ class Simulation:
             self.positions[:A] = new
             self._pos_version += 1
 
-    def _periodic(self, step: int, obs: Observation) -> None:
+    def _periodic(self, step: int, obs: Observation) -> bool:
+        """End of step: the controller's, the trace and link statistics; True when the stage
+        finished this step (its event is then triggered)."""
         self.controller.end_step(obs)
         self.trace.record(step, self.stage, self.controller, self.positions[: self.A])
         self.links.record(step, self.stage, lambda: self.channel.mean_rx_dbm, self._pair,
@@ -545,6 +548,8 @@ class Simulation:
             if self.stage == len(self.scenario.stages) - 1 and self.completed_step is None:
                 self.completed_step = step + 1
             self._stage_done.succeed()
+            return True
+        return False
 
     # -- running --------------------------------------------------------------------------------
     def run(self) -> "Simulation":

@@ -3,6 +3,7 @@
 A pure library (arrays in, arrays out): it imports no SimPy, no scenario and nothing from desim.
 """
 
+from radio.backoff import BackoffSlots
 from radio.channel import BROADCAST, Channel, Reception, StepChannel
 from radio.jammers import Jammers
 from radio.linkgraph import link_graph, link_metrics
@@ -11,7 +12,7 @@ from radio.propagation import Db, Dbm, LogDistance, Metres, Mw, Shadowing
 from radio.walls import Walls
 
 __all__ = [
-    "BROADCAST", "Channel", "Db", "Dbm", "Jammers", "LogDistance", "Metres", "Mw",
+    "BROADCAST", "BackoffSlots", "Channel", "Db", "Dbm", "Jammers", "LogDistance", "Metres", "Mw",
     "NOISE_STATE_EDGES_DBM", "Reception", "Shadowing", "StepChannel", "Walls", "dbm_to_mw",
     "link_graph", "link_metrics", "mw_to_dbm", "noise_dbm", "noise_state",
 ]
