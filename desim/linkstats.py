@@ -5,23 +5,23 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-import radio
+from radio._kernels import two_way_metrics
 
 __all__ = ["LinkStats"]
 
 
 class LinkStats:
-    """Records `radio.link_metrics` of the mean link graph every step.
+    """Records the `radio.link_metrics` of the mean link graph every step.
 
-    The graph is rebuilt with networkx only when a device moved (``version`` changed) and the
-    set of links then differs from the previous one; otherwise the previous metrics are exact.
+    The metrics are recomputed (compiled, `radio._kernels.two_way_metrics`, no graph built)
+    only when a device moved (``version`` changed) or the pair changed; otherwise the previous
+    ones are exact.
     """
 
     def __init__(self, sensitivity_dbm: float) -> None:
         self.sensitivity = sensitivity_dbm
-        self._key: bytes | None = None
         self._pair: tuple[int, int] | None = None
-        self._metrics: dict | None = None
+        self._metrics: tuple[bool, int, int, int] | None = None   # connected, hops, comps, largest
         self._version = -2
         self.rows: list[tuple] = []
 
@@ -31,19 +31,12 @@ class LinkStats:
         ``version`` differs from the previous call's)."""
         if version != self._version or pair != self._pair or version < 0:
             self._version = version
+            self._pair = pair
             m = rx_dbm() if callable(rx_dbm) else rx_dbm
-            self._check(m, pair)
-        m = self._metrics
-        self.rows.append((step, stage, m["connected"], m["hops"], m["components"], m["largest"],
-                          delivered, transmissions))
-
-    def _check(self, rx_dbm: np.ndarray, pair: tuple[int, int]) -> None:
-        adj = (rx_dbm >= self.sensitivity)
-        key = np.packbits(adj).tobytes()
-        if key != self._key or pair != self._pair:
-            g = radio.link_graph(rx_dbm, self.sensitivity)
-            self._metrics = radio.link_metrics(g, pair[0], pair[1])
-            self._key, self._pair = key, pair
+            hops, components, largest = two_way_metrics(
+                np.ascontiguousarray(m, float), float(self.sensitivity), pair[0], pair[1])
+            self._metrics = (hops >= 0, hops, components, largest)
+        self.rows.append((step, stage, *self._metrics, delivered, transmissions))
 
     def frame(self) -> pd.DataFrame:
         cols = ["step", "stage", "connected", "hops", "components", "largest", "delivered",

@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 __all__ = ["beacon_rows", "budget_rows", "capture", "moved_rows", "nearest_wall_points",
-           "point_ratios", "row_distances", "rx_from_log"]
+           "point_ratios", "row_distances", "rx_from_log", "two_way_metrics"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -192,3 +192,40 @@ def moved_rows(p, old):
             idx[q] = i
             q += 1
     return idx[:q], finite
+
+
+@numba.njit(cache=True, nogil=True)
+def two_way_metrics(rx, sensitivity, a, b):
+    """(hops, components, largest) of the two-way link graph of the (n, n) budget ``rx`` in dBm
+    (edge {i, j}, i != j, iff rx[i, j] and rx[j, i] are both >= ``sensitivity``,
+    radio.linkgraph.link_graph): the hop count of a shortest path from a to b (0 when a == b,
+    -1 when none), the number of connected components and the node count of the largest, as
+    radio.linkgraph.link_metrics finds them. Breadth-first, from a first."""
+    n = rx.shape[0]
+    seen = np.zeros(n, np.bool_)
+    hops_from_a = np.full(n, -1, np.int64)
+    queue = np.empty(n, np.int64)
+    components = 0
+    largest = 0
+    for start in range(-1, n):
+        s = a if start < 0 else start
+        if seen[s]:
+            continue
+        seen[s] = True
+        queue[0] = s
+        head, tail = 0, 1
+        if s == a:
+            hops_from_a[a] = 0
+        while head < tail:
+            u = queue[head]
+            head += 1
+            for v in range(n):
+                if not seen[v] and v != u and rx[u, v] >= sensitivity and rx[v, u] >= sensitivity:
+                    seen[v] = True
+                    queue[tail] = v
+                    tail += 1
+                    if s == a:
+                        hops_from_a[v] = hops_from_a[u] + 1
+        components += 1
+        largest = max(largest, tail)
+    return hops_from_a[b], components, largest

@@ -48,3 +48,22 @@ def test_bad_arguments():
         link_graph(np.zeros((2, 3)), -65.0)
     with pytest.raises(ValueError, match="b: 9 must be a node"):
         link_metrics(link_graph(_chain(), -65.0), 0, 9)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_compiled_metrics_equal_the_networkx_graph(seed):
+    """radio._kernels.two_way_metrics (the per-step link statistics) gives link_metrics of
+    link_graph on random budgets: one-way links, isolated devices, several components, a == b."""
+    from radio._kernels import two_way_metrics
+
+    rng = np.random.default_rng(seed)
+    for _ in range(40):
+        n = int(rng.integers(1, 12))
+        rx = rng.uniform(-80.0, -50.0, (n, n))
+        rx[rng.random((n, n)) < 0.3] = NO
+        if rng.random() < 0.5:
+            rx = np.minimum(rx, rx.T)          # symmetric, as the mean budget of equal powers
+        a, b = (int(x) for x in rng.integers(0, n, 2))
+        hops, components, largest = two_way_metrics(rx, -65.0, a, b)
+        assert link_metrics(link_graph(rx, -65.0), a, b) == {
+            "connected": hops >= 0, "hops": hops, "components": components, "largest": largest}
