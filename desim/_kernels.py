@@ -204,43 +204,52 @@ def move_agents(v, P, max_speed, dt, r, w, h):
 
 @_jit
 def hearing(rx_mw, senders, captured, base_mw, floor_mw, P, A):
-    """What each of the first A devices heard in one step from m transmissions (rx_mw (m, n)):
-    total power (A,) mW (base + the transmissions summed in order, a sender not hearing
-    itself), the part above the floor not decoded (A,) mW, and the unit vector (A, 2) toward
-    the strongest transmission it did not decode (first on ties; 0 if none)
-    (desim.simulation.Simulation._hearing)."""
+    """What each of the first A devices heard in one step from m transmissions (rx_mw (m, n),
+    m >= 0; ``captured`` (n,) as radio.Reception's). Returns ``levels`` (2, A) mW — row 0 the
+    total power (base, plus the transmissions summed in order, a sender not hearing itself),
+    row 1 the part above the floor not decoded, negative rounding clipped to 0 as np.maximum
+    does —, the unit vector (A, 2) toward the strongest transmission it did not decode (first
+    on ties; 0 if none) and whether every undecoded part is positive (then its dB needs no log
+    of 0) (desim.simulation.Simulation._hearing)."""
     m = rx_mw.shape[0]
-    total = np.empty(A)
-    undecoded = np.empty(A)
+    levels = np.empty((2, A))
     loud = np.zeros((A, 2))
+    positive = True
     col = np.empty(m)
     for j in range(A):
-        for k in range(m):
-            col[k] = 0.0 if senders[k] == j else rx_mw[k, j]
-        acc = col[0]
-        for k in range(1, m):
-            acc += col[k]
-        tot = base_mw[j] + acc
-        c = captured[j]
+        tot = base_mw[j]
         decoded = 0.0
-        if c >= 0:
-            decoded = col[c]
-            col[c] = 0.0
-        total[j] = tot
-        undecoded[j] = tot - decoded - floor_mw
-        best = 0
-        for k in range(1, m):
-            if col[k] > col[best]:
-                best = k
-        if col[best] > 0:
-            vx = P[senders[best], 0] - P[j, 0]
-            vy = P[senders[best], 1] - P[j, 1]
-            norm = math.sqrt(vx * vx + vy * vy)
-            if norm > 0:
-                d = max(norm, 1e-12)
-                loud[j, 0] = vx / d
-                loud[j, 1] = vy / d
-    return total, undecoded, loud
+        if m:
+            for k in range(m):
+                col[k] = 0.0 if senders[k] == j else rx_mw[k, j]
+            acc = col[0]
+            for k in range(1, m):
+                acc += col[k]
+            tot += acc
+            c = captured[j]
+            if c >= 0:
+                decoded = col[c]
+                col[c] = 0.0
+            best = 0
+            for k in range(1, m):
+                if col[k] > col[best]:
+                    best = k
+            if col[best] > 0:
+                vx = P[senders[best], 0] - P[j, 0]
+                vy = P[senders[best], 1] - P[j, 1]
+                norm = math.sqrt(vx * vx + vy * vy)
+                if norm > 0:
+                    d = max(norm, 1e-12)
+                    loud[j, 0] = vx / d
+                    loud[j, 1] = vy / d
+        und = tot - decoded - floor_mw
+        if und < 0.0:
+            und = 0.0
+        if not und > 0.0:
+            positive = False
+        levels[0, j] = tot
+        levels[1, j] = und
+    return levels, loud, positive
 
 
 @_jit

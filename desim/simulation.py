@@ -164,6 +164,10 @@ class Simulation:
             arr.setflags(write=False)
         self._wall_d, self._wall_dir = self._no_walls
         self._base_mw = np.zeros(A)    # floor + active jammers at each agent, mW (via dBm)
+        self._floor_mw = 10.0 ** (self.noise_floor / 10.0)
+        # What a step with no transmission receives: nothing.
+        self._silence = radio.Reception([], [], np.empty((0, self.n)), np.zeros(self.n), None,
+                                        self.sensitivity, float(r.snir_threshold_db))
 
         # -- traffic ----------------------------------------------------------------------------
         self.traffic = Traffic(A, N, self.buffer)
@@ -476,27 +480,25 @@ class Simulation:
 
         Per agent compiled (`desim._kernels.hearing`): sums run in transmission order as
         numpy's column sum does; the dB conversions stay numpy ufuncs. ``rec`` None: nothing
-        was transmitted."""
+        was transmitted (the noise is the floor and the jammers')."""
         A = self.A
         # With no jammer active the noise is the floor wherever the agents are.
         key = (self.channel._gen if self._jamming else None, self.active_jammers.tobytes())
         if self._base_key != key:
-            self._base_mw = 10.0 ** (self.channel.noise_dbm(self.active_jammers)[:A] / 10.0)
+            noise_dbm = self.channel._noise_mw_dbm(self.active_jammers)[1]  # Channel.noise_dbm
+            self._base_mw = 10.0 ** (noise_dbm[:A] / 10.0)
             self._base_key = key
-        base_mw = self._base_mw
-        floor_mw = 10.0 ** (self.noise_floor / 10.0)
         if rec is None:
-            total = base_mw
-            undecoded = base_mw - floor_mw
-            loud = np.zeros((A, 2))
+            rec = self._silence
+        levels, self.loud_dir, positive = _kernels.hearing(
+            rec.rx_mw, np.asarray(rec.senders, np.int64), np.asarray(rec.captured, np.int64),
+            self._base_mw, self._floor_mw, np.ascontiguousarray(self.positions), A)
+        if positive:
+            db = 10.0 * np.log10(levels)
         else:
-            total, undecoded, loud = _kernels.hearing(
-                rec.rx_mw, np.asarray(rec.senders, np.int64), np.asarray(rec.captured, np.int64),
-                base_mw, floor_mw, np.ascontiguousarray(self.positions), A)
-        with np.errstate(divide="ignore"):
-            self.noise_dbm = 10.0 * np.log10(total)
-            self.undecoded_dbm = 10.0 * np.log10(np.maximum(undecoded, 0.0))
-        self.loud_dir = loud
+            with np.errstate(divide="ignore"):
+                db = 10.0 * np.log10(levels)
+        self.noise_dbm, self.undecoded_dbm = db
 
     def _move(self) -> None:
         """Clip each commanded velocity to max speed, step, stay in the arena and stop at walls

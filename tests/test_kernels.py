@@ -1,0 +1,57 @@
+"""Compiled kernels of desim/_kernels.py against straightforward array formulations."""
+
+import numpy as np
+import pytest
+
+from desim import _kernels
+
+
+def _hearing_reference(rx_mw, senders, captured, base_mw, floor_mw, P, A):
+    """desim._kernels.hearing in numpy: column sums with each sender's own row zeroed."""
+    m = rx_mw.shape[0]
+    heard = rx_mw[:, :A].copy()
+    for k, s in enumerate(senders):
+        if s < A:
+            heard[k, s] = 0.0
+    total = base_mw[:A] + heard.sum(axis=0) if m else base_mw[:A].copy()
+    decoded = np.zeros(A)
+    undecoded_rx = heard.copy()
+    for j in range(A):
+        if m and captured[j] >= 0:
+            decoded[j] = heard[captured[j], j]
+            undecoded_rx[captured[j], j] = 0.0
+    undecoded = np.maximum(total - decoded - floor_mw, 0.0)
+    loud = np.zeros((A, 2))
+    for j in range(A):
+        if m and undecoded_rx[:, j].max() > 0:
+            v = P[senders[np.argmax(undecoded_rx[:, j])]] - P[j]
+            if np.linalg.norm(v) > 0:
+                loud[j] = v / np.linalg.norm(v)
+    return np.stack([total, undecoded]), loud, bool((undecoded > 0).all())
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_hearing_equals_the_array_formulation(seed):
+    """Totals, undecoded parts (clipped at 0), loudest undecoded direction and the all-positive
+    flag, with 0 to 5 transmissions, agent and node senders, captures and zero-power links."""
+    rng = np.random.default_rng(seed)
+    for _ in range(50):
+        A, N = int(rng.integers(1, 9)), int(rng.integers(1, 4))
+        n = A + N
+        m = min(int(rng.integers(0, 6)), n)     # one transmission per sender at most
+        senders = rng.permutation(n)[:m].astype(np.int64)
+        rx_mw = 10.0 ** (rng.uniform(-110.0, -50.0, (m, n)) / 10.0)
+        rx_mw[rng.random((m, n)) < 0.3] = 0.0
+        captured = np.where(rng.random(n) < 0.5, rng.integers(0, max(m, 1), n), -1) if m \
+            else np.full(n, -1)
+        captured = captured.astype(np.int64)
+        floor_mw = 1e-10
+        base_mw = floor_mw + np.where(rng.random(A) < 0.3, 0.0, rng.uniform(0, 1e-9, A))
+        P = rng.uniform(0.0, 50.0, (n, 2))
+        P[senders[:1]] = P[:1]                    # a sender on top of agent 0: no direction
+        levels, loud, positive = _kernels.hearing(rx_mw, senders, captured, base_mw, floor_mw, P, A)
+        ref_levels, ref_loud, ref_positive = _hearing_reference(
+            rx_mw, senders, captured, base_mw, floor_mw, P, A)
+        assert np.array_equal(levels, ref_levels)
+        assert np.allclose(loud, ref_loud, rtol=0, atol=1e-15)
+        assert positive == ref_positive
