@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 __all__ = ["beacon_rows", "budget_rows", "capture", "moved_rows", "nearest_wall_points",
-           "point_ratios", "row_distances", "rx_from_log", "two_way_metrics"]
+           "point_ratios", "row_distances", "rx_from_log", "two_way_metrics", "within_reach"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -229,3 +229,15 @@ def two_way_metrics(rx, sensitivity, a, b):
         components += 1
         largest = max(largest, tail)
     return hops_from_a[b], components, largest
+
+
+@numba.njit(cache=True, nogil=True)
+def within_reach(budget, dist, reach):
+    """(n, n) copy of ``budget`` with -inf where ``dist`` is not <= ``reach``
+    (np.where(dist <= reach, budget, -inf); radio.channel.Channel.mean_rx_dbm)."""
+    n, m = budget.shape
+    out = np.empty((n, m))
+    for i in range(n):
+        for j in range(m):
+            out[i, j] = budget[i, j] if dist[i, j] <= reach else -np.inf
+    return out

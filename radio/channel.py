@@ -8,7 +8,8 @@ import operator
 import numpy as np
 from scipy.spatial import cKDTree
 
-from radio._kernels import beacon_rows, budget_rows, capture, moved_rows, row_distances
+from radio._kernels import (beacon_rows, budget_rows, capture, moved_rows, row_distances,
+                            within_reach)
 from radio.jammers import Jammers
 from radio.propagation import Db, Dbm, LogDistance, Metres, Shadowing, _finite
 from radio.walls import Walls
@@ -234,7 +235,7 @@ class Channel:
         if self._dense_rx is None:
             n = self.n
             if self._dense:
-                m = np.where(self._dist <= self.link_range_m, self._budget, -np.inf)
+                m = within_reach(self._budget, self._dist, self.link_range_m)
             else:
                 m = np.full((n, n), -np.inf)
                 m[self._pi, self._pj] = self._pv

@@ -295,8 +295,8 @@ def test_noise_is_floor_plus_jammers(dense):
 def test_budget_kernels_equal_the_array_formulation(d0):
     """The compiled link-budget pieces give, to the last bit, what LogDistance._rx and the
     row/column scatter on arrays give: random points (some closer than d0), random moved rows,
-    walls' loss and folded jammer columns."""
-    from radio._kernels import budget_rows, point_ratios, row_distances, rx_from_log
+    walls' loss and folded jammer columns; the link-range cut of the mean budget."""
+    from radio._kernels import budget_rows, point_ratios, row_distances, rx_from_log, within_reach
 
     pl = LogDistance(reference_distance_m=d0)
     for seed in range(20):
@@ -320,6 +320,8 @@ def test_budget_kernels_equal_the_array_formulation(d0):
         b_ref[:, idx], dist_ref[:, idx] = cut.T, d_ref[:, :n].T
         np.fill_diagonal(b_ref, -np.inf)
         assert np.array_equal(budget, b_ref) and np.array_equal(dist, dist_ref)
+        assert np.array_equal(within_reach(budget, dist, 20.0),
+                              np.where(dist <= 20.0, budget, -np.inf))
         assert np.array_equal(jam, (v_ref[:, n:] + delta) / 10.0)
         power = rng.uniform(-10, 10, j)
         q = rng.uniform(0, 30, (j, 2))
