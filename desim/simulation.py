@@ -346,8 +346,8 @@ class Simulation:
             pw = self.jammers._mean_dbm(pos)          # Jammers.power_dbm_at, unvalidated
             if self._jam_off.size:
                 pw[:, self._jam_off] = -np.inf
-            with np.errstate(divide="ignore"):
-                jdbm = 10.0 * np.log10(np.power(10.0, pw / 10.0).sum(axis=1))
+            # Some jammer is active and its power finite: the sum is positive, its log finite.
+            jdbm = 10.0 * np.log10(np.power(10.0, pw / 10.0).sum(axis=1))
             jdir = _kernels.strongest_direction(pw, self.jammers.positions, pos)
         else:
             jdbm, jdir = self._no_jamming
