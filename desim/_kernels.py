@@ -132,18 +132,19 @@ def next_hops(agents, dests, nbr, P, known, room, hops, gradient):
 
 @_jit
 def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, gradient):
-    """(target (k,), packet (k,)) of `desim.sensing.Observation.greedy_forward`: the head's next
-    hop, else that of the first packet of each other destination among ``queued[i]`` (the
-    agent's first packets, -1 padded), in queue order, until one has a hop; -1 where nothing
-    can go."""
+    """(target (k,), packet (k,)) of `desim.sensing.Observation.greedy_forward` for agents
+    ``agents[i]``: the head's next hop (``heads[a]``, -1 for an empty buffer), else that of the
+    first packet of each other destination among ``queued[a]`` (agent a's first packets, -1
+    padded), in queue order, until one has a hop; -1 where nothing can go. ``heads`` and
+    ``queued`` are indexed by agent."""
     k = agents.shape[0]
     target = np.full(k, -1, np.int64)
     packet = np.full(k, -1, np.int64)
     for i in range(k):
-        h = heads[i]
+        a = agents[i]
+        h = heads[a]
         if h < 0:
             continue
-        a = agents[i]
         t = _hop(a, pdest[h], nbr, P, known, room, hops, gradient)
         if t >= 0:
             target[i] = t
@@ -152,10 +153,10 @@ def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, grad
         if queued.shape[1] == 0:
             continue
         tried = np.empty(queued.shape[1] + 1, np.int64)
-        tried[0] = pdest[queued[i, 0]]
+        tried[0] = pdest[queued[a, 0]]
         n_tried = 1
         for j in range(queued.shape[1]):
-            pk = queued[i, j]
+            pk = queued[a, j]
             if pk < 0:
                 break
             d = pdest[pk]

@@ -11,6 +11,8 @@ from . import _kernels
 
 __all__ = ["Observation", "Sensing"]
 
+_NO_HOPS = np.zeros((0, 0))   # the geographic rule's hop table: none (empty, never written)
+
 
 @dataclass
 class Observation:
@@ -81,7 +83,7 @@ class Observation:
         args = self.extra.get(key)
         if args is None:
             hops = (np.ascontiguousarray(self.hops_to_nodes(), float) if rule == "gradient"
-                    else np.zeros((0, 0)))
+                    else _NO_HOPS)
             args = (np.ascontiguousarray(self.nbr, bool),
                     np.ascontiguousarray(self.positions, float),
                     np.ascontiguousarray(self.extra["known_pos"], float),
@@ -123,17 +125,17 @@ class Observation:
         its own buffer. The next hop depends only on the destination, so at most one next-hop
         search is made per destination whatever the buffer holds (compiled,
         `desim._kernels.greedy_forward`)."""
-        agents = np.ascontiguousarray(agents, np.int64)
         table = self.extra.get("queued")          # the kernel's Traffic.queued
         if table is not None:
-            queued = table(depth)[agents]
+            queued = table(depth)
         else:
             queues = self.extra["queues"]
             pad = [-1] * depth
             queued = np.array([(list(islice(queues[a], depth)) + pad)[:depth]
-                               for a in agents.tolist()], np.int64).reshape(len(agents), depth)
-        return _kernels.greedy_forward(agents, np.ascontiguousarray(self.head[agents], np.int64),
-                                       queued, np.ascontiguousarray(self.packet_dest, np.int64),
+                               for a in range(self.n_agents)], np.int64).reshape(-1, depth)
+        return _kernels.greedy_forward(np.ascontiguousarray(agents, np.int64),
+                                       np.ascontiguousarray(self.head, np.int64), queued,
+                                       np.ascontiguousarray(self.packet_dest, np.int64),
                                        *self._hop_args(rule))
 
     def sink_pos_for(self, agents: np.ndarray, dest: np.ndarray) -> np.ndarray:
