@@ -181,11 +181,13 @@ def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, grad
 def move_agents(v, P, max_speed, dt, r, w, h):
     """The kernel's move of A agents: velocity clipped to max speed (a dead band below 0.1 mm
     per step is no move), step, clip into the arena [r, w − r] × [r, h − r]. Returns (new (A, 2),
-    clipped velocity (A, 2), step length (A,)) (desim.simulation.Simulation._move)."""
+    clipped velocity (A, 2), step length (A,), whether any position changed)
+    (desim.simulation.Simulation._move)."""
     A = v.shape[0]
     new = np.empty((A, 2))
     vel = np.empty((A, 2))
     step = np.empty(A)
+    moved = False
     for a in range(A):
         vx, vy = v[a, 0], v[a, 1]
         sp = math.hypot(vx, vy)
@@ -200,7 +202,9 @@ def move_agents(v, P, max_speed, dt, r, w, h):
         new[a, 0], new[a, 1] = nx, ny
         vel[a, 0], vel[a, 1] = vx, vy
         step[a] = math.hypot(nx - px, ny - py)
-    return new, vel, step
+        if nx != px or ny != py:
+            moved = True
+    return new, vel, step, moved
 
 
 @_jit
@@ -284,19 +288,19 @@ def hop_counts(links, A, N):
 
 
 @_jit
-def handover(dests, rx, nbr, room, P, sensitivity):
-    """Target of each network node's head packet (``dests[c]``: its destination, -1 for no
-    packet), node c being device A + c: the destination itself when its mean link budget
-    ``rx[A + c, dest]`` reaches sensitivity, else the agent in range (``nbr[a, A + c]``) with room
-    closest to the destination (ties: the lower index), else -1
+def handover(heads, pdest, rx, nbr, room, P, sensitivity):
+    """Target of each network node's head packet (``heads[c]``, -1 for none; its destination
+    ``pdest[heads[c]]``), node c being device A + c: the destination itself when its mean link
+    budget ``rx[A + c, dest]`` reaches sensitivity, else the agent in range (``nbr[a, A + c]``)
+    with room closest to the destination (ties: the lower index), else -1
     (desim.simulation.Simulation._node_intents)."""
     A = nbr.shape[0]
-    N = dests.shape[0]
+    N = heads.shape[0]
     out = np.full(N, -1, np.int64)
     for c in range(N):
-        dst = dests[c]
-        if dst < 0:
+        if heads[c] < 0:
             continue
+        dst = pdest[heads[c]]
         dev = A + c
         if rx[dev, dst] >= sensitivity:           # -inf (out of range) never is
             out[c] = dst

@@ -418,9 +418,8 @@ class Simulation:
         heads = [q[0] if q else -1 for q in self.traffic.queues[A:]]     # Traffic.head
         if max(heads) < 0:
             return []
-        dests = self.traffic.dests
-        dst = np.array([dests[h] if h >= 0 else -1 for h in heads], np.int64)
-        targets = _kernels.handover(dst, self.channel.mean_rx_dbm,
+        targets = _kernels.handover(np.array(heads, np.int64), self.traffic.dests,
+                                    self.channel.mean_rx_dbm,
                                     np.ascontiguousarray(obs.nbr, bool), obs.room_array(),
                                     np.ascontiguousarray(self.positions), self.sensitivity)
         return [(A + c, t, h) for c, (t, h) in enumerate(zip(targets.tolist(), heads))
@@ -510,7 +509,7 @@ class Simulation:
         pos = self.positions[:A]
         # Dead band (in the kernel): a commanded move under 0.1 mm is no move, so agents at
         # equilibrium keep every position-dependent computation cached.
-        new, v, step_len = _kernels.move_agents(
+        new, v, step_len, moved = _kernels.move_agents(
             np.ascontiguousarray(self.velocity, float), np.ascontiguousarray(pos),
             self.max_speed, self.dt, r, w, h)
         self.velocity = v                  # as commanded after the speed limit and dead band
@@ -533,7 +532,8 @@ class Simulation:
                     alt = pos[blocked] + vt * self.dt - 1e-3 * nrm
                     ok2 = self.walls.motion_clear(pos[blocked], alt, r)
                     new[blocked] = np.where(ok2[:, None], alt, pos[blocked])
-        if (new != pos).any():
+                    moved = bool((new != pos).any())
+        if moved:
             self.positions[:A] = new
             self._pos_version += 1
 

@@ -55,3 +55,18 @@ def test_hearing_equals_the_array_formulation(seed):
         assert np.array_equal(levels, ref_levels)
         assert np.allclose(loud, ref_loud, rtol=0, atol=1e-15)
         assert positive == ref_positive
+
+
+def test_move_agents_reports_whether_any_position_changed():
+    """The moved flag is (new != old).any(): false for commands inside the dead band or
+    against the arena edge, true as soon as one agent steps."""
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        A = int(rng.integers(1, 6))
+        P = rng.uniform(0.5, 9.5, (A, 2))
+        P[rng.random(A) < 0.3] = [0.5, 0.5]           # in the corner of the arena
+        v = rng.uniform(-1.0, 1.0, (A, 2)) * (rng.random((A, 1)) < 0.5) * 10.0 ** -rng.uniform(
+            0, 5, (A, 1))
+        v[rng.random(A) < 0.3] = [-1.0, -1.0]         # pushing into that corner
+        new, vel, step, moved = _kernels.move_agents(v, P, 1.0, 0.1, 0.5, 10.0, 10.0)
+        assert moved == bool((new != P).any())
