@@ -21,11 +21,11 @@ from .trace import Trace
 
 __all__ = ["Simulation"]
 
-# Phase offsets inside a step (SimPy's clock counts steps), in DESIGN §3 order. Sensing,
+# Phase offset inside a step (SimPy's clock counts steps), in DESIGN §3 order. Sensing,
 # decisions, contention (its mini-slots ordered within one call, see Simulation._contend),
-# reception and the agents' move run at the step's start in one resumption of the step
-# process: no other process acts before the mobile nodes move at _NODES.
-_NODES = 0.75
+# reception, the agents' move and the mobile nodes' move run at the step's start in one
+# resumption of the step process (no other process acts in between); the periodic work at
+# _PERIODIC, where the stage process can react to a finished stage.
 _PERIODIC = 0.90
 
 
@@ -181,6 +181,7 @@ class Simulation:
         self.sensing = Sensing(A, self.positions[A:], _served_pairs(*self._stage_pcts[0]),
                                noise_limit_dbm=float(r.sensitivity_dbm - r.snir_threshold_db))
         self._waypoints: dict[int, list[np.ndarray]] = {}
+        self._node_step = float(sc.node_speed) * self.dt    # m a mobile node moves per step
 
         # -- controller -------------------------------------------------------------------------
         labels = list(getattr(sc, "_labels", []) or [])
@@ -205,7 +206,6 @@ class Simulation:
         self._stage_done = self.env.event()
         self.env.process(self._stages())
         self.env.process(self._steps())
-        self.env.process(self._node_motion())
 
     # ------------------------------------------------------------------------------------------
     @staticmethod
@@ -271,30 +271,27 @@ class Simulation:
         if self.early_stop and not self._finished.triggered:
             self._finished.succeed()
 
-    def _node_motion(self):
+    def _move_nodes(self) -> None:
         """Mobile nodes follow their stage's waypoints in straight lines at node_speed."""
-        step_len = float(self.scenario.node_speed) * self.dt
-        yield self.env.timeout(_NODES)
-        while True:
-            for dev, pts in self._waypoints.items():
-                budget = step_len
-                pos = self.positions[dev]
-                while pts and budget > 0:
-                    vec = pts[0] - pos
-                    d = float(np.hypot(*vec))
-                    if d <= budget:
-                        pos = pts.pop(0).copy()
-                        budget -= d
-                    else:
-                        pos = pos + vec * (budget / d)
-                        budget = 0.0
-                if np.any(self.positions[dev] != pos):
-                    self.positions[dev] = pos
-                    self._pos_version += 1
-            yield self.env.timeout(1)
+        for dev, pts in self._waypoints.items():
+            budget = self._node_step
+            pos = self.positions[dev]
+            while pts and budget > 0:
+                vec = pts[0] - pos
+                d = float(np.hypot(*vec))
+                if d <= budget:
+                    pos = pts.pop(0).copy()
+                    budget -= d
+                else:
+                    pos = pos + vec * (budget / d)
+                    budget = 0.0
+            if np.any(self.positions[dev] != pos):
+                self.positions[dev] = pos
+                self._pos_version += 1
 
     def _steps(self):
-        """The step loop: sense, decide, contend, receive, move, periodic work (DESIGN §3)."""
+        """The step loop: sense, decide, contend, receive, move the agents then the mobile nodes,
+        periodic work (DESIGN §3)."""
         env = self.env
         for k in range(self.T):
             obs = self._sense(k)
@@ -302,6 +299,7 @@ class Simulation:
             self._contend(intents)
             self._receive(intents)
             self._move()
+            self._move_nodes()
             yield env.timeout(k + _PERIODIC - env.now)
             if self._periodic(k, obs):
                 # Let the stage process react to the finished stage within this step (next
