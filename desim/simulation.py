@@ -341,7 +341,7 @@ class Simulation:
             wd, wdir = self._no_walls                 # inf and (0, 0), never written
         if self._jamming:
             # The summed power of the active jammers and the direction of the strongest.
-            pw = self.jammers._mean_dbm(pos)          # Jammers.power_dbm_at, unvalidated
+            pw = self.channel.jammer_dbm(A)           # Jammers.power_dbm_at, all active
             if self._jam_off.size:
                 pw[:, self._jam_off] = -np.inf
             # Some jammer is active and its power finite: the sum is positive, its log finite.

@@ -96,13 +96,17 @@ def rx_from_log(log_ratio, neg_slope, offset, add):
 
 
 @numba.njit(cache=True, nogil=True)
-def budget_rows(budget, dist, log_ratio, d, idx, reach, neg_slope, offset, loss, jam_delta):
+def budget_rows(budget, dist, log_ratio, d, idx, reach, neg_slope, offset, loss, jam_delta,
+                jam_exp, jam_offset, jam_power, jam_dbm):
     """The dense budget's moved rows, in place (radio.channel.Channel._update_dense): the mean
     received power v = log_ratio · neg_slope + offset (LogDistance._rx) minus the wall
     ``loss`` (q, m) when it has rows, written into rows idx then columns idx of the (n, n)
     budget and distances (the column write wins where both ends moved), -inf beyond ``reach``
-    m and on the diagonal. Columns n.. of the (q, m) inputs are folded jammers: returns their
-    (v + jam_delta) / 10 (q, m − n), the exponent of their power in mW at the moved devices."""
+    m and on the diagonal. Columns n.. of the (q, m) inputs are folded jammers: rows idx of
+    ``jam_exp`` (n, m − n) get their (v + jam_delta) / 10, the exponent of their power in mW
+    at the moved devices, and, when ``jam_dbm`` has rows (no walls), rows idx of ``jam_dbm``
+    their power in dBm as radio.jammers.Jammers computes it (`rx_from_log` with
+    ``jam_offset`` = 0 − PL(d0) and ``jam_power``)."""
     n = budget.shape[0]
     q, m = d.shape
     v = np.empty((q, m))
@@ -124,11 +128,12 @@ def budget_rows(budget, dist, log_ratio, d, idx, reach, neg_slope, offset, loss,
             dist[j, c] = d[i, j]
     for j in range(n):
         budget[j, j] = -np.inf
-    jam = np.empty((q, m - n))
     for i in range(q):
+        r = idx[i]
         for j in range(m - n):
-            jam[i, j] = (v[i, n + j] + jam_delta[j]) / 10.0
-    return jam
+            jam_exp[r, j] = (v[i, n + j] + jam_delta[j]) / 10.0
+            if jam_dbm.shape[0]:
+                jam_dbm[r, j] = log_ratio[i, n + j] * neg_slope + jam_offset + jam_power[j]
 
 
 @numba.njit(cache=True, nogil=True)

@@ -153,7 +153,11 @@ class Channel:
             self._budget = np.full((n, n), -np.inf)
             self._dist = np.zeros((n, n))
             self._S = self.walls._sides(self._P) if self.walls is not None else None
-            self._jam_mw = np.zeros((n, len(self.jammers)))
+            J = len(self.jammers)
+            self._jam_mw = np.zeros((n, J))
+            self._jam_exp = np.zeros((n, J if self._fold else 0))  # exponents of _jam_mw
+            # Folded and no walls: the jammers' dBm at the devices too (jammer_dbm).
+            self._jam_dbm = np.zeros((n, J) if self._fold and self.walls is None else (0, J))
         else:
             self._pos[...] = p  # n is small here: one copy beats gather + scatter
         P = self._P
@@ -169,12 +173,14 @@ class Channel:
         # Rows then columns idx of the budget (LogDistance._rx minus the walls; -inf beyond
         # interference range and on the diagonal: a device does not receive itself) and of the
         # distances (kept for mean_rx_dbm's link-range cut, read every step by the core).
-        jam = budget_rows(self._budget, self._dist, np.log10(ratio), d, idx,
-                          self.interference_range_m, -pl._slope,
-                          self.tx_power_dbm - pl.reference_loss_db, loss, self._jam_delta)
+        budget_rows(self._budget, self._dist, np.log10(ratio), d, idx, self.interference_range_m,
+                    -pl._slope, self.tx_power_dbm - pl.reference_loss_db, loss, self._jam_delta,
+                    self._jam_exp, 0.0 - pl.reference_loss_db, self.jammers.power_dbm,
+                    self._jam_dbm)
         self._recomputed = q * (n - q) + q * (q - 1) // 2
         if self._fold:
-            self._jam_mw[idx] = 10.0 ** jam
+            # Every row: the unmoved ones' exponents are unchanged, so are their powers.
+            np.power(10.0, self._jam_exp, out=self._jam_mw)
         elif len(self.jammers):
             self._jam_mw[idx] = 10.0 ** (self.jammers._mean_dbm(P[idx]) / 10.0)
 
@@ -269,6 +275,15 @@ class Channel:
             hit = (mw, dbm, np.maximum(self.sensitivity_dbm, dbm + self.snir_threshold_db))
             self._noise[key] = hit
         return hit
+
+    def jammer_dbm(self, k: int) -> np.ndarray:
+        """(k, j) mean power in dBm of every jammer at devices 0..k−1, all taken as active
+        (`Jammers.power_dbm_at` with every flag set, to the bit); a new array. Kept with the
+        dense budget when the jammers fold into it and there are no walls, else computed."""
+        self._need_positions()
+        if self._dense and self._jam_dbm.shape[0]:
+            return self._jam_dbm[:k].copy()
+        return self.jammers._mean_dbm(self._pos[:k])
 
     def noise_dbm(self, active_jammers) -> np.ndarray:
         """(n,) thermal floor + active jammers at each device in dBm (no transmissions)."""

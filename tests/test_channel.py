@@ -291,6 +291,22 @@ def test_noise_is_floor_plus_jammers(dense):
         np.testing.assert_allclose(ch.noise_dbm([True, True]), expected, atol=1e-9)
 
 
+@pytest.mark.parametrize("dense", [1000, 0])
+@pytest.mark.parametrize("with_walls", [False, True])
+def test_jammer_dbm_equals_the_jammers_own(dense, with_walls):
+    """jammer_dbm gives Jammers.power_dbm_at (all active) to the bit after updates that move
+    some devices: kept with the dense budget without walls, computed otherwise."""
+    rng = np.random.default_rng(3)
+    walls = Walls(rng.uniform(0, 60, (6, 2, 2)), [20.0] * 6) if with_walls else None
+    jam = Jammers([[30, 30], [5, 50]], [5.0, 0.0], LogDistance(), walls)
+    pos = rng.uniform(0, 60, (12, 2))
+    ch = _channel(pos, jammers=jam, walls=walls, dense_max_n=dense)
+    for _ in range(5):
+        assert np.array_equal(ch.jammer_dbm(8), jam.power_dbm_at(pos[:8], [True, True]))
+        pos = pos + rng.normal(0, 2.0, pos.shape) * (rng.random((12, 1)) < 0.5)
+        ch.update(pos)
+
+
 @pytest.mark.parametrize("d0", [1.0, 2.5])
 def test_budget_kernels_equal_the_array_formulation(d0):
     """The compiled link-budget pieces give, to the last bit, what LogDistance._rx and the
@@ -313,8 +329,11 @@ def test_budget_kernels_equal_the_array_formulation(d0):
         delta = rng.uniform(-20, 0, j)
         budget, dist = rng.normal(size=(n, n)), rng.normal(size=(n, n))
         b_ref, dist_ref = budget.copy(), dist.copy()
-        jam = budget_rows(budget, dist, np.log10(ratio), d, idx, 25.0, -pl._slope,
-                          12.0 - pl.reference_loss_db, loss, delta)
+        power = rng.uniform(-10, 10, j)
+        jam, jam_dbm = np.full((n, j), np.nan), np.full((n, j), np.nan)
+        budget_rows(budget, dist, np.log10(ratio), d, idx, 25.0, -pl._slope,
+                    12.0 - pl.reference_loss_db, loss, delta, jam, 0.0 - pl.reference_loss_db,
+                    power, jam_dbm if seed % 3 else np.zeros((0, j)))
         cut = np.where(d_ref[:, :n] <= 25.0, v_ref[:, :n], -np.inf)
         b_ref[idx], dist_ref[idx] = cut, d_ref[:, :n]
         b_ref[:, idx], dist_ref[:, idx] = cut.T, d_ref[:, :n].T
@@ -322,8 +341,9 @@ def test_budget_kernels_equal_the_array_formulation(d0):
         assert np.array_equal(budget, b_ref) and np.array_equal(dist, dist_ref)
         assert np.array_equal(within_reach(budget, dist, 20.0),
                               np.where(dist <= 20.0, budget, -np.inf))
-        assert np.array_equal(jam, (v_ref[:, n:] + delta) / 10.0)
-        power = rng.uniform(-10, 10, j)
+        assert np.array_equal(jam[idx], (v_ref[:, n:] + delta) / 10.0)
+        if seed % 3:
+            assert np.array_equal(jam_dbm[idx], pl._rx(0.0, d_ref[:, n:]) + power)
         q = rng.uniform(0, 30, (j, 2))
         got = rx_from_log(np.log10(point_ratios(P[:n], q, d0)), -pl._slope,
                           0.0 - pl.reference_loss_db, power)
