@@ -378,21 +378,29 @@ def observe_pairs(nbr, P, known, pdest, porigin, by_dest, queued, home_sink, hom
 
 
 @_jit
-def assumed_positions(known, P, devs):
-    """(k, 2): where agent a assumes device devs[a] is — a node at its remembered position, an
-    agent where it is (desim.sensing.Observation.sink_pos_for for agents 0..k−1)."""
-    k = devs.shape[0]
+def _assumed(known, P, a, d, out):
+    """Where agent a assumes device d is, into ``out[a]`` (see `assumed_positions`)."""
     A = known.shape[0]
-    out = np.empty((k, 2))
+    if d >= A:
+        out[a, 0] = known[a, d - A, 0]
+        out[a, 1] = known[a, d - A, 1]
+    else:
+        out[a, 0] = P[d, 0]
+        out[a, 1] = P[d, 1]
+
+
+@_jit
+def assumed_positions(known, P, sinks, sources):
+    """(sink_pos (k, 2), source_pos (k, 2)): where agent a assumes devices sinks[a] and
+    sources[a] are — a node at its remembered position, an agent where it is
+    (desim.sensing.Observation.sink_pos_for for agents 0..k−1)."""
+    k = sinks.shape[0]
+    sink_pos = np.empty((k, 2))
+    source_pos = np.empty((k, 2))
     for a in range(k):
-        d = devs[a]
-        if d >= A:
-            out[a, 0] = known[a, d - A, 0]
-            out[a, 1] = known[a, d - A, 1]
-        else:
-            out[a, 0] = P[d, 0]
-            out[a, 1] = P[d, 1]
-    return out
+        _assumed(known, P, a, sinks[a], sink_pos)
+        _assumed(known, P, a, sources[a], source_pos)
+    return sink_pos, source_pos
 
 
 @_jit

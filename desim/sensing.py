@@ -223,15 +223,15 @@ class Sensing:
             self.known_pos, np.ascontiguousarray(packet_dest, np.int64),
             np.ascontiguousarray(packet_origin, np.int64),
             np.ascontiguousarray(by_dest, np.int64), held, self.home_sink, self.home_source)
-        P = np.ascontiguousarray(positions, float)
+        sink_pos, source_pos = _kernels.assumed_positions(
+            self.known_pos, np.ascontiguousarray(positions, float), serve_sink, serve_source)
         obs = Observation(
             step=step, n_agents=A, buffer=buffer, max_speed=max_speed, lidar_range=lidar_range,
             positions=positions, nbr=nbr, nbr_dist=nbr_dist, nbr_rx=nbr_rx, fill=fill,
             wall_dist=walls_sense[0], wall_dir=walls_sense[1],
             jam_dbm=jam_sense[0], jam_dir=jam_sense[1], noise_dbm=noise_dbm,
             head=heads, sink=serve_sink, source=serve_source,
-            sink_pos=_kernels.assumed_positions(self.known_pos, P, serve_sink),
-            source_pos=_kernels.assumed_positions(self.known_pos, P, serve_source),
+            sink_pos=sink_pos, source_pos=source_pos,
             packet_dest=packet_dest, extra={"known_pos": self.known_pos, "queues": queues,
                                          "room_for": room_for, "room_table": room_table,
                                          "queued": queued},

@@ -70,3 +70,18 @@ def test_move_agents_reports_whether_any_position_changed():
         v[rng.random(A) < 0.3] = [-1.0, -1.0]         # pushing into that corner
         new, vel, step, moved = _kernels.move_agents(v, P, 1.0, 0.1, 0.5, 10.0, 10.0)
         assert moved == bool((new != P).any())
+
+
+def test_assumed_positions_of_both_ends():
+    """Each agent's assumed sink and source positions: a node's remembered position, an
+    agent's true one."""
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        A, N = int(rng.integers(1, 8)), int(rng.integers(1, 4))
+        known = rng.uniform(0, 50, (A, N, 2))
+        P = rng.uniform(0, 50, (A + N, 2))
+        sinks, sources = (rng.integers(0, A + N, A) for _ in range(2))
+        sink_pos, source_pos = _kernels.assumed_positions(known, P, sinks, sources)
+        for got, devs in ((sink_pos, sinks), (source_pos, sources)):
+            ref = np.array([known[a, d - A] if d >= A else P[d] for a, d in enumerate(devs)])
+            assert np.array_equal(got, ref.reshape(A, 2))
