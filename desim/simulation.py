@@ -148,6 +148,7 @@ class Simulation:
         self.positions[:A] = self._place_agents(self.streams.placement)
         self.active_jammers = np.zeros(len(self.jammer_ids), bool)
         self._jamming = False          # some jammer is active
+        self._jam_key = self.active_jammers.tobytes()   # the active set, as cache keys
         self._jam_off = np.zeros(0, np.intp)   # indices of the inactive jammers
         self.noise_dbm = np.full(A, self.noise_floor)
         self.undecoded_dbm = np.full(A, -np.inf)
@@ -253,6 +254,7 @@ class Simulation:
         active = set(st.jammers_active)
         self.active_jammers = np.array([j in active for j in self.jammer_ids], bool)
         self._jamming = bool(self.active_jammers.any())
+        self._jam_key = self.active_jammers.tobytes()
         self._jam_off = np.flatnonzero(~self.active_jammers)   # inactive jammers
         self.shadowing.reset()
         self.sensing.set_default_pairs(_served_pairs(out, inn))
@@ -320,7 +322,7 @@ class Simulation:
         """Everything sensed that depends only on positions and the active jammers: beacon
         neighbours, LIDAR wall distances, jamming power and direction. Recomputed only when a
         device moved or the jammer set changed (agents in equilibrium leave it untouched)."""
-        key = (self._pos_version, self.active_jammers.tobytes())
+        key = (self._pos_version, self._jam_key)
         if key == self._geom_key:
             return self._geom
         A = self.A
@@ -480,7 +482,7 @@ class Simulation:
         was transmitted (the noise is the floor and the jammers')."""
         A = self.A
         # With no jammer active the noise is the floor wherever the agents are.
-        key = (self.channel._gen if self._jamming else None, self.active_jammers.tobytes())
+        key = (self.channel._gen if self._jamming else None, self._jam_key)
         if self._base_key != key:
             noise_dbm = self.channel._noise_mw_dbm(self.active_jammers)[1]  # Channel.noise_dbm
             self._base_mw = 10.0 ** (noise_dbm[:A] / 10.0)

@@ -80,6 +80,7 @@ class Channel:
         self._gen = 0  # bumped whenever positions change; a StepChannel is valid for one value
         self._recomputed = 0
         self._noise: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._flags: dict[bytes, np.ndarray] = {}  # active-jammer flags as float64, by key
         self._dense_rx: np.ndarray | None = None
         self._offdiag: dict[int, np.ndarray] = {}  # m -> (1 − I_m), the others-only sum operator
 
@@ -270,7 +271,11 @@ class Channel:
         hit = self._noise.get(key)
         if hit is None:
             # Cached per update: beacons, the step and the caller's noise states share one sum.
-            mw = self.floor_mw + self._jam_mw @ a
+            # The flags as float64, as matmul casts them (kept: the set rarely changes).
+            flags = self._flags.get(key)
+            if flags is None:
+                flags = self._flags[key] = a.astype(float)
+            mw = self.floor_mw + self._jam_mw @ flags
             dbm = 10.0 * np.log10(mw)
             hit = (mw, dbm, np.maximum(self.sensitivity_dbm, dbm + self.snir_threshold_db))
             self._noise[key] = hit
