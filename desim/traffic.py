@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections import deque
-from itertools import islice
 
 import numpy as np
 
@@ -77,6 +76,9 @@ class Traffic:
         self.stage = -1
         self._room: np.ndarray | None = None         # room_table, until the next queue change
         self._queued: dict[int, np.ndarray] = {}     # queued(depth), until the next queue change
+        # The agents' queues as rows, head first, -1 padded (widened for an overfull queue);
+        # kept in step with ``queues`` row by row, so `queued` converts no packet lists.
+        self._held = np.full((n_agents, buffer), -1, np.int64)
 
     # -- packet table ---------------------------------------------------------------------------
     @property
@@ -109,8 +111,7 @@ class Traffic:
             self.queues[origin].append(pkt)
         self.fill[origin] += 1
         self.by_dest[origin, dest - self.n_agents] += 1
-        self._room = None
-        self._queued.clear()
+        self._changed(origin)
         return pkt
 
     # -- stages ---------------------------------------------------------------------------------
@@ -173,13 +174,32 @@ class Traffic:
         -1 padded; kept until a queue changes. Read-only."""
         arr = self._queued.get(depth)
         if arr is None:
-            pad = [-1] * depth
-            arr = np.array([(list(islice(q, depth)) + pad)[:depth]
-                            for q in self.queues[: self.n_agents]], np.int64)
-            arr = arr.reshape(self.n_agents, depth)
+            held = self._held
+            if depth <= held.shape[1]:
+                arr = held[:, :depth].copy()
+            else:
+                arr = np.full((self.n_agents, depth), -1, np.int64)
+                arr[:, :held.shape[1]] = held
             arr.setflags(write=False)
             self._queued[depth] = arr
         return arr
+
+    def _changed(self, device: int) -> None:
+        """``device``'s queue changed: drop the cached tables, rewrite its row of the held
+        table if it is an agent."""
+        self._room = None
+        self._queued.clear()
+        if device >= self.n_agents:
+            return
+        q = self.queues[device]
+        k = len(q)
+        if k > self._held.shape[1]:
+            wide = np.full((self.n_agents, max(k, 2 * self._held.shape[1])), -1, np.int64)
+            wide[:, :self._held.shape[1]] = self._held
+            self._held = wide
+        row = self._held[device]
+        row[:k] = list(q)
+        row[k:] = -1
 
     def head(self, device: int) -> int:
         """The packet at the head of ``device``'s queue, or −1."""
@@ -193,13 +213,13 @@ class Traffic:
         destination emit an acknowledgement addressed to the packet's origin.
         """
         self.queues[src].remove(pkt)
-        self._room = None
-        self._queued.clear()
+        self._changed(src)
         self.fill[src] -= 1
         col = self._dest[pkt] - self.n_agents
         self.by_dest[src, col] -= 1
         if dst != self._dest[pkt]:
             self.queues[dst].append(pkt)
+            self._changed(dst)
             self.fill[dst] += 1
             self.by_dest[dst, col] += 1
             return False

@@ -100,3 +100,23 @@ def test_reservation_keeps_a_slot_for_every_unrepresented_destination():
     t.fill[0], t.by_dest[0, C - 1] = 3, 1
     assert t.room_for(agent, np.array([A]))[0]          # 3 + 1 + 0 <= 4
     assert not t.room_for(agent, np.array([B]))[0]      # 3 + 1 + 1 > 4
+
+
+def test_queued_table_follows_the_queues():
+    """queued(depth) is every agent's first packets read off its queue, -1 padded, after random
+    hand-overs, relays and deliveries (some past the buffer: the table widens), for depths
+    below, at and above the buffer."""
+    from itertools import islice
+
+    rng = np.random.default_rng(5)
+    t = Traffic(n_agents=3, n_nodes=2, buffer=2)
+    t.start_stage(0, 30, np.array([50.0, 50.0]), np.array([50.0, 50.0]), rng)
+    for _ in range(200):
+        held = [d for d in range(5) if t.queues[d]]
+        src = int(rng.choice(held))
+        pkt = int(rng.choice(list(t.queues[src])))
+        dst = int(rng.choice([d for d in range(5) if d != src]))
+        t.transfer(pkt, src, dst)
+        for depth in (1, 2, 5):
+            ref = [(list(islice(q, depth)) + [-1] * depth)[:depth] for q in t.queues[:3]]
+            assert np.array_equal(t.queued(depth), np.array(ref, np.int64).reshape(3, depth))
