@@ -373,10 +373,9 @@ class Simulation:
         return self._hops
 
     def _sense(self, step: int) -> Observation:
-        A = self.A
         nb, walls_sense, jam_sense = self._geometry()
-        # Traffic.head of every agent, read off the queues directly.
-        heads = np.array([q[0] if q else -1 for q in self.traffic.queues[:A]], np.int64)
+        # Traffic.head of every agent: the first column of the queued table sensing reads too.
+        heads = self.traffic.queued(self.buffer)[:, 0].copy()
         obs = self.sensing.observe(
             step, self.positions, nb, self.traffic.fill, heads,
             self.traffic.origins, self.traffic.dests, walls_sense, jam_sense,
