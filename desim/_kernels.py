@@ -132,18 +132,19 @@ def next_hops(agents, dests, nbr, P, known, room, hops, gradient):
 
 @_jit
 def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, gradient):
-    """(target (k,), packet (k,)) of `desim.sensing.Observation.greedy_forward`: the head's next
-    hop, else that of the first packet of each other destination among ``queued[i]`` (the
-    agent's first packets, -1 padded), in queue order, until one has a hop; -1 where nothing
-    can go."""
+    """(target (k,), packet (k,)) of `desim.sensing.Observation.greedy_forward` for agents
+    ``agents[i]``: the head's next hop (``heads[a]``, -1 for an empty buffer), else that of the
+    first packet of each other destination among ``queued[a]`` (agent a's first packets, -1
+    padded), in queue order, until one has a hop; -1 where nothing can go. ``heads`` and
+    ``queued`` are indexed by agent."""
     k = agents.shape[0]
     target = np.full(k, -1, np.int64)
     packet = np.full(k, -1, np.int64)
     for i in range(k):
-        h = heads[i]
+        a = agents[i]
+        h = heads[a]
         if h < 0:
             continue
-        a = agents[i]
         t = _hop(a, pdest[h], nbr, P, known, room, hops, gradient)
         if t >= 0:
             target[i] = t
@@ -152,10 +153,10 @@ def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, grad
         if queued.shape[1] == 0:
             continue
         tried = np.empty(queued.shape[1] + 1, np.int64)
-        tried[0] = pdest[queued[i, 0]]
+        tried[0] = pdest[queued[a, 0]]
         n_tried = 1
         for j in range(queued.shape[1]):
-            pk = queued[i, j]
+            pk = queued[a, j]
             if pk < 0:
                 break
             d = pdest[pk]
@@ -180,11 +181,13 @@ def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, grad
 def move_agents(v, P, max_speed, dt, r, w, h):
     """The kernel's move of A agents: velocity clipped to max speed (a dead band below 0.1 mm
     per step is no move), step, clip into the arena [r, w − r] × [r, h − r]. Returns (new (A, 2),
-    clipped velocity (A, 2), step length (A,)) (desim.simulation.Simulation._move)."""
+    clipped velocity (A, 2), step length (A,), whether any position changed)
+    (desim.simulation.Simulation._move)."""
     A = v.shape[0]
     new = np.empty((A, 2))
     vel = np.empty((A, 2))
     step = np.empty(A)
+    moved = False
     for a in range(A):
         vx, vy = v[a, 0], v[a, 1]
         sp = math.hypot(vx, vy)
@@ -199,48 +202,59 @@ def move_agents(v, P, max_speed, dt, r, w, h):
         new[a, 0], new[a, 1] = nx, ny
         vel[a, 0], vel[a, 1] = vx, vy
         step[a] = math.hypot(nx - px, ny - py)
-    return new, vel, step
+        if nx != px or ny != py:
+            moved = True
+    return new, vel, step, moved
 
 
 @_jit
 def hearing(rx_mw, senders, captured, base_mw, floor_mw, P, A):
-    """What each of the first A devices heard in one step from m transmissions (rx_mw (m, n)):
-    total power (A,) mW (base + the transmissions summed in order, a sender not hearing
-    itself), the part above the floor not decoded (A,) mW, and the unit vector (A, 2) toward
-    the strongest transmission it did not decode (first on ties; 0 if none)
-    (desim.simulation.Simulation._hearing)."""
+    """What each of the first A devices heard in one step from m transmissions (rx_mw (m, n),
+    m >= 0; ``captured`` (n,) as radio.Reception's). Returns ``levels`` (2, A) mW — row 0 the
+    total power (base, plus the transmissions summed in order, a sender not hearing itself),
+    row 1 the part above the floor not decoded, negative rounding clipped to 0 as np.maximum
+    does —, the unit vector (A, 2) toward the strongest transmission it did not decode (first
+    on ties; 0 if none) and whether every undecoded part is positive (then its dB needs no log
+    of 0) (desim.simulation.Simulation._hearing)."""
     m = rx_mw.shape[0]
-    total = np.empty(A)
-    undecoded = np.empty(A)
+    levels = np.empty((2, A))
     loud = np.zeros((A, 2))
+    positive = True
     col = np.empty(m)
     for j in range(A):
-        for k in range(m):
-            col[k] = 0.0 if senders[k] == j else rx_mw[k, j]
-        acc = col[0]
-        for k in range(1, m):
-            acc += col[k]
-        tot = base_mw[j] + acc
-        c = captured[j]
+        tot = base_mw[j]
         decoded = 0.0
-        if c >= 0:
-            decoded = col[c]
-            col[c] = 0.0
-        total[j] = tot
-        undecoded[j] = tot - decoded - floor_mw
-        best = 0
-        for k in range(1, m):
-            if col[k] > col[best]:
-                best = k
-        if col[best] > 0:
-            vx = P[senders[best], 0] - P[j, 0]
-            vy = P[senders[best], 1] - P[j, 1]
-            norm = math.sqrt(vx * vx + vy * vy)
-            if norm > 0:
-                d = max(norm, 1e-12)
-                loud[j, 0] = vx / d
-                loud[j, 1] = vy / d
-    return total, undecoded, loud
+        if m:
+            for k in range(m):
+                col[k] = 0.0 if senders[k] == j else rx_mw[k, j]
+            acc = col[0]
+            for k in range(1, m):
+                acc += col[k]
+            tot += acc
+            c = captured[j]
+            if c >= 0:
+                decoded = col[c]
+                col[c] = 0.0
+            best = 0
+            for k in range(1, m):
+                if col[k] > col[best]:
+                    best = k
+            if col[best] > 0:
+                vx = P[senders[best], 0] - P[j, 0]
+                vy = P[senders[best], 1] - P[j, 1]
+                norm = math.sqrt(vx * vx + vy * vy)
+                if norm > 0:
+                    d = max(norm, 1e-12)
+                    loud[j, 0] = vx / d
+                    loud[j, 1] = vy / d
+        und = tot - decoded - floor_mw
+        if und < 0.0:
+            und = 0.0
+        if not und > 0.0:
+            positive = False
+        levels[0, j] = tot
+        levels[1, j] = und
+    return levels, loud, positive
 
 
 @_jit
@@ -274,19 +288,19 @@ def hop_counts(links, A, N):
 
 
 @_jit
-def handover(dests, rx, nbr, room, P, sensitivity):
-    """Target of each network node's head packet (``dests[c]``: its destination, -1 for no
-    packet), node c being device A + c: the destination itself when its mean link budget
-    ``rx[A + c, dest]`` reaches sensitivity, else the agent in range (``nbr[a, A + c]``) with room
-    closest to the destination (ties: the lower index), else -1
+def handover(heads, pdest, rx, nbr, room, P, sensitivity):
+    """Target of each network node's head packet (``heads[c]``, -1 for none; its destination
+    ``pdest[heads[c]]``), node c being device A + c: the destination itself when its mean link
+    budget ``rx[A + c, dest]`` reaches sensitivity, else the agent in range (``nbr[a, A + c]``)
+    with room closest to the destination (ties: the lower index), else -1
     (desim.simulation.Simulation._node_intents)."""
     A = nbr.shape[0]
-    N = dests.shape[0]
+    N = heads.shape[0]
     out = np.full(N, -1, np.int64)
     for c in range(N):
-        dst = dests[c]
-        if dst < 0:
+        if heads[c] < 0:
             continue
+        dst = pdest[heads[c]]
         dev = A + c
         if rx[dev, dst] >= sensitivity:           # -inf (out of range) never is
             out[c] = dst
@@ -364,21 +378,29 @@ def observe_pairs(nbr, P, known, pdest, porigin, by_dest, queued, home_sink, hom
 
 
 @_jit
-def assumed_positions(known, P, devs):
-    """(k, 2): where agent a assumes device devs[a] is — a node at its remembered position, an
-    agent where it is (desim.sensing.Observation.sink_pos_for for agents 0..k−1)."""
-    k = devs.shape[0]
+def _assumed(known, P, a, d, out):
+    """Where agent a assumes device d is, into ``out[a]`` (see `assumed_positions`)."""
     A = known.shape[0]
-    out = np.empty((k, 2))
+    if d >= A:
+        out[a, 0] = known[a, d - A, 0]
+        out[a, 1] = known[a, d - A, 1]
+    else:
+        out[a, 0] = P[d, 0]
+        out[a, 1] = P[d, 1]
+
+
+@_jit
+def assumed_positions(known, P, sinks, sources):
+    """(sink_pos (k, 2), source_pos (k, 2)): where agent a assumes devices sinks[a] and
+    sources[a] are — a node at its remembered position, an agent where it is
+    (desim.sensing.Observation.sink_pos_for for agents 0..k−1)."""
+    k = sinks.shape[0]
+    sink_pos = np.empty((k, 2))
+    source_pos = np.empty((k, 2))
     for a in range(k):
-        d = devs[a]
-        if d >= A:
-            out[a, 0] = known[a, d - A, 0]
-            out[a, 1] = known[a, d - A, 1]
-        else:
-            out[a, 0] = P[d, 0]
-            out[a, 1] = P[d, 1]
-    return out
+        _assumed(known, P, a, sinks[a], sink_pos)
+        _assumed(known, P, a, sources[a], source_pos)
+    return sink_pos, source_pos
 
 
 @_jit

@@ -21,11 +21,11 @@ from .trace import Trace
 
 __all__ = ["Simulation"]
 
-# Phase offsets inside a step (SimPy's clock counts steps), in DESIGN §3 order. Sensing,
+# Phase offset inside a step (SimPy's clock counts steps), in DESIGN §3 order. Sensing,
 # decisions, contention (its mini-slots ordered within one call, see Simulation._contend),
-# reception and the agents' move run at the step's start in one resumption of the step
-# process: no other process acts before the mobile nodes move at _NODES.
-_NODES = 0.75
+# reception, the agents' move and the mobile nodes' move run at the step's start in one
+# resumption of the step process (no other process acts in between); the periodic work at
+# _PERIODIC, where the stage process can react to a finished stage.
 _PERIODIC = 0.90
 
 
@@ -148,6 +148,7 @@ class Simulation:
         self.positions[:A] = self._place_agents(self.streams.placement)
         self.active_jammers = np.zeros(len(self.jammer_ids), bool)
         self._jamming = False          # some jammer is active
+        self._jam_key = self.active_jammers.tobytes()   # the active set, as cache keys
         self._jam_off = np.zeros(0, np.intp)   # indices of the inactive jammers
         self.noise_dbm = np.full(A, self.noise_floor)
         self.undecoded_dbm = np.full(A, -np.inf)
@@ -164,6 +165,10 @@ class Simulation:
             arr.setflags(write=False)
         self._wall_d, self._wall_dir = self._no_walls
         self._base_mw = np.zeros(A)    # floor + active jammers at each agent, mW (via dBm)
+        self._floor_mw = 10.0 ** (self.noise_floor / 10.0)
+        # What a step with no transmission receives: nothing.
+        self._silence = radio.Reception([], [], np.empty((0, self.n)), np.zeros(self.n), None,
+                                        self.sensitivity, float(r.snir_threshold_db))
 
         # -- traffic ----------------------------------------------------------------------------
         self.traffic = Traffic(A, N, self.buffer)
@@ -177,6 +182,7 @@ class Simulation:
         self.sensing = Sensing(A, self.positions[A:], _served_pairs(*self._stage_pcts[0]),
                                noise_limit_dbm=float(r.sensitivity_dbm - r.snir_threshold_db))
         self._waypoints: dict[int, list[np.ndarray]] = {}
+        self._node_step = float(sc.node_speed) * self.dt    # m a mobile node moves per step
 
         # -- controller -------------------------------------------------------------------------
         labels = list(getattr(sc, "_labels", []) or [])
@@ -201,7 +207,6 @@ class Simulation:
         self._stage_done = self.env.event()
         self.env.process(self._stages())
         self.env.process(self._steps())
-        self.env.process(self._node_motion())
 
     # ------------------------------------------------------------------------------------------
     @staticmethod
@@ -249,6 +254,7 @@ class Simulation:
         active = set(st.jammers_active)
         self.active_jammers = np.array([j in active for j in self.jammer_ids], bool)
         self._jamming = bool(self.active_jammers.any())
+        self._jam_key = self.active_jammers.tobytes()
         self._jam_off = np.flatnonzero(~self.active_jammers)   # inactive jammers
         self.shadowing.reset()
         self.sensing.set_default_pairs(_served_pairs(out, inn))
@@ -267,30 +273,27 @@ class Simulation:
         if self.early_stop and not self._finished.triggered:
             self._finished.succeed()
 
-    def _node_motion(self):
+    def _move_nodes(self) -> None:
         """Mobile nodes follow their stage's waypoints in straight lines at node_speed."""
-        step_len = float(self.scenario.node_speed) * self.dt
-        yield self.env.timeout(_NODES)
-        while True:
-            for dev, pts in self._waypoints.items():
-                budget = step_len
-                pos = self.positions[dev]
-                while pts and budget > 0:
-                    vec = pts[0] - pos
-                    d = float(np.hypot(*vec))
-                    if d <= budget:
-                        pos = pts.pop(0).copy()
-                        budget -= d
-                    else:
-                        pos = pos + vec * (budget / d)
-                        budget = 0.0
-                if np.any(self.positions[dev] != pos):
-                    self.positions[dev] = pos
-                    self._pos_version += 1
-            yield self.env.timeout(1)
+        for dev, pts in self._waypoints.items():
+            budget = self._node_step
+            pos = self.positions[dev]
+            while pts and budget > 0:
+                vec = pts[0] - pos
+                d = float(np.hypot(*vec))
+                if d <= budget:
+                    pos = pts.pop(0).copy()
+                    budget -= d
+                else:
+                    pos = pos + vec * (budget / d)
+                    budget = 0.0
+            if np.any(self.positions[dev] != pos):
+                self.positions[dev] = pos
+                self._pos_version += 1
 
     def _steps(self):
-        """The step loop: sense, decide, contend, receive, move, periodic work (DESIGN §3)."""
+        """The step loop: sense, decide, contend, receive, move the agents then the mobile nodes,
+        periodic work (DESIGN §3)."""
         env = self.env
         for k in range(self.T):
             obs = self._sense(k)
@@ -298,6 +301,7 @@ class Simulation:
             self._contend(intents)
             self._receive(intents)
             self._move()
+            self._move_nodes()
             yield env.timeout(k + _PERIODIC - env.now)
             if self._periodic(k, obs):
                 # Let the stage process react to the finished stage within this step (next
@@ -318,7 +322,7 @@ class Simulation:
         """Everything sensed that depends only on positions and the active jammers: beacon
         neighbours, LIDAR wall distances, jamming power and direction. Recomputed only when a
         device moved or the jammer set changed (agents in equilibrium leave it untouched)."""
-        key = (self._pos_version, self.active_jammers.tobytes())
+        key = (self._pos_version, self._jam_key)
         if key == self._geom_key:
             return self._geom
         A = self.A
@@ -339,11 +343,11 @@ class Simulation:
             wd, wdir = self._no_walls                 # inf and (0, 0), never written
         if self._jamming:
             # The summed power of the active jammers and the direction of the strongest.
-            pw = self.jammers._mean_dbm(pos)          # Jammers.power_dbm_at, unvalidated
+            pw = self.channel.jammer_dbm(A)           # Jammers.power_dbm_at, all active
             if self._jam_off.size:
                 pw[:, self._jam_off] = -np.inf
-            with np.errstate(divide="ignore"):
-                jdbm = 10.0 * np.log10(np.power(10.0, pw / 10.0).sum(axis=1))
+            # Some jammer is active and its power finite: the sum is positive, its log finite.
+            jdbm = 10.0 * np.log10(np.power(10.0, pw / 10.0).sum(axis=1))
             jdir = _kernels.strongest_direction(pw, self.jammers.positions, pos)
         else:
             jdbm, jdir = self._no_jamming
@@ -369,10 +373,9 @@ class Simulation:
         return self._hops
 
     def _sense(self, step: int) -> Observation:
-        A = self.A
         nb, walls_sense, jam_sense = self._geometry()
-        # Traffic.head of every agent, read off the queues directly.
-        heads = np.array([q[0] if q else -1 for q in self.traffic.queues[:A]], np.int64)
+        # Traffic.head of every agent: the first column of the queued table sensing reads too.
+        heads = self.traffic.queued(self.buffer)[:, 0].copy()
         obs = self.sensing.observe(
             step, self.positions, nb, self.traffic.fill, heads,
             self.traffic.origins, self.traffic.dests, walls_sense, jam_sense,
@@ -414,9 +417,8 @@ class Simulation:
         heads = [q[0] if q else -1 for q in self.traffic.queues[A:]]     # Traffic.head
         if max(heads) < 0:
             return []
-        dests = self.traffic.dests
-        dst = np.array([dests[h] if h >= 0 else -1 for h in heads], np.int64)
-        targets = _kernels.handover(dst, self.channel.mean_rx_dbm,
+        targets = _kernels.handover(np.array(heads, np.int64), self.traffic.dests,
+                                    self.channel.mean_rx_dbm,
                                     np.ascontiguousarray(obs.nbr, bool), obs.room_array(),
                                     np.ascontiguousarray(self.positions), self.sensitivity)
         return [(A + c, t, h) for c, (t, h) in enumerate(zip(targets.tolist(), heads))
@@ -476,27 +478,25 @@ class Simulation:
 
         Per agent compiled (`desim._kernels.hearing`): sums run in transmission order as
         numpy's column sum does; the dB conversions stay numpy ufuncs. ``rec`` None: nothing
-        was transmitted."""
+        was transmitted (the noise is the floor and the jammers')."""
         A = self.A
         # With no jammer active the noise is the floor wherever the agents are.
-        key = (self.channel._gen if self._jamming else None, self.active_jammers.tobytes())
+        key = (self.channel._gen if self._jamming else None, self._jam_key)
         if self._base_key != key:
-            self._base_mw = 10.0 ** (self.channel.noise_dbm(self.active_jammers)[:A] / 10.0)
+            noise_dbm = self.channel._noise_mw_dbm(self.active_jammers)[1]  # Channel.noise_dbm
+            self._base_mw = 10.0 ** (noise_dbm[:A] / 10.0)
             self._base_key = key
-        base_mw = self._base_mw
-        floor_mw = 10.0 ** (self.noise_floor / 10.0)
         if rec is None:
-            total = base_mw
-            undecoded = base_mw - floor_mw
-            loud = np.zeros((A, 2))
+            rec = self._silence
+        levels, self.loud_dir, positive = _kernels.hearing(
+            rec.rx_mw, np.asarray(rec.senders, np.int64), np.asarray(rec.captured, np.int64),
+            self._base_mw, self._floor_mw, np.ascontiguousarray(self.positions), A)
+        if positive:
+            db = 10.0 * np.log10(levels)
         else:
-            total, undecoded, loud = _kernels.hearing(
-                rec.rx_mw, np.asarray(rec.senders, np.int64), np.asarray(rec.captured, np.int64),
-                base_mw, floor_mw, np.ascontiguousarray(self.positions), A)
-        with np.errstate(divide="ignore"):
-            self.noise_dbm = 10.0 * np.log10(total)
-            self.undecoded_dbm = 10.0 * np.log10(np.maximum(undecoded, 0.0))
-        self.loud_dir = loud
+            with np.errstate(divide="ignore"):
+                db = 10.0 * np.log10(levels)
+        self.noise_dbm, self.undecoded_dbm = db
 
     def _move(self) -> None:
         """Clip each commanded velocity to max speed, step, stay in the arena and stop at walls
@@ -508,7 +508,7 @@ class Simulation:
         pos = self.positions[:A]
         # Dead band (in the kernel): a commanded move under 0.1 mm is no move, so agents at
         # equilibrium keep every position-dependent computation cached.
-        new, v, step_len = _kernels.move_agents(
+        new, v, step_len, moved = _kernels.move_agents(
             np.ascontiguousarray(self.velocity, float), np.ascontiguousarray(pos),
             self.max_speed, self.dt, r, w, h)
         self.velocity = v                  # as commanded after the speed limit and dead band
@@ -531,7 +531,8 @@ class Simulation:
                     alt = pos[blocked] + vt * self.dt - 1e-3 * nrm
                     ok2 = self.walls.motion_clear(pos[blocked], alt, r)
                     new[blocked] = np.where(ok2[:, None], alt, pos[blocked])
-        if (new != pos).any():
+                    moved = bool((new != pos).any())
+        if moved:
             self.positions[:A] = new
             self._pos_version += 1
 

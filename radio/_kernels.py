@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 __all__ = ["beacon_rows", "budget_rows", "capture", "moved_rows", "nearest_wall_points",
-           "point_ratios", "row_distances", "rx_from_log"]
+           "point_ratios", "row_distances", "rx_from_log", "two_way_metrics", "within_reach"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -96,13 +96,17 @@ def rx_from_log(log_ratio, neg_slope, offset, add):
 
 
 @numba.njit(cache=True, nogil=True)
-def budget_rows(budget, dist, log_ratio, d, idx, reach, neg_slope, offset, loss, jam_delta):
+def budget_rows(budget, dist, log_ratio, d, idx, reach, neg_slope, offset, loss, jam_delta,
+                jam_exp, jam_offset, jam_power, jam_dbm):
     """The dense budget's moved rows, in place (radio.channel.Channel._update_dense): the mean
     received power v = log_ratio · neg_slope + offset (LogDistance._rx) minus the wall
     ``loss`` (q, m) when it has rows, written into rows idx then columns idx of the (n, n)
     budget and distances (the column write wins where both ends moved), -inf beyond ``reach``
-    m and on the diagonal. Columns n.. of the (q, m) inputs are folded jammers: returns their
-    (v + jam_delta) / 10 (q, m − n), the exponent of their power in mW at the moved devices."""
+    m and on the diagonal. Columns n.. of the (q, m) inputs are folded jammers: rows idx of
+    ``jam_exp`` (n, m − n) get their (v + jam_delta) / 10, the exponent of their power in mW
+    at the moved devices, and, when ``jam_dbm`` has rows (no walls), rows idx of ``jam_dbm``
+    their power in dBm as radio.jammers.Jammers computes it (`rx_from_log` with
+    ``jam_offset`` = 0 − PL(d0) and ``jam_power``)."""
     n = budget.shape[0]
     q, m = d.shape
     v = np.empty((q, m))
@@ -124,11 +128,12 @@ def budget_rows(budget, dist, log_ratio, d, idx, reach, neg_slope, offset, loss,
             dist[j, c] = d[i, j]
     for j in range(n):
         budget[j, j] = -np.inf
-    jam = np.empty((q, m - n))
     for i in range(q):
+        r = idx[i]
         for j in range(m - n):
-            jam[i, j] = (v[i, n + j] + jam_delta[j]) / 10.0
-    return jam
+            jam_exp[r, j] = (v[i, n + j] + jam_delta[j]) / 10.0
+            if jam_dbm.shape[0]:
+                jam_dbm[r, j] = log_ratio[i, n + j] * neg_slope + jam_offset + jam_power[j]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -192,3 +197,52 @@ def moved_rows(p, old):
             idx[q] = i
             q += 1
     return idx[:q], finite
+
+
+@numba.njit(cache=True, nogil=True)
+def two_way_metrics(rx, sensitivity, a, b):
+    """(hops, components, largest) of the two-way link graph of the (n, n) budget ``rx`` in dBm
+    (edge {i, j}, i != j, iff rx[i, j] and rx[j, i] are both >= ``sensitivity``,
+    radio.linkgraph.link_graph): the hop count of a shortest path from a to b (0 when a == b,
+    -1 when none), the number of connected components and the node count of the largest, as
+    radio.linkgraph.link_metrics finds them. Breadth-first, from a first."""
+    n = rx.shape[0]
+    seen = np.zeros(n, np.bool_)
+    hops_from_a = np.full(n, -1, np.int64)
+    queue = np.empty(n, np.int64)
+    components = 0
+    largest = 0
+    for start in range(-1, n):
+        s = a if start < 0 else start
+        if seen[s]:
+            continue
+        seen[s] = True
+        queue[0] = s
+        head, tail = 0, 1
+        if s == a:
+            hops_from_a[a] = 0
+        while head < tail:
+            u = queue[head]
+            head += 1
+            for v in range(n):
+                if not seen[v] and v != u and rx[u, v] >= sensitivity and rx[v, u] >= sensitivity:
+                    seen[v] = True
+                    queue[tail] = v
+                    tail += 1
+                    if s == a:
+                        hops_from_a[v] = hops_from_a[u] + 1
+        components += 1
+        largest = max(largest, tail)
+    return hops_from_a[b], components, largest
+
+
+@numba.njit(cache=True, nogil=True)
+def within_reach(budget, dist, reach):
+    """(n, n) copy of ``budget`` with -inf where ``dist`` is not <= ``reach``
+    (np.where(dist <= reach, budget, -inf); radio.channel.Channel.mean_rx_dbm)."""
+    n, m = budget.shape
+    out = np.empty((n, m))
+    for i in range(n):
+        for j in range(m):
+            out[i, j] = budget[i, j] if dist[i, j] <= reach else -np.inf
+    return out

@@ -8,7 +8,8 @@ import operator
 import numpy as np
 from scipy.spatial import cKDTree
 
-from radio._kernels import beacon_rows, budget_rows, capture, moved_rows, row_distances
+from radio._kernels import (beacon_rows, budget_rows, capture, moved_rows, row_distances,
+                            within_reach)
 from radio.jammers import Jammers
 from radio.propagation import Db, Dbm, LogDistance, Metres, Shadowing, _finite
 from radio.walls import Walls
@@ -79,6 +80,7 @@ class Channel:
         self._gen = 0  # bumped whenever positions change; a StepChannel is valid for one value
         self._recomputed = 0
         self._noise: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._flags: dict[bytes, np.ndarray] = {}  # active-jammer flags as float64, by key
         self._dense_rx: np.ndarray | None = None
         self._offdiag: dict[int, np.ndarray] = {}  # m -> (1 − I_m), the others-only sum operator
 
@@ -152,7 +154,11 @@ class Channel:
             self._budget = np.full((n, n), -np.inf)
             self._dist = np.zeros((n, n))
             self._S = self.walls._sides(self._P) if self.walls is not None else None
-            self._jam_mw = np.zeros((n, len(self.jammers)))
+            J = len(self.jammers)
+            self._jam_mw = np.zeros((n, J))
+            self._jam_exp = np.zeros((n, J if self._fold else 0))  # exponents of _jam_mw
+            # Folded and no walls: the jammers' dBm at the devices too (jammer_dbm).
+            self._jam_dbm = np.zeros((n, J) if self._fold and self.walls is None else (0, J))
         else:
             self._pos[...] = p  # n is small here: one copy beats gather + scatter
         P = self._P
@@ -168,12 +174,14 @@ class Channel:
         # Rows then columns idx of the budget (LogDistance._rx minus the walls; -inf beyond
         # interference range and on the diagonal: a device does not receive itself) and of the
         # distances (kept for mean_rx_dbm's link-range cut, read every step by the core).
-        jam = budget_rows(self._budget, self._dist, np.log10(ratio), d, idx,
-                          self.interference_range_m, -pl._slope,
-                          self.tx_power_dbm - pl.reference_loss_db, loss, self._jam_delta)
+        budget_rows(self._budget, self._dist, np.log10(ratio), d, idx, self.interference_range_m,
+                    -pl._slope, self.tx_power_dbm - pl.reference_loss_db, loss, self._jam_delta,
+                    self._jam_exp, 0.0 - pl.reference_loss_db, self.jammers.power_dbm,
+                    self._jam_dbm)
         self._recomputed = q * (n - q) + q * (q - 1) // 2
         if self._fold:
-            self._jam_mw[idx] = 10.0 ** jam
+            # Every row: the unmoved ones' exponents are unchanged, so are their powers.
+            np.power(10.0, self._jam_exp, out=self._jam_mw)
         elif len(self.jammers):
             self._jam_mw[idx] = 10.0 ** (self.jammers._mean_dbm(P[idx]) / 10.0)
 
@@ -234,7 +242,7 @@ class Channel:
         if self._dense_rx is None:
             n = self.n
             if self._dense:
-                m = np.where(self._dist <= self.link_range_m, self._budget, -np.inf)
+                m = within_reach(self._budget, self._dist, self.link_range_m)
             else:
                 m = np.full((n, n), -np.inf)
                 m[self._pi, self._pj] = self._pv
@@ -263,11 +271,24 @@ class Channel:
         hit = self._noise.get(key)
         if hit is None:
             # Cached per update: beacons, the step and the caller's noise states share one sum.
-            mw = self.floor_mw + self._jam_mw @ a
+            # The flags as float64, as matmul casts them (kept: the set rarely changes).
+            flags = self._flags.get(key)
+            if flags is None:
+                flags = self._flags[key] = a.astype(float)
+            mw = self.floor_mw + self._jam_mw @ flags
             dbm = 10.0 * np.log10(mw)
             hit = (mw, dbm, np.maximum(self.sensitivity_dbm, dbm + self.snir_threshold_db))
             self._noise[key] = hit
         return hit
+
+    def jammer_dbm(self, k: int) -> np.ndarray:
+        """(k, j) mean power in dBm of every jammer at devices 0..k−1, all taken as active
+        (`Jammers.power_dbm_at` with every flag set, to the bit); a new array. Kept with the
+        dense budget when the jammers fold into it and there are no walls, else computed."""
+        self._need_positions()
+        if self._dense and self._jam_dbm.shape[0]:
+            return self._jam_dbm[:k].copy()
+        return self.jammers._mean_dbm(self._pos[:k])
 
     def noise_dbm(self, active_jammers) -> np.ndarray:
         """(n,) thermal floor + active jammers at each device in dBm (no transmissions)."""
