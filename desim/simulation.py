@@ -39,10 +39,10 @@ def _primary_pair(out_pct: np.ndarray, in_pct: np.ndarray) -> tuple[int, int]:
 
 
 def _served_pairs(out_pct: np.ndarray, in_pct: np.ndarray) -> list[tuple[int, int]]:
-    """The stage's traffic pairs that idle agents are spread over: every origin → destination
-    with traffic both ways of the percentages, heaviest first (out % × in %, file order on
-    ties), one orientation per pair of nodes (A→B and B→A are the same chain). The first is
-    `_primary_pair`'s when the main origin's heaviest destination is unique."""
+    """The stage's traffic pairs, dealt out to the agents as home pairs (`Sensing`): every node
+    with ``out`` > 0 to every other node with ``in`` > 0, heaviest first (out % × in %, file
+    order on ties), one orientation per pair of nodes (A→B and B→A are the same chain). The
+    first is `_primary_pair`'s when the main origin's heaviest destination is unique."""
     cand = []
     for o in np.flatnonzero(out_pct > 0):
         for d in np.flatnonzero(in_pct > 0):
