@@ -113,7 +113,7 @@ def mb3_step(v, agents, undecoded, streak, jam_dir, loud_dir, last_detect, avoid
              detect_dbm, persist_steps, memory_steps, retreat_speed):
     """MB-3's detection and avoidance for ``agents`` on their velocities v (k, 2), in place,
     reading and updating the swarm-wide memory arrays (streak, last_detect, avoid_dir) by agent
-    index: behaviours.mb3.MB3.detecting then `mb3_avoid`."""
+    index: the detection rule of behaviours.mb3.MB3.detect_dbm, then `mb3_avoid`."""
     k = agents.shape[0]
     det = np.zeros(k, np.bool_)
     for i in range(k):

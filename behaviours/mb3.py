@@ -58,21 +58,16 @@ class MB3:
         self.streak = np.zeros(n_agents, np.int64)
         self.avoid_dir = np.zeros((n_agents, 2))
 
-    def detecting(self, obs: Observation, agents: np.ndarray) -> np.ndarray:
-        """(k,) bool: the agent senses jamming this step (true or false positive): undecodable
-        energy at or above `detect_dbm` on ``persist_steps`` consecutive steps."""
-        loud = obs.extra["undecoded_dbm"][agents] >= self.detect_dbm(obs)
-        self.streak[agents] = np.where(loud, self.streak[agents] + 1, 0)
-        return self.streak[agents] >= self.p.persist_steps
-
     def detect_dbm(self, obs: Observation) -> float:
-        """The detection threshold: the radio's noise limit minus ``detect_margin_db``."""
+        """The detection threshold: the radio's noise limit minus ``detect_margin_db``. Jamming
+        is detected when the undecodable energy heard reaches it on ``persist_steps``
+        consecutive steps."""
         return float(obs.noise_limit_dbm - self.p.detect_margin_db)
 
     def decide(self, obs: Observation, agents: np.ndarray) -> Decision:
         v = spacing_velocity(obs, agents, self.spacing, self.dt)
         v = wall_repulsion(obs, agents, v, self.spacing)
-        # Detection (as `detecting`), its memory and the avoidance rules, per agent
+        # Detection (see `detect_dbm`), its memory and the avoidance rules, per agent
         # (`behaviours._kernels.mb3_step`).
         v = np.ascontiguousarray(v, float)
         mb3_step(v, np.ascontiguousarray(agents, np.int64),

@@ -55,10 +55,9 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
     v, both, near = spacing_targets(
         np.ascontiguousarray(pos, float), np.ascontiguousarray(obs.nbr, bool),
         np.ascontiguousarray(obs.nbr_dist, float), agents, obs.sink_pos[agents],
-        obs.source_pos[agents], np.ascontiguousarray(obs.sink[agents], np.int64),
-        np.ascontiguousarray(obs.source[agents], np.int64), A, float(obs.max_speed), float(dt),
-        float(params.separation_m), np.ascontiguousarray(obs.sink, np.int64),
-        np.ascontiguousarray(obs.source, np.int64))
+        obs.source_pos[agents], np.ascontiguousarray(obs.sink, np.int64),
+        np.ascontiguousarray(obs.source, np.int64), A, float(obs.max_speed), float(dt),
+        float(params.separation_m))
     if linked is not None:
         linked.append(both)
     # Separation among swarm neighbours (rare: only when some are that close).

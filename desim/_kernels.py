@@ -44,13 +44,13 @@ def _ward(P, nbr_a, nd_a, a, ax, ay, anchor_dev, A, all_sink, all_source):
 
 
 @_jit
-def spacing_targets(P, nbr, nbr_dist, agents, sink_pos, src_pos, sinks, sources, A,
-                    max_speed, dt, separation, all_sink, all_source):
+def spacing_targets(P, nbr, nbr_dist, agents, sink_pos, src_pos, all_sink, all_source, A,
+                    max_speed, dt, separation):
     """MB-1's chain rule for `agents`: velocity (k, 2) toward the midpoint of the source-ward and
     sink-ward neighbours (else the sink, else the source) at up to max_speed without overshoot,
     the wards taken among the agents serving the same pair (``all_sink``, ``all_source``: the
-    served pair of every agent, by agent index),
-    (k,) "linked both ways", and whether any agent is within ``separation`` of a swarm
+    served pair of every agent, by agent index; ``sink_pos``, ``src_pos``: its ends' assumed
+    positions, by row of ``agents``), (k,) "linked both ways", and whether any agent is within ``separation`` of a swarm
     neighbour (the separation push is then the caller's, behaviours.spacing)."""
     k = agents.shape[0]
     v = np.zeros((k, 2))
@@ -61,9 +61,9 @@ def spacing_targets(P, nbr, nbr_dist, agents, sink_pos, src_pos, sinks, sources,
         for j in range(A):
             if nbr_dist[a, j] < separation:
                 close = True
-        sw = _ward(P, nbr[a], nbr_dist[a], a, sink_pos[i, 0], sink_pos[i, 1], sinks[i], A,
+        sw = _ward(P, nbr[a], nbr_dist[a], a, sink_pos[i, 0], sink_pos[i, 1], all_sink[a], A,
                    all_sink, all_source)
-        rw = _ward(P, nbr[a], nbr_dist[a], a, src_pos[i, 0], src_pos[i, 1], sources[i], A,
+        rw = _ward(P, nbr[a], nbr_dist[a], a, src_pos[i, 0], src_pos[i, 1], all_source[a], A,
                    all_sink, all_source)
         if sw >= 0 and rw >= 0:
             both[i] = True

@@ -126,13 +126,8 @@ class Observation:
         search is made per destination whatever the buffer holds (compiled,
         `desim._kernels.greedy_forward`)."""
         table = self.extra.get("queued")          # the kernel's Traffic.queued
-        if table is not None:
-            queued = table(depth)
-        else:
-            queues = self.extra["queues"]
-            pad = [-1] * depth
-            queued = np.array([(list(islice(queues[a], depth)) + pad)[:depth]
-                               for a in range(self.n_agents)], np.int64).reshape(-1, depth)
+        queued = (table(depth) if table is not None
+                  else _queued_table(self.extra["queues"], self.n_agents, depth))
         return _kernels.greedy_forward(np.ascontiguousarray(agents, np.int64),
                                        np.ascontiguousarray(self.head, np.int64), queued,
                                        np.ascontiguousarray(self.packet_dest, np.int64),
@@ -150,6 +145,14 @@ class Observation:
         pos = self.positions[dest].copy()
         pos[is_node] = known[agents[is_node], dest[is_node] - A]
         return pos
+
+
+def _queued_table(queues, n_agents: int, depth: int) -> np.ndarray:
+    """(n_agents, depth) int64: each agent's first ``depth`` packets, head first, -1 padded, as
+    `Traffic.queued` gives them (for observations built without a Traffic)."""
+    pad = [-1] * depth
+    return np.array([(list(islice(queues[a], depth)) + pad)[:depth] for a in range(n_agents)],
+                    np.int64).reshape(-1, depth)
 
 
 class Sensing:
@@ -211,13 +214,7 @@ class Sensing:
         # holds any packet of that pair (or nothing), else the destination it holds most
         # packets for, so an agent carrying mixed traffic does not swing between chains with
         # every new head, and each chain keeps its agents (`desim._kernels.observe_pairs`).
-        if queued is not None:
-            held = queued(buffer)
-        else:
-            held = np.full((A, buffer), -1, np.int64)
-            for a in range(A):
-                q = list(queues[a])[:buffer]
-                held[a, :len(q)] = q
+        held = queued(buffer) if queued is not None else _queued_table(queues, A, buffer)
         serve_sink, serve_source = _kernels.observe_pairs(
             np.ascontiguousarray(nbr, bool), np.ascontiguousarray(positions, float),
             self.known_pos, np.ascontiguousarray(packet_dest, np.int64),
