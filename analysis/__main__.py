@@ -1,4 +1,4 @@
-"""Command line: `python -m analysis report RESULTS_DIR --out REPORT_DIR`."""
+"""Command line: `python -m analysis report RESULTS_DIR --out REPORT_DIR [--paper]`."""
 
 from __future__ import annotations
 
@@ -25,11 +25,14 @@ def main(argv: list[str] | None = None) -> int:
     rep.add_argument("--seed", type=int, default=0, help="bootstrap seed for study intervals")
     rep.add_argument("--workers", type=int, default=1,
                      help="processes reading traces (default 1)")
+    rep.add_argument("--paper", action="store_true",
+                     help="add the section 'Beside the paper': the paper's published tables "
+                          "(analysis/paper.json) beside desim's values")
     args = parser.parse_args(argv)
     start = time.perf_counter()
     try:
         result = report(args.results_dir, args.out, args.reference, seed=args.seed,
-                        workers=args.workers)
+                        workers=args.workers, paper=args.paper)
     except AnalysisError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -21,6 +21,7 @@ from analysis.loading import (AnalysisError, Experiment, controller_order, envir
                               load_experiment, read_run_summary, read_scenario, read_trace)
 from analysis.maps import plot_behaviour_map, run_selections
 from analysis.network import STEP_COLUMNS, network_table, run_network
+from analysis.paper import ALPHA, GENERATED, Paper, beside_paper, load_paper, paper_runs
 from analysis.statistics import OVERALL, at_least_95, mann_whitney, mb_controllers
 from analysis.studies import plot_study, study_table
 
@@ -409,15 +410,98 @@ def _studies(w: _Writer, exp: Experiment, seed: int) -> None:
                      f"bars = bootstrap 95% interval; {n} runs, pooled over other grid keys.")
 
 
+def _signed(value: float, unit: str = "", digits: int = 1) -> str:
+    """A difference with its sign (+0.4, −12.0 pp); blank when missing."""
+    return "" if _missing(value) else f"{value:+.{digits}f}{unit}".replace("-", "−")
+
+
+def _paper(w: _Writer, exp: Experiment, accuracy: pd.DataFrame | None, paper: Paper) -> None:
+    """The "Beside the paper" section: each paper table with desim's value of the same cell."""
+    w.heading("Beside the paper")
+    designed, generated, skipped = paper_runs(exp.runs, paper, exp.grid_keys)
+    rows = f"{paper.designed[0]} … {paper.designed[-1]}" if paper.designed else "none"
+    w.text(f"The paper's published values ({paper.path.name}, copied from {paper.source_file}; "
+           f"each table named by its number and .tex label) beside desim's values of the same "
+           f"environment and column, computed as in the sections above. Designed environments "
+           f"are matched by label ({rows}); runs labelled "
+           f"'{GENERATED}' or named gen-* are pooled into the paper's single "
+           f"generated-environments row, one instance per scenario and seed. {len(designed)} "
+           f"designed and {len(generated)} generated runs are compared"
+           + (f"; {skipped} runs with a grid override are left out (the paper ran the "
+              f"environments unmodified)" if skipped else "") + ". Difference = desim − paper.")
+    frames = beside_paper(exp.runs, accuracy, paper, exp.grid_keys)
+    if not frames:
+        w.text("No run matches a row of the paper's tables (no designed environment 1.1 … 3.2 "
+               "with its controllers, no generated environment).")
+        return
+    for key, frame in frames.items():
+        if key == "paper_text":
+            shown = pd.DataFrame({"value": frame["value"], "environments": frame["environments"],
+                                  "column": frame["column"], "n": frame["n"],
+                                  "desim": frame["desim"].map(lambda v: f"{v:.1f}%"),
+                                  "paper": frame["paper"].map(lambda v: f"{v:g}%"),
+                                  "difference": frame["difference"].map(
+                                      lambda v: _signed(v, " pp"))})
+            w.table(key, frame, shown,
+                    "Values the paper states in its text: the ≥ 95%-of-the-best-MB share pooled "
+                    "over the instances of the six trained environments (column controller:max) "
+                    "and the completion rate in Env 3.1 (column = controller); n = instances or "
+                    "runs; the source paragraph is in the CSV.")
+            continue
+        table = paper.tables[key[len("paper_"):]]
+        head = (f"{table.title} of the paper ({table.source}): “{table.caption}” "
+                f"{table.meaning}")
+        if table.kind == "mann_whitney":
+            shown = pd.DataFrame({
+                "environment": frame["environment"],
+                f"{table.subject} vs": frame["controller"],
+                "desim p (n)": [f"{_num(p, 2)} ({a}/{b})" for p, a, b in
+                                zip(frame["desim_p"], frame["n_reference"],
+                                    frame["n_controller"])],
+                "paper p": frame["paper"],
+                "difference": frame["difference"].map(lambda v: _signed(v, digits=2)),
+                f"same verdict at {ALPHA:g}": frame["same_verdict"].map(
+                    {True: "yes", False: "no"})})
+            note = (f" desim: two-sided Mann-Whitney U p-value of {table.subject} against the "
+                    f"controller (n of {table.subject} / n of the other); difference only where "
+                    f"the paper prints a value rather than a bound; same verdict = both p below "
+                    f"{ALPHA:g} or both not.")
+        elif table.kind == "at_least_95":
+            shown = pd.DataFrame({
+                "environment": frame["environment"], "column": frame["heading"],
+                "desim": [f"{v:.1f}% ({p}/{n})" for v, p, n in
+                          zip(frame["desim"], frame["passed"], frame["n"])],
+                "paper": frame["paper"].map(lambda v: f"{v:g}%"),
+                "difference": frame["difference"].map(lambda v: _signed(v, " pp"))})
+            note = (" desim: share of paired instances with f ≥ g − 0.05·|g| (as in 'At least "
+                    "95% of an MB'), in brackets passed/instances; difference in percentage "
+                    "points.")
+        else:
+            shown = pd.DataFrame({
+                "environment": frame["environment"], "measure": frame["heading"],
+                "desim": frame["desim"].map(lambda v: f"{v:.1f}%"),
+                "paper": frame["paper"].map(lambda v: f"{v:g}%"),
+                "difference": frame["difference"].map(lambda v: _signed(v, " pp")),
+                "runs": frame["runs"], "k": frame["k"]})
+            note = (f" desim: one-vs-all accuracy and F1 of {table.subject}'s predictions over "
+                    f"its k labels (as in 'Environment prediction'; the paper scores k = 6); "
+                    f"difference in percentage points.")
+        w.table(key, frame, shown, head + note)
+
+
 def report(results_dir: str | Path, out_dir: str | Path, reference: str | None = None, *,
-           seed: int = 0, workers: int = 1) -> Report:
+           seed: int = 0, workers: int = 1, paper: bool | str | Path = False) -> Report:
     """Write report.md, report.html, figures/*.png and tables/*.csv for an experiment.
 
     reference: the controller compared against the others (default rhgn when it has runs).
     seed: root seed of the study bootstrap. workers: processes for the trace pass (1 = serial).
-    Reads only result files; each trace is read by column and reduced per run, so memory stays
-    flat in the number of runs. Raises AnalysisError for a missing directory or reference.
+    paper: True adds the section "Beside the paper" (the paper's published values from
+    analysis/paper.json beside desim's, tables/paper_*.csv); a path reads another file of that
+    format. Reads only result files; each trace is read by column and reduced per run, so memory
+    stays flat in the number of runs. Raises AnalysisError for a missing directory or reference,
+    PaperError (an AnalysisError) for a malformed paper file.
     """
+    facts = None if paper is False else load_paper(None if paper is True else paper)
     exp = load_experiment(results_dir)
     runs = exp.runs
     present = set(runs["controller"])
@@ -441,6 +525,8 @@ def report(results_dir: str | Path, out_dir: str | Path, reference: str | None =
         _maps(w, runs, scans)
         _network(w, runs, scans)
         _studies(w, exp, seed)
+        if facts is not None:
+            _paper(w, exp, result.tables.get("accuracy"), facts)
     result.markdown.write_text(_markdown(w.blocks, out))
     result.html.write_text(_html(w.blocks, f"desim report: {exp.root.name}"))
     result.files += [result.markdown, result.html]

@@ -44,11 +44,14 @@ class RHGNController:
     """R-HGN behaviour selection (paper §3.2, DESIGN §4.12).
 
     Every step each agent forms its 49-component pattern and recalls its probability tuple, which
-    it adds to its collection. Every ``share_every`` steps it broadcasts the mean of its
-    collection (a real transmission replacing that step's data; agent a broadcasts on steps
-    with ``(step + a) % share_every == 0``, staggered so the swarm's beliefs do not all collide
-    in one mini-slot); an agent that decodes one adds it to its collection with the weight of its
-    own. Every ``select_every`` steps the agent takes the most probable environment of its
+    it adds to its collection. Every ``share_every`` steps it shares the mean of its collection
+    (agent a on steps with ``(step + a) % share_every == 0``, staggered); an agent that receives
+    one adds it to its collection with the weight of its own. With ``share: beacon`` (the
+    default) the mean rides on the agent's beacon: it reaches exactly the agents that decoded
+    that beacon this step (``Observation.nbr``, the neighbour-sensing rule with jamming) and
+    costs no data slot; the sharers' means are taken before any is added, so all of a step's
+    sharing is simultaneous. With ``share: frame`` it is a dedicated broadcast that replaces the
+    agent's data transmission that step and contends like data (`broadcasting`). Every ``select_every`` steps the agent takes the most probable environment of its
     collection, switches to the behaviour mapped to it and clears the collection. Before its first
     selection it runs ``initial_behaviour``. Its prediction at a step is the environment it would
     select then (−1 while the collection is empty).
@@ -76,6 +79,9 @@ class RHGNController:
         n = ctx.n_agents
         self.n = n
         self.share_every = int(opts.get("share_every") or 10)
+        self.share = str(opts.get("share") or "beacon")
+        if self.share not in ("beacon", "frame"):
+            raise DesimError(f"rhgn.share: {self.share!r} must be 'beacon' or 'frame'")
         self.select_every = int(opts.get("select_every") or 500)
         first = _NUMBER[opts.get("initial_behaviour") or "mb1"]
         self.active = np.full(n, first, np.int8)
@@ -107,8 +113,29 @@ class RHGNController:
                 out.packet[agents] = d.packet
         return out
 
-    def broadcasting(self, step: int) -> np.ndarray:
+    def _sharing(self, step: int) -> np.ndarray:
+        """(A,) bool: agents whose turn to share it is and that have something to share."""
         return ((step + self._offset) % self.share_every == 0) & (self.count > 0)
+
+    def broadcasting(self, step: int) -> np.ndarray:
+        """Agents whose transmission this step is a belief frame (``share: frame`` only)."""
+        if self.share != "frame":
+            return np.zeros(self.n, bool)
+        return self._sharing(step)
+
+    def _share_on_beacons(self, obs: Observation) -> None:
+        """``share: beacon``: each sharer's mean reaches the agents that decoded its beacon."""
+        sharing = self._sharing(obs.step)
+        if not sharing.any():
+            return
+        senders = np.flatnonzero(sharing)
+        heard = np.asarray(obs.nbr[:, senders], bool)          # (A, k): [r, s] r decoded s
+        heard[senders, np.arange(len(senders))] = False          # never from itself
+        if not heard.any():
+            return
+        means = self.sum[senders] / self.count[senders, None]    # before any is added
+        self.sum += heard.astype(float) @ means
+        self.count += heard.sum(axis=1)
 
     def belief(self, agent: int) -> Any:
         return self.sum[agent] / self.count[agent]
@@ -119,6 +146,8 @@ class RHGNController:
 
     def end_step(self, obs: Observation) -> None:
         self.selected[:] = False
+        if self.share == "beacon":
+            self._share_on_beacons(obs)
         if (obs.step + 1) % self.select_every:
             return
         have = self.count > 0

@@ -131,12 +131,49 @@ def next_hops(agents, dests, nbr, P, known, room, hops, gradient):
 
 
 @_jit
-def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, gradient):
+def _route(a, pk, pdest, nbr, P, known, room, hops, gradient, recover, fallback):
+    """Next hop of packet ``pk`` held by agent a (see `greedy_forward`): the gradient rule, or
+    the geographic rule with recovery. -1: no hop; -2: the packet needs the hop table (in
+    recovery, or no geographic hop) and ``fallback`` is off."""
+    d = pdest[pk]
+    if gradient:
+        return _hop(a, d, nbr, P, known, room, hops, True)
+    A = nbr.shape[0]
+    c = d - A
+    if not fallback:
+        if recover[pk] < np.inf:
+            return -2
+        t = _hop(a, d, nbr, P, known, room, hops, False)
+        return t if t >= 0 else -2
+    da = math.hypot(P[a, 0] - known[a, c, 0], P[a, 1] - known[a, c, 1])
+    if recover[pk] < np.inf and da < recover[pk]:
+        recover[pk] = np.inf                 # closer than where recovery began: greedy again
+    if recover[pk] == np.inf:
+        t = _hop(a, d, nbr, P, known, room, hops, False)
+        if t >= 0 or not hops[a, c] < np.inf:
+            return t
+        t = _hop(a, d, nbr, P, known, room, hops, True)
+        if t >= 0:
+            recover[pk] = da                 # no greedy progress but a route: recovery
+        return t
+    return _hop(a, d, nbr, P, known, room, hops, True)
+
+
+@_jit
+def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, gradient,
+                   recover, fallback):
     """(target (k,), packet (k,)) of `desim.sensing.Observation.greedy_forward` for agents
     ``agents[i]``: the head's next hop (``heads[a]``, -1 for an empty buffer), else that of the
     first packet of each other destination among ``queued[a]`` (agent a's first packets, -1
     padded), in queue order, until one has a hop; -1 where nothing can go. ``heads`` and
-    ``queued`` are indexed by agent."""
+    ``queued`` are indexed by agent.
+
+    The geographic rule recovers as GPSR does, with the beacons' hop gradient in place of face
+    routing: a packet with no greedy hop whose holder has a route (``hops[a, c]`` finite) goes
+    by the gradient, and stays in recovery (``recover[pk]``, the holder's distance to the
+    destination when it began; inf: greedy) until it is held closer than that. With
+    ``fallback`` off (``hops`` empty) a packet that would need the gradient gets -2 and the
+    rest of the agent's queue is not tried: the caller then calls again with the table."""
     k = agents.shape[0]
     target = np.full(k, -1, np.int64)
     packet = np.full(k, -1, np.int64)
@@ -145,8 +182,8 @@ def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, grad
         h = heads[a]
         if h < 0:
             continue
-        t = _hop(a, pdest[h], nbr, P, known, room, hops, gradient)
-        if t >= 0:
+        t = _route(a, h, pdest, nbr, P, known, room, hops, gradient, recover, fallback)
+        if t >= 0 or t == -2:
             target[i] = t
             packet[i] = h
             continue
@@ -169,8 +206,8 @@ def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, grad
                 continue
             tried[n_tried] = d
             n_tried += 1
-            t = _hop(a, d, nbr, P, known, room, hops, gradient)
-            if t >= 0:
+            t = _route(a, pk, pdest, nbr, P, known, room, hops, gradient, recover, fallback)
+            if t >= 0 or t == -2:
                 target[i] = t
                 packet[i] = pk
                 break

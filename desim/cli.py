@@ -112,6 +112,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"delivered {s['p_s']}/{s['p']}  acks {s['acks_delivered']}/{s['p']}  "
           f"T_s {s['T_s']}/{s['T']}  {'completed' if s['completed'] else 'not completed'}  "
           f"simulated {s['sim_seconds']:.1f} s in {s['wall_seconds']:.1f} s wall")
+    if s.get("stalled_packets"):
+        print(f"warning: {s['stalled_packets']} packets did not move for 2000 steps while they "
+              "had a route to their destination (livelock, DESIGN §4.6)", file=sys.stderr)
     print(f"results: {path}")
     return 0
 

@@ -84,6 +84,10 @@ def run(
         "grid": dict(grid or {}),
         "wall_seconds": round(wall, 3),
         "sim_seconds": round(t_s * sim.dt, 3),
+        # DESIGN §4.6 liveness: packets flagged as not moving for 2,000 steps with a route
+        "stalled_packets": len(sim.stalls),
+        # ... and those their holders kept sending without success (contention, marginal links)
+        "starved_packets": len(sim.starved),
         "version": version(),
     }
     traces = {"agents": sim.trace.frame(list(sim.controller.labels)), "steps": sim.links.frame()}

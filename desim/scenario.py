@@ -354,6 +354,9 @@ class RhgnSettings(_Frozen):
     mode: Literal["exact", "nearest"] = "exact"
     initial_behaviour: Literal["mb1", "mb2", "mb3"] = "mb1"
     share_every: Annotated[_Int, Field(ge=1)] = 10  # steps
+    # beacon: the belief rides on the agent's beacon (no data slot, DESIGN §4.12); frame: a
+    # dedicated broadcast that replaces that step's data transmission and contends like data
+    share: Literal["beacon", "frame"] = "beacon"
     select_every: Annotated[_Int, Field(ge=1)] = 500  # steps
 
 

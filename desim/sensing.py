@@ -82,8 +82,13 @@ class Observation:
         key = "_hop_args_" + rule
         args = self.extra.get(key)
         if args is None:
-            hops = (np.ascontiguousarray(self.hops_to_nodes(), float) if rule == "gradient"
-                    else _NO_HOPS)
+            if rule == "recovery" and "hops" not in self.extra:
+                # An observation without the beacons' hop table knows no route: no recovery.
+                hops = np.full((len(self.positions), self.extra["known_pos"].shape[1]), np.inf)
+            elif rule in ("gradient", "recovery"):
+                hops = np.ascontiguousarray(self.hops_to_nodes(), float)
+            else:
+                hops = _NO_HOPS
             args = (np.ascontiguousarray(self.nbr, bool),
                     np.ascontiguousarray(self.positions, float),
                     np.ascontiguousarray(self.extra["known_pos"], float),
@@ -117,6 +122,11 @@ class Observation:
         ``depth`` packets is tried in queue order, until one has a next hop (so an
         acknowledgement is not stuck behind data that cannot move). -1 where nothing can go.
 
+        The geographic rule recovers where greedy forwarding has no hop but the beacons' hop
+        gradient shows a route (a relay at a wall whose chain turns around the wall's end): the
+        packet then goes by the gradient until it is held closer to its destination than where
+        recovery began, as GPSR's perimeter mode does (DESIGN §4.6 liveness; `recovery`).
+
         Trying every destination is what keeps relays free of buffer deadlock: under the
         reservation of `Traffic.room_for` an agent always takes a packet for a destination it
         holds none of, so the holder of destination d's packets that is nearest d can always
@@ -128,10 +138,30 @@ class Observation:
         table = self.extra.get("queued")          # the kernel's Traffic.queued
         queued = (table(depth) if table is not None
                   else _queued_table(self.extra["queues"], self.n_agents, depth))
-        return _kernels.greedy_forward(np.ascontiguousarray(agents, np.int64),
-                                       np.ascontiguousarray(self.head, np.int64), queued,
-                                       np.ascontiguousarray(self.packet_dest, np.int64),
-                                       *self._hop_args(rule))
+        recover = self.recovery()
+        call = (np.ascontiguousarray(agents, np.int64),
+                np.ascontiguousarray(self.head, np.int64), queued,
+                np.ascontiguousarray(self.packet_dest, np.int64))
+        if rule == "gradient":
+            return _kernels.greedy_forward(*call, *self._hop_args(rule), recover, True)
+        # Greedy first without the hop table; only when some packet has no greedy hop (or is
+        # in recovery) is the table built (cached while nothing moves) and the search redone.
+        target, packet = _kernels.greedy_forward(*call, *self._hop_args(rule), recover, False)
+        if (target == -2).any():
+            target, packet = _kernels.greedy_forward(*call, *self._hop_args("recovery"),
+                                                     recover, True)
+        return target, packet
+
+    def recovery(self) -> np.ndarray:
+        """(P,) float64, per packet: inf while it is routed greedily; in recovery, the distance
+        to its destination of the holder where recovery began (`desim._kernels.greedy_forward`).
+        The kernel's `Traffic.recover` (written in place by forwarding); for observations built
+        without a Traffic, an array kept on the observation."""
+        rec = self.extra.get("recover")
+        if rec is None or len(rec) < len(self.packet_dest):
+            rec = np.full(len(self.packet_dest), np.inf)
+            self.extra["recover"] = rec
+        return rec
 
     def sink_pos_for(self, agents: np.ndarray, dest: np.ndarray) -> np.ndarray:
         """(k, 2) position agent ``agents[i]`` assumes for device ``dest[i]``: a node it hears

@@ -27,6 +27,10 @@ __all__ = ["Simulation"]
 # resumption of the step process (no other process acts in between); the periodic work at
 # _PERIODIC, where the stage process can react to a finished stage.
 _PERIODIC = 0.90
+#: Liveness (DESIGN §4.6): a packet that has not moved for _STALL_STEPS steps while its holder
+#: has a route to its destination is flagged; checked every _STALL_EVERY steps.
+_STALL_STEPS = 2000
+_STALL_EVERY = 100
 
 
 def _primary_pair(out_pct: np.ndarray, in_pct: np.ndarray) -> tuple[int, int]:
@@ -199,6 +203,8 @@ class Simulation:
         self.end_step: int | None = None
         self.completed_step: int | None = None   # T_s of a run that delivered everything
         self.transmissions = 0
+        self.stalls: dict[int, tuple[int, int]] = {}   # packet -> (holder, step first flagged)
+        self.starved: dict[int, tuple[int, int]] = {}  # the same for contention-starved packets
         self.last_obs: Observation | None = None
 
         # -- kernel -----------------------------------------------------------------------------
@@ -296,6 +302,7 @@ class Simulation:
         periodic work (DESIGN §3)."""
         env = self.env
         for k in range(self.T):
+            self.traffic.now = k
             obs = self._sense(k)
             intents = self._decide(obs)
             self._contend(intents)
@@ -384,6 +391,7 @@ class Simulation:
             self.traffic.room_table, self.traffic.queued,
         )
         obs.extra["stage"] = self.stage
+        obs.extra["recover"] = self.traffic.recover
         obs.extra["hops"] = self._hop_matrix
         obs.extra["undecoded_dbm"] = self.undecoded_dbm
         obs.extra["loud_dir"] = self.loud_dir
@@ -407,6 +415,8 @@ class Simulation:
             elif t != NO_TX and p >= 0:
                 intents.append((a, int(t), int(p)))
         intents.extend(self._node_intents(obs))
+        sent = [i for i in intents if i[2] >= 0]
+        self.traffic.tried([i[0] for i in sent], [i[2] for i in sent])
         return intents
 
     def _node_intents(self, obs: Observation) -> list[tuple[int, int, int]]:
@@ -545,12 +555,41 @@ class Simulation:
                           self.traffic.delivered_data, self.transmissions, self._pos_version)
         if self.debug:
             self.traffic.check_conservation(step)
+        if (step + 1) % _STALL_EVERY == 0:
+            self._check_stalls(step, obs)
         if self.traffic.stage_done and not self._stage_done.triggered:
             if self.stage == len(self.scenario.stages) - 1 and self.completed_step is None:
                 self.completed_step = step + 1
             self._stage_done.succeed()
             return True
         return False
+
+    def _check_stalls(self, step: int, obs: Observation) -> None:
+        """Flag packets that have not moved for `_STALL_STEPS` steps while the beacon graph
+        connects their holder to their destination (`Traffic.stalled`). Those the holder never
+        chose to send are livelocked: recorded in ``stalls`` (packet → holder, step first
+        flagged; the summary's ``stalled_packets``) and in debug mode an error. Those it kept
+        sending without success are recorded in ``starved`` (``starved_packets``)."""
+        if not self.traffic.count:
+            return
+        A = self.A
+        hops = self._hop_matrix()
+        # A node reaches another directly (the hand-over rule's mean budget) or through an
+        # agent that hears it and has a route on.
+        direct = self.channel.mean_rx_dbm[A:, A:] >= self.sensitivity
+        via = (np.asarray(obs.nbr[:, A:], bool).T.astype(np.int64)
+               @ np.isfinite(hops[:A]).astype(np.int64)) > 0
+        found, starved = self.traffic.stalled(step + 1, hops, direct | via, _STALL_STEPS)
+        for pkt, holder in starved:
+            self.starved.setdefault(pkt, (holder, step + 1))
+        for pkt, holder in found:
+            if pkt not in self.stalls:
+                self.stalls[pkt] = (holder, step + 1)
+                if self.debug:
+                    raise AssertionError(
+                        f"step {step + 1}: packet {pkt} has not moved for {_STALL_STEPS} steps "
+                        f"at device {holder} while it has a route to its destination "
+                        f"(livelock, DESIGN §4.6)")
 
     # -- running --------------------------------------------------------------------------------
     def run(self) -> "Simulation":

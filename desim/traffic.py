@@ -67,6 +67,17 @@ class Traffic:
         self._kind = np.zeros(64, np.int8)
         self._origin = np.zeros(64, np.int64)
         self._dest = np.zeros(64, np.int64)
+        # Forwarding's recovery state (inf: greedy; `desim.sensing.Observation.recovery`) and
+        # the step each packet last moved (created or handed over), for the stall check.
+        self._recover = np.full(64, np.inf)
+        self._moved = np.zeros(64, np.int64)
+        self._routed = np.full(64, -1, np.int64)   # first check since which it had a route
+        #: (n,) int: the step at which each device last handed a packet on (-1: never).
+        self.last_send = np.full(n, -1, np.int64)
+        # (n, N): the step at which each device last chose to send a packet for each node
+        self._tried = np.full((n, n_nodes), -1, np.int64)
+        #: the current step, set by the simulation before each step's hand-overs.
+        self.now = 0
         self.created_data = 0
         self.created_acks = 0
         self.delivered_data = 0
@@ -91,6 +102,21 @@ class Traffic:
         """(P,) destination device of every packet created so far (a view)."""
         return self._dest[: self.count]
 
+    @property
+    def recover(self) -> np.ndarray:
+        """(P,) float64 recovery state of every packet (a view, written by forwarding)."""
+        return self._recover[: self.count]
+
+    @property
+    def moved(self) -> np.ndarray:
+        """(P,) int64 step at which every packet was created or last handed over (a view)."""
+        return self._moved[: self.count]
+
+    def tried(self, senders: list[int], packets: list[int]) -> None:
+        """``senders[i]`` chose ``packets[i]`` for a transmission this step (sent or not)."""
+        if packets:
+            self._tried[senders, self._dest[packets] - self.n_agents] = self.now
+
     def kind(self, pkt: int) -> int:
         return int(self._kind[pkt])
 
@@ -98,10 +124,14 @@ class Traffic:
         pkt = self.count
         if pkt == len(self._kind):
             # Amortised doubling keeps creation O(1).
-            for name in ("_kind", "_origin", "_dest"):
+            for name in ("_kind", "_origin", "_dest", "_moved"):
                 arr = getattr(self, name)
                 setattr(self, name, np.concatenate([arr, np.zeros_like(arr)]))
+            self._routed = np.concatenate([self._routed, np.full(len(self._routed), -1)])
+
+            self._recover = np.concatenate([self._recover, np.full(len(self._recover), np.inf)])
         self._kind[pkt] = kind
+        self._moved[pkt] = self.now
         self._origin[pkt] = origin
         self._dest[pkt] = dest
         self.count += 1
@@ -214,6 +244,9 @@ class Traffic:
         """
         self.queues[src].remove(pkt)
         self._changed(src)
+        self._moved[pkt] = self.now
+        self._routed[pkt] = -1
+        self.last_send[src] = self.now
         self.fill[src] -= 1
         col = self._dest[pkt] - self.n_agents
         self.by_dest[src, col] -= 1
@@ -234,6 +267,61 @@ class Traffic:
             self.delivered_acks += 1
             self.stage_acks_left -= 1
         return True
+
+    # -- liveness -------------------------------------------------------------------------------
+    def stalled(self, step: int, hops: np.ndarray, node_reach: np.ndarray,
+                limit: int = 2000) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+        """Packets that have not moved for ``limit`` steps while the link graph connected their
+        holder to their destination all that time (DESIGN §4.6), as two lists of (packet,
+        holder): *stalled*, for whose destination the holder did not even choose to send a
+        packet in that time (the forwarding rule is stuck: a livelock), and *starved*, for
+        which it did but never got one through (contention or a marginal link: the MAC's
+        fairness, not the forwarding rule).
+
+        Called periodically; "all that time" is every call since: a packet's route is taken
+        to exist from the first call that saw one, and a call that sees none (or a hand-over)
+        starts it again. ``hops``: (n, N) hop counts of the agents over the beacon graph, inf
+        where no route; ``node_reach[c, c2]``: node A + c reaches node A + c2, directly or
+        through an agent. A packet waiting at a node is checked only at the head of the queue
+        and counts from the later of its creation and the node's last hand-over: a long queue
+        behind a working hand-over is not stalled."""
+        A = self.n_agents
+        pk_list: list[int] = []
+        who_list: list[int] = []
+        reach_list: list[bool] = []
+        held = self._held
+        mask = held >= 0
+        if mask.any():
+            pk = held[mask]
+            who = np.nonzero(mask)[0]
+            pk_list += pk.tolist()
+            who_list += who.tolist()
+            reach_list += np.isfinite(hops[who, self._dest[pk] - A]).tolist()
+        since = {}
+        for c in range(self.n_nodes):
+            q = self.queues[A + c]
+            if q:
+                pk0 = q[0]
+                pk_list.append(pk0)
+                who_list.append(A + c)
+                reach_list.append(bool(node_reach[c, self._dest[pk0] - A]))
+                since[pk0] = max(int(self._moved[pk0]), int(self.last_send[A + c]))
+        stalled: list[tuple[int, int]] = []
+        starved: list[tuple[int, int]] = []
+        for pk0, w, r in zip(pk_list, who_list, reach_list):
+            if not r:
+                self._routed[pk0] = -1
+                continue
+            if self._routed[pk0] < 0:
+                self._routed[pk0] = step
+            still = since.get(pk0, int(self._moved[pk0]))
+            if step - still >= limit and step - self._routed[pk0] >= limit:
+                tried = int(self._tried[w, self._dest[pk0] - A])
+                if step - max(still, tried) >= limit:
+                    stalled.append((pk0, w))
+                else:
+                    starved.append((pk0, w))
+        return stalled, starved
 
     # -- invariant ------------------------------------------------------------------------------
     def check_conservation(self, step: int) -> None:

@@ -58,3 +58,81 @@ def test_depth_limits_the_packets_looked_at():
     assert (target[0], packet[0]) == (-1, -1)
     target, packet = obs.greedy_forward(np.array([0]), depth=4)
     assert (target[0], packet[0]) == (4, 3)
+
+
+# -- recovery: no greedy progress, but a route around a wall (DESIGN §4.6 liveness) -----------
+
+
+def around_a_wall():
+    """A packet for the source (node 4 at (10, 10)) held by agent 0 just east of a wall that
+    blocks every link across it; the chain around the wall's end is 0 – 1 – 2 – 3 – source.
+    No neighbour of agent 0 is nearer the source than agent 0 is: greedy forwarding has no hop
+    (the livelock of a full relay at the wall). Node 5 is the sink."""
+    from desim import _kernels
+
+    pos = [(41, 10), (45, 35), (35, 35), (20, 20), (10, 10), (70, 10)]
+    pairs = [(0, 1), (1, 2), (2, 3), (3, 4)]
+    links = [(a, b) for a, b in pairs] + [(b, a) for a, b in pairs if b < 4]
+    obs = make_obs(pos, 4, links)
+    adj = np.zeros((6, 6), bool)                 # [s, r]: r decodes s
+    for a, b in pairs:
+        adj[a, b] = adj[b, a] = True
+    hops = _kernels.hop_counts(adj, 4, 2)
+    obs.extra.update(hops=lambda: hops, queues=[deque() for _ in range(6)],
+                     room_for=lambda a, d: np.ones(len(a), bool))
+    obs.packet_dest = np.array([4], np.int64)
+    return obs, hops
+
+
+def test_a_packet_with_no_greedy_hop_but_a_route_goes_around_and_never_back():
+    """Held at each agent in turn, the packet goes 0 → 1 → 2 → 3 → source: into recovery at
+    agent 0 (31.0 m from the source), by the hop gradient while farther than that (agents 1
+    and 2; greedy would send it back to 0), greedy again at agent 3 (14.1 m)."""
+    obs, hops = around_a_wall()
+    assert hops[0, 0] == 4 and hops[3, 0] == 1
+    path = [0]
+    for _ in range(5):
+        holder = path[-1]
+        if holder >= 4:
+            break
+        obs.head = np.full(4, -1)
+        obs.head[holder] = 0
+        obs.extra["queues"][holder] = deque([0])
+        obs.extra.pop("_hop_args_geographic", None)
+        target, packet = obs.greedy_forward(np.array([holder]))
+        assert packet[0] == 0
+        path.append(int(target[0]))
+        obs.extra["queues"][holder] = deque()
+        if holder == 0:
+            np.testing.assert_allclose(obs.recovery()[0], np.hypot(31, 0), atol=1e-9)
+    assert path == [0, 1, 2, 3, 4]
+    assert obs.recovery()[0] == np.inf            # left recovery nearer than where it began
+
+
+def test_pure_greedy_would_bounce_the_packet_back_to_the_wall():
+    """The reason recovery is sticky: at agent 1 the greedy choice is agent 0 again."""
+    obs, _ = around_a_wall()
+    obs.head = np.array([-1, 0, -1, -1])
+    obs.extra["queues"][1] = deque([0])
+    target, _ = obs.greedy_forward(np.array([1]))
+    assert target[0] == 0                          # greedy (not in recovery): back to the wall
+    obs.recovery()[0] = 31.0                       # in recovery since agent 0
+    obs.extra.pop("_hop_args_geographic", None)
+    target, _ = obs.greedy_forward(np.array([1]))
+    assert target[0] == 2
+
+
+def test_no_route_means_no_recovery():
+    """Without the chain around the wall (agent 1 deaf to agent 2) the packet stays put."""
+    from desim import _kernels
+
+    obs, _ = around_a_wall()
+    adj = np.zeros((6, 6), bool)
+    for a, b in [(0, 1), (2, 3), (3, 4)]:
+        adj[a, b] = adj[b, a] = True
+    hops = _kernels.hop_counts(adj, 4, 2)
+    obs.extra["hops"] = lambda: hops
+    obs.head = np.array([0, -1, -1, -1])
+    obs.extra["queues"][0] = deque([0])
+    target, _ = obs.greedy_forward(np.array([0]))
+    assert target[0] == -1 and obs.recovery()[0] == np.inf
