@@ -161,39 +161,40 @@ def _route(a, pk, pdest, nbr, P, known, room, hops, gradient, recover, fallback)
 
 @_jit
 def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, gradient,
-                   recover, fallback):
+                   recover, fallback, last):
     """(target (k,), packet (k,)) of `desim.sensing.Observation.greedy_forward` for agents
-    ``agents[i]``: the head's next hop (``heads[a]``, -1 for an empty buffer), else that of the
-    first packet of each other destination among ``queued[a]`` (agent a's first packets, -1
-    padded), in queue order, until one has a hop; -1 where nothing can go. ``heads`` and
-    ``queued`` are indexed by agent.
+    ``agents[i]``: of the destinations of the head (``heads[a]``, -1 for an empty buffer) and
+    of the agent's first packets (``queued[a]``, -1 padded), each represented by its first
+    packet in queue order, the one with a next hop that the agent last chose longest ago
+    (``last[a, c]``, the step it last chose a packet for node A + c; ties: queue order, so the
+    head when it can go); -1 where nothing can go. ``heads``, ``queued`` and ``last`` are
+    indexed by agent. Choosing by destination in turn keeps a packet for a rarely served
+    destination from waiting for ever behind a stream toward a node that always has room.
 
     The geographic rule recovers as GPSR does, with the beacons' hop gradient in place of face
     routing: a packet with no greedy hop whose holder has a route (``hops[a, c]`` finite) goes
     by the gradient, and stays in recovery (``recover[pk]``, the holder's distance to the
     destination when it began; inf: greedy) until it is held closer than that. With
-    ``fallback`` off (``hops`` empty) a packet that would need the gradient gets -2 and the
-    rest of the agent's queue is not tried: the caller then calls again with the table."""
+    ``fallback`` off (``hops`` empty) an agent with a packet that would need the gradient gets
+    target -2: the caller then calls again with the table."""
     k = agents.shape[0]
+    A = nbr.shape[0]
     target = np.full(k, -1, np.int64)
     packet = np.full(k, -1, np.int64)
+    width = queued.shape[1]
+    tried = np.empty(width + 1, np.int64)
     for i in range(k):
         a = agents[i]
         h = heads[a]
         if h < 0:
             continue
-        t = _route(a, h, pdest, nbr, P, known, room, hops, gradient, recover, fallback)
-        if t >= 0 or t == -2:
-            target[i] = t
-            packet[i] = h
-            continue
-        if queued.shape[1] == 0:
-            continue
-        tried = np.empty(queued.shape[1] + 1, np.int64)
-        tried[0] = pdest[queued[a, 0]]
-        n_tried = 1
-        for j in range(queued.shape[1]):
-            pk = queued[a, j]
+        best_t = -1
+        best_p = -1
+        best_last = 0
+        n_tried = 0
+        need = False
+        for j in range(-1, width):
+            pk = h if j < 0 else queued[a, j]
             if pk < 0:
                 break
             d = pdest[pk]
@@ -207,10 +208,21 @@ def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, grad
             tried[n_tried] = d
             n_tried += 1
             t = _route(a, pk, pdest, nbr, P, known, room, hops, gradient, recover, fallback)
-            if t >= 0 or t == -2:
-                target[i] = t
-                packet[i] = pk
+            if t == -2:
+                need = True
                 break
+            if t >= 0:
+                ls = last[a, d - A]
+                if best_t < 0 or ls < best_last:
+                    best_t = t
+                    best_p = pk
+                    best_last = ls
+        if need:
+            target[i] = -2
+            packet[i] = h
+        elif best_t >= 0:
+            target[i] = best_t
+            packet[i] = best_p
     return target, packet
 
 

@@ -135,6 +135,10 @@ def _add_sweep(p: argparse.ArgumentParser) -> None:
     p.add_argument("--record-patterns", action="store_true",
                    help="store every agent's 49-component pattern every step (patterns.npz)")
     p.add_argument("--debug", action="store_true", help="check packet conservation every step")
+    p.add_argument("--seeds", type=int, metavar="N",
+                   help="run only the first N of the study's seeds (a quick look at a large "
+                        "study; the runs are the same runs the full study makes, so a later full "
+                        "sweep into the same directory skips them)")
 
 
 def _sweep_duration(seconds: float) -> str:
@@ -169,6 +173,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise DesimError(f"--trace-every: {args.trace_every} must be >= 1")
     study = load_study(args.study)
     specs = study.expand()
+    if args.seeds is not None:
+        if args.seeds < 1:
+            raise DesimError(f"--seeds: {args.seeds} must be >= 1")
+        keep = set(study.seeds[: args.seeds])
+        specs = [sp for sp in specs if sp.seed in keep]
     out = args.out or str(default_out(study))
     client = _client(args.scheduler) if args.scheduler else None
     options = RunOptions(debug=args.debug, trace_every=args.trace_every, record_patterns=args.record_patterns)
@@ -319,7 +328,18 @@ def _add_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenarios", default="scenarios/designed", metavar="DIR")
     p.add_argument("--work", default="results/training", metavar="DIR",
                    help="experiment directory of the pattern-recording runs (resumable)")
-    p.add_argument("--mode", choices=["exact", "nearest"], default="exact")
+    p.add_argument("--mode", choices=["exact", "nearest", "fallback"], default="exact",
+                   help="the model's recall mode (default exact; docs/rhgn.md)")
+    p.add_argument("--counting", choices=["frequency", "presence"], default="frequency",
+                   help="tuples from every occurrence of a pattern (frequency, the default) or "
+                        "from the runs that produced it, up to --cap times each (presence)")
+    p.add_argument("--cap", type=int, default=1, metavar="N",
+                   help="with --counting presence: occurrences counted per run (default 1)")
+    p.add_argument("--no-balance", action="store_true",
+                   help="priors in proportion to each environment's training patterns instead "
+                        "of equal priors (the default balances)")
+    p.add_argument("--compose", choices=["upper", "mean"], default="upper",
+                   help="the parts' composition: the upper HGN (default) or their mean")
     p.add_argument("--model", default="behaviours/models/rhgn-designed.npz", metavar="PATH",
                    help="model file to write (its behaviour map goes beside it)")
     p.add_argument("--progress", action="store_true")
@@ -329,11 +349,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
     """Record the MBs' patterns in Env 1.1-2.3 and train an R-HGN model on them."""
     from desim.training import train
 
-    if args.seeds < 1 or args.every < 1:
-        raise DesimError("--seeds and --every must be >= 1")
+    if args.seeds < 1 or args.every < 1 or args.cap < 1:
+        raise DesimError("--seeds, --every and --cap must be >= 1")
     client = _client(args.scheduler) if args.scheduler else None
     rep = train(args.seeds, args.scenarios, args.model, args.work, workers=args.workers,
-                every=args.every, mode=args.mode, client=client, progress=args.progress)
+                every=args.every, mode=args.mode, client=client, progress=args.progress,
+                counting=args.counting, cap=args.cap, balance=not args.no_balance,
+                compose=args.compose)
     print(f"{args.model}: trained on {rep['patterns']} patterns from {rep['runs']} runs; "
           f"behaviour map {rep['map']}")
     return 0

@@ -88,6 +88,8 @@ def run(
         "stalled_packets": len(sim.stalls),
         # ... and those their holders kept sending without success (contention, marginal links)
         "starved_packets": len(sim.starved),
+        # ... and those whose every next hop on a route was full (back-pressure)
+        "blocked_packets": len(sim.blocked),
         "version": version(),
     }
     traces = {"agents": sim.trace.frame(list(sim.controller.labels)), "steps": sim.links.frame()}

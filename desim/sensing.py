@@ -117,10 +117,14 @@ class Observation:
 
     def greedy_forward(self, agents: np.ndarray, depth: int = 10,
                        rule: str = "geographic") -> tuple[np.ndarray, np.ndarray]:
-        """(target (k,), packet (k,)): each agent forwards its head packet to its greedy next hop;
-        when the head has none, the first packet of each other destination among its first
-        ``depth`` packets is tried in queue order, until one has a next hop (so an
-        acknowledgement is not stuck behind data that cannot move). -1 where nothing can go.
+        """(target (k,), packet (k,)): each agent forwards one packet to its next hop. Each
+        destination among its head and first ``depth`` packets is represented by its first
+        packet in queue order; of those with a next hop, the agent sends toward the destination
+        it last chose longest ago (``extra["last_tried"]``, `Traffic.last_tried`; ties: queue
+        order, so the head first when it can go). So an acknowledgement is not stuck behind
+        data that cannot move, and a packet for one destination is not stuck behind another
+        destination's packet whose link keeps failing (a relay beside a jammed node, trying
+        the same packet every step). -1 where nothing can go.
 
         The geographic rule recovers where greedy forwarding has no hop but the beacons' hop
         gradient shows a route (a relay at a wall whose chain turns around the wall's end): the
@@ -139,17 +143,21 @@ class Observation:
         queued = (table(depth) if table is not None
                   else _queued_table(self.extra["queues"], self.n_agents, depth))
         recover = self.recovery()
+        last = self.extra.get("last_tried")
+        if last is None:                          # no history: every destination alike
+            last = np.full((len(self.positions), self.extra["known_pos"].shape[1]), -1, np.int64)
         call = (np.ascontiguousarray(agents, np.int64),
                 np.ascontiguousarray(self.head, np.int64), queued,
                 np.ascontiguousarray(self.packet_dest, np.int64))
         if rule == "gradient":
-            return _kernels.greedy_forward(*call, *self._hop_args(rule), recover, True)
+            return _kernels.greedy_forward(*call, *self._hop_args(rule), recover, True, last)
         # Greedy first without the hop table; only when some packet has no greedy hop (or is
         # in recovery) is the table built (cached while nothing moves) and the search redone.
-        target, packet = _kernels.greedy_forward(*call, *self._hop_args(rule), recover, False)
+        target, packet = _kernels.greedy_forward(*call, *self._hop_args(rule), recover, False,
+                                                 last)
         if (target == -2).any():
             target, packet = _kernels.greedy_forward(*call, *self._hop_args("recovery"),
-                                                     recover, True)
+                                                     recover, True, last)
         return target, packet
 
     def recovery(self) -> np.ndarray:

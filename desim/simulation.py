@@ -205,6 +205,7 @@ class Simulation:
         self.transmissions = 0
         self.stalls: dict[int, tuple[int, int]] = {}   # packet -> (holder, step first flagged)
         self.starved: dict[int, tuple[int, int]] = {}  # the same for contention-starved packets
+        self.blocked: dict[int, tuple[int, int]] = {}  # ... and for back-pressure (next hops full)
         self.last_obs: Observation | None = None
 
         # -- kernel -----------------------------------------------------------------------------
@@ -392,6 +393,7 @@ class Simulation:
         )
         obs.extra["stage"] = self.stage
         obs.extra["recover"] = self.traffic.recover
+        obs.extra["last_tried"] = self.traffic.last_tried
         obs.extra["hops"] = self._hop_matrix
         obs.extra["undecoded_dbm"] = self.undecoded_dbm
         obs.extra["loud_dir"] = self.loud_dir
@@ -566,20 +568,38 @@ class Simulation:
 
     def _check_stalls(self, step: int, obs: Observation) -> None:
         """Flag packets that have not moved for `_STALL_STEPS` steps while the beacon graph
-        connects their holder to their destination (`Traffic.stalled`). Those the holder never
-        chose to send are livelocked: recorded in ``stalls`` (packet → holder, step first
-        flagged; the summary's ``stalled_packets``) and in debug mode an error. Those it kept
-        sending without success are recorded in ``starved`` (``starved_packets``)."""
+        connects their holder to their destination (`Traffic.stalled`). Livelocked ones (the
+        holder never chose to send them although a neighbour on a route had room) are recorded
+        in ``stalls`` (packet → holder, step first flagged; the summary's ``stalled_packets``)
+        and in debug mode are an error; ``blocked`` (every neighbour on a route full) and
+        ``starved`` (sent, never through) are recorded for the summary."""
         if not self.traffic.count:
             return
-        A = self.A
+        A, N = self.A, self.N
         hops = self._hop_matrix()
+        reach = np.isfinite(hops[:A])                              # (A, N)
+        nbr_nodes = np.asarray(obs.nbr[:, A:], bool)                 # (A, N): a hears node c
+        room = np.asarray(obs.room_array(), bool)                    # (A, N)
         # A node reaches another directly (the hand-over rule's mean budget) or through an
         # agent that hears it and has a route on.
         direct = self.channel.mean_rx_dbm[A:, A:] >= self.sensitivity
-        via = (np.asarray(obs.nbr[:, A:], bool).T.astype(np.int64)
-               @ np.isfinite(hops[:A]).astype(np.int64)) > 0
-        found, starved = self.traffic.stalled(step + 1, hops, direct | via, _STALL_STEPS)
+        via = (nbr_nodes.T.astype(np.int64) @ reach.astype(np.int64)) > 0
+        # Progress: a neighbour with room and fewer hops (a node: an agent in range with room
+        # and a route, or the destination itself in range).
+        nbr = np.asarray(obs.nbr, bool)                              # (A, n)
+        progress = np.zeros((self.n, N), bool)
+        for c in range(N):
+            fewer = hops[:, c][None, :] < hops[:A, c][:, None]       # (A, n): j nearer than a
+            ok = np.zeros(self.n, bool)
+            ok[:A] = room[:, c]
+            ok[A + c] = True
+            progress[:A, c] = (nbr & fewer & ok[None, :]).any(axis=1)
+            progress[A:, c] = ((nbr_nodes & (room[:, c] & reach[:, c])[:, None]).any(axis=0)
+                               | direct[:, c])
+        found, blocked, starved = self.traffic.stalled(step + 1, hops, direct | via,
+                                                       _STALL_STEPS, progress)
+        for pkt, holder in blocked:
+            self.blocked.setdefault(pkt, (holder, step + 1))
         for pkt, holder in starved:
             self.starved.setdefault(pkt, (holder, step + 1))
         for pkt, holder in found:
@@ -587,9 +607,9 @@ class Simulation:
                 self.stalls[pkt] = (holder, step + 1)
                 if self.debug:
                     raise AssertionError(
-                        f"step {step + 1}: packet {pkt} has not moved for {_STALL_STEPS} steps "
-                        f"at device {holder} while it has a route to its destination "
-                        f"(livelock, DESIGN §4.6)")
+                        f"step {step + 1}: packet {pkt} has not been sent for {_STALL_STEPS} "
+                        f"steps at device {holder} while a neighbour on a route to its "
+                        f"destination has room (livelock, DESIGN §4.6)")
 
     # -- running --------------------------------------------------------------------------------
     def run(self) -> "Simulation":

@@ -112,6 +112,12 @@ class Traffic:
         """(P,) int64 step at which every packet was created or last handed over (a view)."""
         return self._moved[: self.count]
 
+    @property
+    def last_tried(self) -> np.ndarray:
+        """(n, N) int64: the step at which each device last chose a packet for each node (-1:
+        never); the forwarding rule serves destinations in turn by it."""
+        return self._tried
+
     def tried(self, senders: list[int], packets: list[int]) -> None:
         """``senders[i]`` chose ``packets[i]`` for a transmission this step (sent or not)."""
         if packets:
@@ -270,21 +276,28 @@ class Traffic:
 
     # -- liveness -------------------------------------------------------------------------------
     def stalled(self, step: int, hops: np.ndarray, node_reach: np.ndarray,
-                limit: int = 2000) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+                limit: int = 2000, progress: np.ndarray | None = None,
+                ) -> tuple[list[tuple[int, int]], list[tuple[int, int]], list[tuple[int, int]]]:
         """Packets that have not moved for ``limit`` steps while the link graph connected their
-        holder to their destination all that time (DESIGN §4.6), as two lists of (packet,
-        holder): *stalled*, for whose destination the holder did not even choose to send a
-        packet in that time (the forwarding rule is stuck: a livelock), and *starved*, for
-        which it did but never got one through (contention or a marginal link: the MAC's
-        fairness, not the forwarding rule).
+        holder to their destination all that time (DESIGN §4.6), as three lists of (packet,
+        holder):
+
+        - *stalled*: the holder did not choose to send any packet for that destination in that
+          time although, now, a neighbour on a route has room for it (``progress``): the
+          forwarding rule is stuck, a livelock;
+        - *blocked*: likewise not chosen, but every neighbour on a route is full: back-pressure
+          of a congested or jammed chain, which clears when the chain drains or moves;
+        - *starved*: chosen but never got through (contention or a marginal link: the MAC's
+          fairness, not the forwarding rule).
 
         Called periodically; "all that time" is every call since: a packet's route is taken
         to exist from the first call that saw one, and a call that sees none (or a hand-over)
         starts it again. ``hops``: (n, N) hop counts of the agents over the beacon graph, inf
         where no route; ``node_reach[c, c2]``: node A + c reaches node A + c2, directly or
-        through an agent. A packet waiting at a node is checked only at the head of the queue
-        and counts from the later of its creation and the node's last hand-over: a long queue
-        behind a working hand-over is not stalled."""
+        through an agent; ``progress``: (n, N) bool, device d has a neighbour with room and
+        fewer hops to node A + c (None: every holder has). A packet waiting at a node is
+        checked only at the head of the queue and counts from the later of its creation and
+        the node's last hand-over: a long queue behind a working hand-over is not stalled."""
         A = self.n_agents
         pk_list: list[int] = []
         who_list: list[int] = []
@@ -307,6 +320,7 @@ class Traffic:
                 reach_list.append(bool(node_reach[c, self._dest[pk0] - A]))
                 since[pk0] = max(int(self._moved[pk0]), int(self.last_send[A + c]))
         stalled: list[tuple[int, int]] = []
+        blocked: list[tuple[int, int]] = []
         starved: list[tuple[int, int]] = []
         for pk0, w, r in zip(pk_list, who_list, reach_list):
             if not r:
@@ -316,12 +330,14 @@ class Traffic:
                 self._routed[pk0] = step
             still = since.get(pk0, int(self._moved[pk0]))
             if step - still >= limit and step - self._routed[pk0] >= limit:
-                tried = int(self._tried[w, self._dest[pk0] - A])
-                if step - max(still, tried) >= limit:
+                c = int(self._dest[pk0]) - A
+                if step - max(still, int(self._tried[w, c])) < limit:
+                    starved.append((pk0, w))
+                elif progress is None or progress[w, c]:
                     stalled.append((pk0, w))
                 else:
-                    starved.append((pk0, w))
-        return stalled, starved
+                    blocked.append((pk0, w))
+        return stalled, blocked, starved
 
     # -- invariant ------------------------------------------------------------------------------
     def check_conservation(self, step: int) -> None:

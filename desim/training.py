@@ -11,7 +11,7 @@ import numpy as np
 
 from .errors import DesimError
 
-__all__ = ["TRAINING_ENVIRONMENTS", "train"]
+__all__ = ["TRAINING_ENVIRONMENTS", "train", "training_patterns"]
 
 #: The environments R-HGN is trained on (the paper's six; 3.1 and 3.2 stay unseen).
 TRAINING_ENVIRONMENTS = ("1.1", "1.2", "1.3", "2.1", "2.2", "2.3")
@@ -25,14 +25,37 @@ def _patterns(run_dir: Path, every: int) -> tuple[np.ndarray, str]:
     return rec.patterns()[keep], rec.label
 
 
+def training_patterns(runs: list[Path], every: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(patterns, labels, run index) of every ``every``-th step of the labelled training runs'
+    pattern files (run directories ``runs``, sorted)."""
+    pats, labels, groups = [], [], []
+    for i, d in enumerate(runs):
+        p, lab = _patterns(d, every)
+        if lab in TRAINING_ENVIRONMENTS:
+            pats.append(p)
+            labels.append(np.full(len(p), lab))
+            groups.append(np.full(len(p), i, np.int64))
+    if not pats:
+        raise DesimError("train: no pattern files of the training environments")
+    return np.concatenate(pats), np.concatenate(labels), np.concatenate(groups)
+
+
 def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
           workers: int | None = None, every: int = 10, mode: str = "exact",
-          client: Any = None, progress: bool = False) -> dict[str, Any]:
+          client: Any = None, progress: bool = False,
+          counting: str = "frequency", cap: int = 1, balance: bool = True,
+          compose: str = "upper") -> dict[str, Any]:
     """Run MB-1..MB-3 on the six labelled designed environments over ``seeds`` seeds with
     pattern recording (through the experiment runner, so it resumes), fit an `rhgn.RHGN` on
     every ``every``-th step's patterns of every agent, and save it to ``model_path`` with the
     environment → behaviour map (best MB by median fitness in these runs) beside it as
-    ``<model>.map.json``. Returns a small report (patterns used, map, model stats)."""
+    ``<model>.map.json``. ``counting``: ``frequency`` counts a pattern once per occurrence,
+    ``presence`` up to ``cap`` times per run that produced it (`rhgn.RHGN.fit`'s ``groups``
+    and ``cap``); ``balance`` gives every environment the same prior (``fit``'s ``balance``);
+    ``compose`` is the model's composition (``upper`` or ``mean``). Returns a small report
+    (patterns used, map, model stats)."""
+    if counting not in ("frequency", "presence"):
+        raise DesimError(f"--counting: {counting!r} must be 'frequency' or 'presence'")
     import rhgn
 
     from .calibration import MBS, summarise
@@ -54,17 +77,9 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
         first = next(iter(report.failed.items()))
         raise DesimError(f"train: {len(report.failed)} runs failed, e.g. {first[0]}: {first[1]}")
     runs = sorted(p.parent for p in Path(work_dir, "runs").glob("*/patterns.npz"))
-    pats, labels = [], []
-    for d in runs:
-        p, lab = _patterns(d, every)
-        if lab in TRAINING_ENVIRONMENTS:
-            pats.append(p)
-            labels.append(np.full(len(p), lab))
-    if not pats:
-        raise DesimError(f"train: no pattern files under {work_dir}/runs")
-    X = np.concatenate(pats)
-    y = np.concatenate(labels)
-    model = rhgn.RHGN(list(TRAINING_ENVIRONMENTS), mode=mode).fit(X, y)
+    X, y, groups = training_patterns(runs, every)
+    model = rhgn.RHGN(list(TRAINING_ENVIRONMENTS), mode=mode, compose=compose).fit(
+        X, y, groups if counting == "presence" else None, balance=balance, cap=cap)
     Path(model_path).parent.mkdir(parents=True, exist_ok=True)
     model.save(model_path)
     table = summarise(report.summary)
@@ -79,7 +94,8 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     from .results import write_atomic_text
 
     write_atomic_text(Path(side), json.dumps(
-        {"map": bmap, "seeds": seeds, "every": every,
+        {"map": bmap, "seeds": seeds, "every": every, "counting": counting, "cap": cap,
+         "balance": balance, "compose": compose, "mode": mode,
          "note": "environment -> behaviour by best median fitness of the MB runs (ties: the "
                  "lower-numbered MB)"}, indent=2) + "\n")
     return {"patterns": int(len(X)), "runs": len(runs), "map": bmap, "stats": model.stats()}

@@ -12,7 +12,9 @@ mean of the tuples of the parts that recalled, and if none did there is no predi
 
 Modes: "exact" recalls parts the paper's way (any value or entry never stored fails the part);
 "nearest" recalls parts with `HGN.recall_nearest`, which always answers, so a prediction always
-exists. The upper HGN is recalled exactly in both modes: its components are labels, for which
+exists; "fallback" recalls each part exactly and only a part whose exact recall fails nearest (a
+stored sub-pattern keeps its exact tuple; an unseen one, such as a source-to-sink distance never
+met in training, still gives the closest stored one's). The upper HGN is recalled exactly in both modes: its components are labels, for which
 "the nearest value" means nothing, and a failed upper recall has a defined fallback.
 
 Recall is a pure function of the pattern once trained, so predictions are cached, exactly: the
@@ -43,7 +45,10 @@ DEFAULT_PARTS: tuple[tuple[int, ...], ...] = (
 """Parts of the 49-component observation (DESIGN 4.9): network 0-20, packets 21-33, distance
 34-48."""
 
-MODES = ("exact", "nearest")
+MODES = ("exact", "nearest", "fallback")
+#: How the parts' recalls become one prediction: "upper" (the DHGN upper HGN over the parts'
+#: most probable labels, falling back to the mean) or "mean" (the mean of the parts' tuples).
+COMPOSE = ("upper", "mean")
 
 _MISS = object()  # cache sentinel: None is a cached "no prediction"
 
@@ -66,15 +71,22 @@ class RHGN:
     labels: the environment labels, in the order of the tuples' entries (k of them).
     parts: component indices of each part (each non-empty, no repeats); `n_components` is the
         largest index + 1 and every pattern has exactly that many components.
-    mode: "exact" or "nearest" (see the module docstring).
+    mode: "exact", "nearest" or "fallback" (see the module docstring).
+    compose: "upper" (the paper's DHGN: an upper HGN over the parts' most probable labels) or
+        "mean" (the mean of the parts' tuples: a part whose tuple is nearly flat, such as one
+        that sees the same state in every environment, then weighs in as the near-flat tuple
+        it is instead of as its argmax label). Kept in the model file.
     cache_size: predictions kept for repeated patterns (0 disables the cache). The cache is
         emptied when full: recall is exact, so clearing costs time, never correctness.
     """
 
     def __init__(self, labels: Sequence[Label], parts: Sequence[Sequence[int]] = DEFAULT_PARTS,
-                 mode: str = "exact", cache_size: int = 1 << 17) -> None:
+                 mode: str = "exact", cache_size: int = 1 << 17, compose: str = "upper") -> None:
         self._labels = _check_labels(labels)
         self._parts = _check_parts(parts)
+        if compose not in COMPOSE:
+            raise ValueError(f"compose {compose!r} must be one of {', '.join(COMPOSE)}")
+        self._compose = compose
         if mode not in MODES:
             raise ValueError(f"mode {mode!r} must be one of {', '.join(MODES)}")
         if int(cache_size) != cache_size or cache_size < 0:
@@ -96,6 +108,7 @@ class RHGN:
         self._tuples: list[np.ndarray] = []
         self._upper_tuples = np.zeros((0, k))
         self._argmax: list[list[int]] = []
+        self._weights = np.ones(k)          # label weights of the tuples (fit's ``balance``)
         self._fitted = False
         self._cache: dict[bytes, np.ndarray | None] = {}
 
@@ -112,6 +125,11 @@ class RHGN:
         return self._parts
 
     @property
+    def compose(self) -> str:
+        """How the parts' recalls are combined: "upper" or "mean"."""
+        return self._compose
+
+    @property
     def mode(self) -> str:
         """Recall mode of the parts: "exact" or "nearest"."""
         return self._mode
@@ -123,11 +141,30 @@ class RHGN:
 
     # -- training ---------------------------------------------------------------------------
 
-    def fit(self, patterns: ArrayLike, labels: Sequence[Label] | np.ndarray) -> RHGN:
+    def fit(self, patterns: ArrayLike, labels: Sequence[Label] | np.ndarray,
+            groups: ArrayLike | None = None, balance: bool = False, cap: int = 1) -> RHGN:
         """Train from scratch on (n, n_components) patterns and their n labels; return self.
 
         Values are floats on the 0.1 grid as the observation gives them (quantised to integer
         codes round(v * 10)). Duplicate patterns are stored once and counted by label.
+
+        ``groups`` (n,) integers, optional: the training run (or any unit) each pattern came
+        from. Given, a pattern is counted once per group that produced it (*presence*
+        counting: a tuple is the share of each label's runs in which the pattern was seen)
+        instead of once per occurrence, so a run that sits in one state for tens of thousands
+        of steps (a swarm stuck at a wall) weighs no more than one that passed through it.
+        ``cap`` (with ``groups``): count a pattern up to ``cap`` times per group (1: presence;
+        larger: a pattern's frequency within a run counts, but a run that repeats one state
+        for longer than ``cap`` occurrences adds nothing more). The upper HGN is counted the
+        same way.
+
+        ``balance``: weigh each label's counts by 1 / (its number of training patterns), scaled
+        so the largest weight is 1: the
+        tuple is then P(label | pattern) under equal label priors, instead of priors in
+        proportion to how many patterns each label's runs happened to produce (an environment
+        whose runs fail and last all T steps would otherwise outweigh one whose runs finish).
+        The counts stay integers; the weights are kept in the model file (``label_weights``).
+
         Cost: O(n log n) per GN position, vectorised; the GN memory grows with the distinct
         patterns, O(distinct * S**2) entries per part. If fit raises, the model is untrained.
         """
@@ -137,26 +174,39 @@ class RHGN:
         y = self._label_indices(labels, len(x))
         if len(x) == 0:
             raise ValueError("fit needs at least one pattern")
+        g = None
+        if int(cap) != cap or cap < 1:
+            raise ValueError(f"cap {cap!r} must be an integer >= 1")
+        if groups is not None:
+            g = np.asarray(groups)
+            if g.shape != (len(x),) or not np.issubdtype(g.dtype, np.integer):
+                raise ValueError(f"groups shape {g.shape} must be ({len(x)},) integers")
         self._reset()
         k = len(self._labels)
+        self._weights = np.ones(k)
+        if balance:
+            totals = np.bincount(y, minlength=k).astype(float)   # training patterns per label
+            w = np.where(totals > 0, 1.0 / np.maximum(totals, 1.0), 0.0)
+            self._weights = w / w.max()
         part_ids = []
         for i, part in enumerate(self._parts):
             codes = quantise(x[:, self._slices[i]] if self._slices[i] else x[:, list(part)])
             ids = self._hgns[i]._store_codes(codes)
             part_ids.append(ids)
-            self._counts[i] = _count(ids, y, len(self._hgns[i]), k)
-        upper = np.stack([np.argmax(c, axis=1)[ids] for c, ids in zip(self._counts, part_ids)],
-                         axis=1)
+            self._counts[i] = _count(ids, y, len(self._hgns[i]), k, g, cap)
+        upper = np.stack([np.argmax(c * self._weights, axis=1)[ids]
+                          for c, ids in zip(self._counts, part_ids)], axis=1)
         uid = self._upper._store_codes(upper)
-        self._upper_counts = _count(uid, y, len(self._upper), k)
+        self._upper_counts = _count(uid, y, len(self._upper), k, g, cap)
         self._finish()
         return self
 
     def _finish(self) -> None:
         """Derive the tuples and argmax tables from the counts; mark trained."""
-        self._tuples = [_normalise(c) for c in self._counts]
-        self._upper_tuples = _normalise(self._upper_counts)
-        self._argmax = [np.argmax(c, axis=1).tolist() for c in self._counts]
+        w = self._weights
+        self._tuples = [_normalise(c * w) for c in self._counts]
+        self._upper_tuples = _normalise(self._upper_counts * w)
+        self._argmax = [np.argmax(c * w, axis=1).tolist() for c in self._counts]
         self._fitted = True
         self._cache = {}
 
@@ -232,14 +282,17 @@ class RHGN:
         """Prediction for one pattern given as integer codes (no cache)."""
         found, labels = [], []
         nearest = self._mode == "nearest"
+        fallback = self._mode == "fallback"
         for hgn, part, sl, tuples, argmax in zip(self._hgns, self._parts, self._slices,
                                                  self._tuples, self._argmax):
             sub = q[sl] if sl is not None else [q[i] for i in part]
             pid = hgn._recall_nearest_codes(sub)[0] if nearest else hgn._recall_codes(sub)
+            if pid is None and fallback:
+                pid = hgn._recall_nearest_codes(sub)[0]
             if pid is not None:
                 found.append(tuples[pid])
                 labels.append(argmax[pid])
-        if len(labels) == len(self._parts):
+        if len(labels) == len(self._parts) and self._compose == "upper":
             uid = self._upper._recall_codes(labels)
             if uid is not None:
                 return self._upper_tuples[uid]
@@ -286,6 +339,10 @@ class RHGN:
             raise ValueError("RHGN is not trained: nothing to save")
         header = {"labels": list(self._labels), "parts": [list(p) for p in self._parts],
                   "mode": self._mode}
+        if self._compose != "upper":
+            header["compose"] = self._compose
+        if not (self._weights == 1.0).all():
+            header["label_weights"] = [float(v) for v in self._weights]
         arrays = {}
         for i, (hgn, counts) in enumerate(zip(self._hgns, self._counts)):
             arrays[f"part{i}_patterns"] = hgn._table()
@@ -306,12 +363,20 @@ class RHGN:
         name = os.fspath(path)
         try:
             model = cls(header["labels"], header["parts"], header["mode"] if mode is None else mode,
-                        cache_size)
+                        cache_size, header.get("compose", "upper"))
         except KeyError as err:
             raise ModelFileError(f"{name}: header: missing {err}") from None
         except (ValueError, TypeError) as err:
             raise ModelFileError(f"{name}: header: {err}") from None
         k = len(model._labels)
+        weights = header.get("label_weights", [1.0] * k)
+        if (not isinstance(weights, list) or len(weights) != k
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                           and np.isfinite(v) and v >= 0 for v in weights)
+                or not any(v > 0 for v in weights)):
+            raise ModelFileError(f"{name}: header: label_weights must be {k} numbers >= 0, "
+                                 "one of them positive")
+        model._weights = np.asarray(weights, float)
         sources = [(f"part{i}", h, len(p)) for i, (h, p) in enumerate(zip(model._hgns,
                                                                           model._parts))]
         sources.append(("upper", model._upper, len(model._parts)))
@@ -351,9 +416,18 @@ class RHGN:
         return model
 
 
-def _count(ids: np.ndarray, labels: np.ndarray, n_ids: int, k: int) -> np.ndarray:
-    """Label counts per id: (n_ids, k) int64."""
-    return np.bincount(ids * k + labels, minlength=n_ids * k).reshape(n_ids, k)
+def _count(ids: np.ndarray, labels: np.ndarray, n_ids: int, k: int,
+           groups: np.ndarray | None = None, cap: int = 1) -> np.ndarray:
+    """Label counts per id: (n_ids, k) int64; with ``groups``, each (group, id, label) at most
+    ``cap`` times."""
+    key = ids.astype(np.int64) * k + labels
+    if groups is None:
+        return np.bincount(key, minlength=n_ids * k).reshape(n_ids, k)
+    # Distinct (group, key) pairs and how often each occurs, capped.
+    pairs, times = np.unique(np.stack([groups.astype(np.int64), key], axis=1), axis=0,
+                             return_counts=True)
+    return np.bincount(pairs[:, 1], weights=np.minimum(times, cap),
+                       minlength=n_ids * k).astype(np.int64).reshape(n_ids, k)
 
 
 def _normalise(counts: np.ndarray) -> np.ndarray:

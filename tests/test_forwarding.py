@@ -136,3 +136,17 @@ def test_no_route_means_no_recovery():
     obs.extra["queues"][0] = deque([0])
     target, _ = obs.greedy_forward(np.array([0]))
     assert target[0] == -1 and obs.recovery()[0] == np.inf
+
+
+def test_destinations_are_served_in_turn():
+    """Both the head (to node 3) and a node-2 packet can go to agent 1; the agent sends toward
+    the destination it chose longest ago, so a packet behind a head whose link keeps failing
+    still goes."""
+    obs = three_destinations([3, 2], room=lambda a, d: True)
+    last = np.full((5, 3), -1, np.int64)
+    obs.extra["last_tried"] = last
+    assert obs.greedy_forward(np.array([0]))[1][0] == 0          # never chose either: the head
+    last[0, 1] = 7                                               # node 3 (column 1) at step 7
+    assert obs.greedy_forward(np.array([0]))[1][0] == 1          # node 2's turn
+    last[0, 0] = 8
+    assert obs.greedy_forward(np.array([0]))[1][0] == 0

@@ -31,17 +31,25 @@ REACH = np.ones((2, 2), bool)
 def test_a_packet_with_a_route_that_is_never_sent_is_stalled_after_the_limit():
     tr = _one_packet_at_agent()
     for step in range(100, 2001, 100):
-        stalled, starved = tr.stalled(step, ROUTE, REACH, limit=2000)
-        assert (stalled, starved) == ([], []), step     # the route is seen only from step 100
-    stalled, starved = tr.stalled(2100, ROUTE, REACH, limit=2000)
-    assert stalled == [(0, 0)] and starved == []
+        stalled, blocked, starved = tr.stalled(step, ROUTE, REACH, limit=2000)
+        assert (stalled, blocked, starved) == ([], [], []), step   # route seen from step 100
+    stalled, blocked, starved = tr.stalled(2100, ROUTE, REACH, limit=2000)
+    assert stalled == [(0, 0)] and blocked == starved == []
+
+
+def test_a_packet_whose_next_hops_are_all_full_is_blocked_not_stalled():
+    tr = _one_packet_at_agent()
+    tr.stalled(100, ROUTE, REACH, limit=2000)
+    full = np.zeros((3, 2), bool)
+    assert tr.stalled(2100, ROUTE, REACH, limit=2000, progress=full) == ([], [(0, 0)], [])
+    assert tr.stalled(2100, ROUTE, REACH, limit=2000, progress=~full) == ([(0, 0)], [], [])
 
 
 def test_a_route_lost_at_one_check_starts_the_count_again():
     tr = _one_packet_at_agent()
     for step in range(100, 2101, 100):
         tr.stalled(step, NO_ROUTE if step == 1000 else ROUTE, REACH, limit=2000)
-    assert tr.stalled(2900, ROUTE, REACH, limit=2000) == ([], [])
+    assert tr.stalled(2900, ROUTE, REACH, limit=2000) == ([], [], [])
     assert tr.stalled(3100, ROUTE, REACH, limit=2000)[0] == [(0, 0)]
 
 
@@ -50,11 +58,11 @@ def test_a_packet_its_holder_keeps_sending_without_success_is_starved_not_stalle
     tr.stalled(100, ROUTE, REACH, limit=2000)
     tr.now = 1500
     tr.tried([0], [0])
-    assert tr.stalled(2100, ROUTE, REACH, limit=2000) == ([], [(0, 0)])
+    assert tr.stalled(2100, ROUTE, REACH, limit=2000) == ([], [], [(0, 0)])
     # Handed on at step 2200: moved, neither.
     tr.now = 2200
     tr.transfer(0, 0, 2)
-    assert tr.stalled(4500, ROUTE, REACH, limit=2000) == ([], [])
+    assert tr.stalled(4500, ROUTE, REACH, limit=2000) == ([], [], [])
 
 
 def test_a_long_queue_behind_a_working_node_is_not_stalled():

@@ -205,3 +205,72 @@ def test_fit_starts_from_scratch(model):
     model.fit(np.array([[5, 5, 5, 5]], dtype=float), ["c"])
     assert model.predict_proba([1, 1, 1, 1]) is None
     assert np.allclose(model.predict_proba([5, 5, 5, 5]), [0, 0, 1])
+
+
+def test_presence_counting_counts_a_pattern_once_per_group():
+    """One run of label a shows pattern P 100 times, two runs of label b once each. By
+    occurrence the tuple is (100/102, 2/102, 0); by presence (one count per run that produced
+    it) it is (1/3, 2/3, 0). A pattern seen only by one label is certain either way."""
+    P = [1.0, 1.0, 1.0, 1.0]
+    Q = [2.0, 2.0, 2.0, 2.0]
+    X = np.array([P] * 100 + [P, P, Q], float)
+    y = ["a"] * 100 + ["b", "b", "c"]
+    groups = np.array([0] * 100 + [1, 2, 3])
+    freq = RHGN(LABELS, parts=PARTS).fit(X, y)
+    pres = RHGN(LABELS, parts=PARTS).fit(X, y, groups)
+    np.testing.assert_allclose(freq.predict_proba(np.array(P)), [100 / 102, 2 / 102, 0])
+    np.testing.assert_allclose(pres.predict_proba(np.array(P)), [1 / 3, 2 / 3, 0])
+    np.testing.assert_allclose(pres.predict_proba(np.array(Q)), [0, 0, 1])
+
+
+def test_groups_must_be_one_integer_per_pattern():
+    with pytest.raises(ValueError, match="groups"):
+        RHGN(LABELS, parts=PARTS).fit(TRAIN, TRAIN_LABELS, np.zeros(5, int))
+    with pytest.raises(ValueError, match="groups"):
+        RHGN(LABELS, parts=PARTS).fit(TRAIN, TRAIN_LABELS, np.zeros(6))
+
+
+def test_balance_weighs_labels_by_their_number_of_patterns_and_survives_a_file(tmp_path):
+    """Label a has 300 training patterns, b 100: P 30 × a and 20 × b, Q 270 × a, R 80 × b.
+    Raw counts: P's argmax is a, so the upper pattern (a, a) gathers P and Q: tuple
+    (300, 20) / 320. Balanced, counts × (1/3 for a, 1 for b): P is (10, 20), argmax b, and the
+    upper pattern (b, b) gathers P and R: (30/3, 100) / 110. The weights survive a file."""
+    P, Q, R = [1.0] * 4, [2.0] * 4, [3.0] * 4
+    X = np.array([P] * 30 + [Q] * 270 + [P] * 20 + [R] * 80, float)
+    y = ["a"] * 300 + ["b"] * 100
+    raw = RHGN(LABELS, parts=PARTS).fit(X, y)
+    bal = RHGN(LABELS, parts=PARTS).fit(X, y, balance=True)
+    np.testing.assert_allclose(raw.predict_proba(np.array(P)), [300 / 320, 20 / 320, 0])
+    np.testing.assert_allclose(bal.predict_proba(np.array(P)), [10 / 110, 100 / 110, 0])
+    bal.save(tmp_path / "m.npz")
+    again = RHGN.load(tmp_path / "m.npz")
+    np.testing.assert_allclose(again.predict_proba(np.array(P)), [10 / 110, 100 / 110, 0])
+    np.testing.assert_allclose(again.predict_proba(np.array(Q)), [1, 0, 0])
+
+
+def test_fallback_recalls_nearest_only_the_parts_that_fail_exactly():
+    """[1, 1, 2.5, 2.5]: part 0 (1, 1) is stored; part 1 (2.5, 2.5) is not. Exact: the upper
+    HGN cannot be asked, so the prediction is part 0's tuple alone. Fallback: part 1 is read as
+    its nearest stored sub-pattern, (2, 2) or (3, 3); part 0 keeps its exact tuple."""
+    exact = RHGN(LABELS, parts=PARTS).fit(TRAIN, TRAIN_LABELS)
+    fb = RHGN(LABELS, parts=PARTS, mode="fallback").fit(TRAIN, TRAIN_LABELS)
+    q = np.array([1.0, 1.0, 2.5, 2.5])
+    np.testing.assert_allclose(exact.predict_proba(q), [2 / 3, 1 / 3, 0])
+    p = fb.predict_proba(q)
+    near = [[0, 0, 1], [0, 1, 0]]                    # part 1's tuples of (2, 2) and (3, 3)
+    # the upper HGN over (a, c) or (a, b) holds no such pattern: the mean of the two parts
+    assert any(np.allclose(p, (np.array([2 / 3, 1 / 3, 0]) + np.array(t)) / 2) for t in near)
+
+
+def test_mean_composition_is_the_mean_of_the_parts_even_where_the_upper_recalls(tmp_path):
+    up = RHGN(LABELS, parts=PARTS).fit(TRAIN, TRAIN_LABELS)
+    mean = RHGN(LABELS, parts=PARTS, compose="mean").fit(TRAIN, TRAIN_LABELS)
+    q = np.array([2.0, 2.0, 3.0, 3.0])               # part 0 (0, 1/3, 2/3), part 1 (0, 1, 0)
+    np.testing.assert_allclose(up.predict_proba(q), [0, 1, 0])        # upper (c, b): b
+    np.testing.assert_allclose(mean.predict_proba(q), [0, 2 / 3, 1 / 3])
+    mean.save(tmp_path / "m.npz")
+    again = RHGN.load(tmp_path / "m.npz")
+    assert again.compose == "mean"
+    np.testing.assert_allclose(again.predict_proba(q), [0, 2 / 3, 1 / 3])
+    with pytest.raises(ValueError, match="compose"):
+        RHGN(LABELS, parts=PARTS, compose="vote")
