@@ -232,8 +232,9 @@ def test_defaults_are_filled_as_designed() -> None:
     assert sc.node_speed == 0.11 and sc.controller == "mb1"
     assert sc.stages[0].jammers_active == () and sc.stages[0].waypoints == {}
     assert sc.stages[0].traffic["sink"] == NodeTraffic(**{"in": 100}) and sc.stages[0].traffic["sink"].out == 0
-    assert (sc.rhgn.model, sc.rhgn.mode, sc.rhgn.initial_behaviour) == (None, "exact", "mb1")
-    assert (sc.rhgn.share_every, sc.rhgn.select_every) == (10, 500)
+    # mode None: the model file's own recall mode
+    assert (sc.rhgn.model, sc.rhgn.mode, sc.rhgn.initial_behaviour) == (None, None, "mb1")
+    assert (sc.rhgn.share_every, sc.rhgn.select_every, sc.rhgn.share) == (10, 500, "beacon")
     d = _valid()
     del d["stages"][0]["packets"]
     assert parse_scenario(d).stages[0].packets == 1000
