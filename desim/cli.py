@@ -340,6 +340,9 @@ def _add_train(p: argparse.ArgumentParser) -> None:
                         "of equal priors (the default balances)")
     p.add_argument("--compose", choices=["upper", "mean"], default="upper",
                    help="the parts' composition: the upper HGN (default) or their mean")
+    p.add_argument("--map", choices=["robust", "best"], default="robust", dest="map_rule",
+                   help="behaviour map: best median per environment (best), or of the MBs within "
+                        "5%% of it the one best over all environments (robust, the default)")
     p.add_argument("--model", default="behaviours/models/rhgn-designed.npz", metavar="PATH",
                    help="model file to write (its behaviour map goes beside it)")
     p.add_argument("--progress", action="store_true")
@@ -355,7 +358,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     rep = train(args.seeds, args.scenarios, args.model, args.work, workers=args.workers,
                 every=args.every, mode=args.mode, client=client, progress=args.progress,
                 counting=args.counting, cap=args.cap, balance=not args.no_balance,
-                compose=args.compose)
+                compose=args.compose, map_rule=args.map_rule)
     print(f"{args.model}: trained on {rep['patterns']} patterns from {rep['runs']} runs; "
           f"behaviour map {rep['map']}")
     return 0

@@ -11,7 +11,7 @@ import numpy as np
 
 from .errors import DesimError
 
-__all__ = ["TRAINING_ENVIRONMENTS", "train", "training_patterns"]
+__all__ = ["TRAINING_ENVIRONMENTS", "derive_map", "train", "training_patterns"]
 
 #: The environments R-HGN is trained on (the paper's six; 3.1 and 3.2 stay unseen).
 TRAINING_ENVIRONMENTS = ("1.1", "1.2", "1.3", "2.1", "2.2", "2.3")
@@ -23,6 +23,45 @@ def _patterns(run_dir: Path, every: int) -> tuple[np.ndarray, str]:
     rec = PatternRecorder.load(run_dir / "patterns.npz")
     keep = rec.steps % every == 0
     return rec.patterns()[keep], rec.label
+
+
+MAP_NOTES = {
+    "best": "environment -> behaviour by best median fitness of the MB runs (ties: the "
+            "lower-numbered MB)",
+    "robust": "environment -> behaviour among the MBs within 5% of the best median fitness of "
+              "the MB runs (the paper's leniency), the one with the highest mean of its medians "
+              "over all training environments (ties: the lower-numbered MB)",
+}
+
+
+def derive_map(table: Any, rule: str = "robust", tolerance: float = 0.05) -> dict[str, int]:
+    """The environment → behaviour map from the MB runs' summary (`calibration.summarise`:
+    env, controller, median per row).
+
+    ``best``: the MB with the best median (ties: the lower-numbered). ``robust``: of the MBs
+    whose median is at least ``best − tolerance·|best|`` (the "≥ 95% of f" rule of the
+    reports), the one with the highest mean of its medians over every environment in the
+    table — the MB that costs least where the environment has been misjudged (ties: the
+    lower-numbered). With the designed environments MB-1 and MB-3 are alike where there is no
+    jammer and MB-3 is far better where there is one, so ``robust`` maps 1.1, 2.1 and 2.2 to
+    MB-3 where ``best`` maps them to MB-1."""
+    if rule not in MAP_NOTES:
+        raise DesimError(f"map rule {rule!r} must be one of {', '.join(MAP_NOTES)}")
+    med = {(str(r.env), str(r.controller)): float(r.median) for r in table.itertuples()}
+    envs = [e for e in TRAINING_ENVIRONMENTS if any(k[0] == e for k in med)]
+    mbs = sorted({k[1] for k in med})
+    overall = {m: float(np.mean([med[(e, m)] for e in envs if (e, m) in med])) for m in mbs}
+    out: dict[str, int] = {}
+    for env in envs:
+        here = {m: med[(env, m)] for m in mbs if (env, m) in med}
+        best = max(here.values())
+        if rule == "best":
+            pick = min((m for m in here if here[m] == best), key=lambda m: int(m[-1]))
+        else:
+            near = [m for m in here if here[m] >= best - tolerance * abs(best)]
+            pick = min(near, key=lambda m: (-overall[m], int(m[-1])))
+        out[env] = int(pick[-1])
+    return out
 
 
 def training_patterns(runs: list[Path], every: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -44,7 +83,7 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
           workers: int | None = None, every: int = 10, mode: str = "exact",
           client: Any = None, progress: bool = False,
           counting: str = "frequency", cap: int = 1, balance: bool = True,
-          compose: str = "upper") -> dict[str, Any]:
+          compose: str = "upper", map_rule: str = "robust") -> dict[str, Any]:
     """Run MB-1..MB-3 on the six labelled designed environments over ``seeds`` seeds with
     pattern recording (through the experiment runner, so it resumes), fit an `rhgn.RHGN` on
     every ``every``-th step's patterns of every agent, and save it to ``model_path`` with the
@@ -52,8 +91,9 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     ``<model>.map.json``. ``counting``: ``frequency`` counts a pattern once per occurrence,
     ``presence`` up to ``cap`` times per run that produced it (`rhgn.RHGN.fit`'s ``groups``
     and ``cap``); ``balance`` gives every environment the same prior (``fit``'s ``balance``);
-    ``compose`` is the model's composition (``upper`` or ``mean``). Returns a small report
-    (patterns used, map, model stats)."""
+    ``compose`` is the model's composition (``upper`` or ``mean``); ``map_rule`` how the
+    behaviour map is derived (`derive_map`). Returns a small report (patterns used, map,
+    model stats)."""
     if counting not in ("frequency", "presence"):
         raise DesimError(f"--counting: {counting!r} must be 'frequency' or 'presence'")
     import rhgn
@@ -83,19 +123,12 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     Path(model_path).parent.mkdir(parents=True, exist_ok=True)
     model.save(model_path)
     table = summarise(report.summary)
-    bmap = {}
-    for env in TRAINING_ENVIRONMENTS:
-        rows = table[table.env == env]
-        if len(rows):
-            best = rows.sort_values(["median", "controller"], ascending=[False, True],
-                                    kind="stable").iloc[0].controller
-            bmap[env] = int(best[-1])
+    bmap = derive_map(table, rule=map_rule)
     side = os.path.splitext(model_path)[0] + ".map.json"
     from .results import write_atomic_text
 
     write_atomic_text(Path(side), json.dumps(
         {"map": bmap, "seeds": seeds, "every": every, "counting": counting, "cap": cap,
          "balance": balance, "compose": compose, "mode": mode,
-         "note": "environment -> behaviour by best median fitness of the MB runs (ties: the "
-                 "lower-numbered MB)"}, indent=2) + "\n")
+         "map_rule": map_rule, "note": MAP_NOTES[map_rule]}, indent=2) + "\n")
     return {"patterns": int(len(X)), "runs": len(runs), "map": bmap, "stats": model.stats()}

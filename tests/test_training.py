@@ -47,3 +47,24 @@ def test_train_then_run_rhgn(tmp_path, small_dict):
     assert set(sel["step"]) == {499} and len(sel) == small_dict["swarm"]["size"]
     expected = np.array([bmap[str(p)] for p in sel["prediction"]])
     assert np.array_equal(sel["behaviour"].to_numpy(), expected)
+
+
+def test_behaviour_map_best_and_robust():
+    """Medians shaped like the designed environments': MB-1 and MB-3 alike without a jammer,
+    MB-3 far better with one. ``best`` keeps the top median (ties: the lower MB); ``robust``
+    takes, of the MBs within 5 % of the top, the one with the best mean over environments."""
+    import pandas as pd
+
+    from desim.training import derive_map
+
+    med = {"1.1": (0.652, 0.356, 0.651), "1.2": (-1.0, 0.711, -1.0), "1.3": (0.485, -1.0, 0.488),
+           "2.1": (0.797, 0.770, 0.797), "2.2": (0.776, 0.746, 0.776),
+           "2.3": (-0.984, -1.0, 0.610)}
+    t = pd.DataFrame([{"env": e, "controller": f"mb{i + 1}", "median": m}
+                      for e, v in med.items() for i, m in enumerate(v)])
+    assert derive_map(t, "best") == {"1.1": 1, "1.2": 2, "1.3": 3, "2.1": 1, "2.2": 1, "2.3": 3}
+    assert derive_map(t, "robust") == {"1.1": 3, "1.2": 2, "1.3": 3, "2.1": 3, "2.2": 3,
+                                       "2.3": 3}
+    # 6 % below the best is outside the leniency: 1.1 with MB-3 at 0.61 stays MB-1.
+    t.loc[(t.env == "1.1") & (t.controller == "mb3"), "median"] = 0.61
+    assert derive_map(t, "robust")["1.1"] == 1
