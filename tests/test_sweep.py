@@ -273,3 +273,18 @@ def test_controllers_on_one_seed_share_placement_and_traffic() -> None:
         np.testing.assert_array_equal(dest, traffic[0][1])
     other = Simulation(sc, "mb1", 8, steps=1)
     assert not np.array_equal(other.positions[: other.A], start[0])  # the seed does matter
+
+
+def test_seeds_option_runs_the_first_seeds_and_the_full_sweep_skips_them(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--seeds 1 of a 3-seed study runs seed 0 of each controller; the full sweep afterwards
+    runs only seeds 1 and 2 and skips the two it finds."""
+    study = _study(tmp_path, seeds=3)
+    out = tmp_path / "out"
+    assert main(["sweep", str(study), "--out", str(out), "--no-progress", "--workers", "1",
+                 "--seeds", "1"]) == 0
+    assert [d.rsplit("-", 1)[1] for d in _run_dirs(out)] == ["s0", "s0"]
+    assert main(["sweep", str(study), "--out", str(out), "--no-progress", "--workers", "1"]) == 0
+    assert "4 done, 0 failed, 2 skipped" in capsys.readouterr().out
+    assert len(_run_dirs(out)) == 6
+    assert main(["sweep", str(study), "--out", str(out), "--no-progress", "--seeds", "0"]) == 2
