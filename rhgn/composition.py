@@ -181,9 +181,8 @@ class RHGN:
             g = np.asarray(groups)
             if g.shape != (len(x),) or not np.issubdtype(g.dtype, np.integer):
                 raise ValueError(f"groups shape {g.shape} must be ({len(x)},) integers")
-        self._reset()
+        self._reset()                     # label weights back to 1
         k = len(self._labels)
-        self._weights = np.ones(k)
         if balance:
             totals = np.bincount(y, minlength=k).astype(float)   # training patterns per label
             w = np.where(totals > 0, 1.0 / np.maximum(totals, 1.0), 0.0)
