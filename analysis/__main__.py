@@ -36,6 +36,10 @@ def main(argv: list[str] | None = None) -> int:
     except AnalysisError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     print(f"wrote {result.markdown} and {result.html}: {len(result.figures)} figures, "
           f"{len(result.tables)} tables, {len(result.failed)} failed runs listed "
           f"({time.perf_counter() - start:.1f} s)")

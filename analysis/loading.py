@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -113,6 +114,13 @@ def _run_id(row: dict[str, Any]) -> str:
     return f"{name}-{str(row['scenario_hash'])[:12]}-{row['controller']}-s{int(row['seed'])}"
 
 
+def _safe_run_id(row: dict[str, Any]) -> str:
+    try:
+        return _run_id(row)
+    except (KeyError, TypeError, ValueError):
+        return "?"
+
+
 def _read_json(path: Path) -> dict[str, Any]:
     try:
         return json.loads(path.read_text())
@@ -141,6 +149,32 @@ def _is_grid_key(column: str) -> bool:
     if column in _SUMMARY_KEYS:
         return False
     return re.split(r"[.\[]", column, maxsplit=1)[0] in _SCENARIO_KEYS
+
+
+_SEED_MAX = 2**63 - 1
+
+
+def _row_problem(row: dict[str, Any], run_dir: Path | None) -> str | None:
+    """Why a run's summary cannot be analysed (keys missing or of the wrong kind, a seed out of
+    range, a result file that cannot be read), or None. Such a run is listed as failed."""
+    for key in ("scenario", "controller", "scenario_hash"):
+        if not isinstance(row.get(key), str) or not row.get(key):
+            return f"summary.json: no {key!r}"
+    seed = row.get("seed")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or \
+            not 0 <= int(seed) <= _SEED_MAX:
+        if not (isinstance(seed, float) and seed.is_integer() and 0 <= seed <= _SEED_MAX):
+            return f"summary.json: seed {str(seed)[:30]} is not an integer 0..2**63-1"
+    fit = row.get("fitness")
+    if isinstance(fit, bool) or not isinstance(fit, (int, float, np.number)) or not np.isfinite(fit):
+        return f"summary.json: fitness {str(fit)[:30]} is not a number"
+    if run_dir is not None:
+        for trace in sorted(run_dir.glob("*.parquet")):
+            try:
+                pq.read_metadata(trace)
+            except (OSError, pa.ArrowException) as exc:
+                return f"{trace.name}: unreadable ({' '.join(str(exc).split())[:80]})"
+    return None
 
 
 def load_experiment(results_dir: str | Path) -> Experiment:
@@ -179,6 +213,10 @@ def load_experiment(results_dir: str | Path) -> Experiment:
                     run_dir / "error.json").is_file() else row
                 failed.append({**row, "error": detail.get("error")})
                 continue
+            problem = _row_problem(row, run_dir)
+            if problem is not None:
+                failed.append({**row, "error": problem})
+                continue
             row["run_dir"] = str(run_dir) if run_dir is not None else None
             rows.append(row)
     for rid, run_dir in dirs.items():
@@ -186,11 +224,17 @@ def load_experiment(results_dir: str | Path) -> Experiment:
             continue
         if (run_dir / "summary.json").is_file():
             row = _read_json(run_dir / "summary.json")
+            problem = _row_problem(row, run_dir) if isinstance(row, dict) else "summary.json: not a mapping"
+            if problem is not None:
+                failed.append({**(row if isinstance(row, dict) else {}), "run_id": rid,
+                               "error": problem})
+                continue
             row.update(_grid_columns(row))
             row["run_id"], row["run_dir"] = rid, str(run_dir)
             rows.append(row)
         else:
-            failed.append({**_read_json(run_dir / "error.json"), "run_id": rid})
+            err = _read_json(run_dir / "error.json")
+            failed.append({**(err if isinstance(err, dict) else {}), "run_id": rid})
     if not rows and not failed:
         raise AnalysisError(f"{root}: no runs found; expected runs/<run_id>/summary.json (an "
                             f"experiment directory) or <run_id>/summary.json; run a sweep first")
@@ -211,7 +255,7 @@ def load_experiment(results_dir: str | Path) -> Experiment:
         runs["completed"] = runs["completed"].astype(bool)
     grid_keys = tuple(c for c in runs.columns if _is_grid_key(c) and runs[c].notna().any())
     fail = pd.DataFrame([{
-        "run_id": f.get("run_id") or _run_id(f),
+        "run_id": f.get("run_id") or _safe_run_id(f),
         "environment": _environment(f.get("label"), f.get("scenario")),
         "controller": f.get("controller"), "seed": f.get("seed"),
         "error": str(f.get("error") or "").splitlines()[0] if f.get("error") else "",

@@ -489,6 +489,21 @@ def _paper(w: _Writer, exp: Experiment, accuracy: pd.DataFrame | None, paper: Pa
         w.table(key, frame, shown, head + note)
 
 
+def _writable(out_dir: str | Path) -> None:
+    """Check, before any work, that the report directory can be created and written."""
+    import tempfile
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise AnalysisError(f"--out: {out_dir}: exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        raise AnalysisError(f"--out: {out_dir}: cannot write there ({exc.strerror or exc})") from None
+
+
 def report(results_dir: str | Path, out_dir: str | Path, reference: str | None = None, *,
            seed: int = 0, workers: int = 1, paper: bool | str | Path = False) -> Report:
     """Write report.md, report.html, figures/*.png and tables/*.csv for an experiment.
@@ -502,6 +517,7 @@ def report(results_dir: str | Path, out_dir: str | Path, reference: str | None =
     PaperError (an AnalysisError) for a malformed paper file.
     """
     facts = None if paper is False else load_paper(None if paper is True else paper)
+    _writable(out_dir)
     exp = load_experiment(results_dir)
     runs = exp.runs
     present = set(runs["controller"])

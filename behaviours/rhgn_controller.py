@@ -29,15 +29,32 @@ def default_model_path() -> str:
 
 
 def read_behaviour_map(model_path: str) -> dict[str, int]:
-    """The environment → behaviour map beside a model (``<model>.map.json``), else the paper's."""
+    """The environment → behaviour map beside a model (``<model>.map.json``), else the paper's.
+
+    The file must hold ``{"map": {label: n}}`` with each n a behaviour number of
+    `BEHAVIOUR_NAMES`; anything else is a one-line DesimError naming the file and the key.
+    """
     side = os.path.splitext(model_path)[0] + ".map.json"
     if not os.path.exists(side):
         return dict(PAPER_MAP)
     try:
-        data = json.loads(open(side).read())
-        return {str(k): int(v) for k, v in data["map"].items()}
-    except (ValueError, KeyError, TypeError) as err:
-        raise DesimError(f"{side}: not a behaviour map ({err})") from None
+        with open(side, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (OSError, ValueError) as err:
+        raise DesimError(f"{side}: not a behaviour map ({' '.join(str(err).split())})") from None
+    known = ", ".join(str(n) for n in sorted(BEHAVIOUR_NAMES))
+    if not isinstance(data, dict) or not isinstance(data.get("map"), dict) or not data["map"]:
+        got = "no map key" if not isinstance(data, dict) or "map" not in data else \
+            f"got {json.dumps(data['map'])[:40]}"
+        raise DesimError(f"{side}: map: must be a mapping of environment label to behaviour "
+                         f"number ({known}), {got}")
+    out: dict[str, int] = {}
+    for label, number in data["map"].items():
+        if isinstance(number, bool) or not isinstance(number, int) or number not in BEHAVIOUR_NAMES:
+            raise DesimError(f"{side}: map.{label}: must be a behaviour number ({known}), "
+                             f"got {json.dumps(number)[:40]}")
+        out[str(label)] = number
+    return out
 
 
 class RHGNController:

@@ -120,6 +120,23 @@ def behaviour_class(name: str) -> Callable[..., Behaviour]:
         ) from None
 
 
+#: The controllers desim ships (behaviours/): known without importing them, so validating a
+#: file stays fast. A controller registered with `register_controller` is known as well.
+BUILTIN_CONTROLLERS = ("mb1", "mb2", "mb3", "rand", "rhgn")
+
+
+def check_controller(name: str) -> str | None:
+    """None if ``name`` is a known controller, else the rule it breaks (with a did-you-mean)."""
+    known = sorted(set(BUILTIN_CONTROLLERS) | set(_CONTROLLERS))
+    if name in known:
+        return None
+    import difflib
+
+    close = difflib.get_close_matches(name, known, n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return f"{name!r} is not a known controller{hint}; known: {', '.join(known)}"
+
+
 def controller_names() -> list[str]:
     _load_builtin()
     return sorted(_CONTROLLERS)

@@ -149,14 +149,16 @@ def render(table: pd.DataFrame, best: dict[str, str], checks: list[Check],
 
 
 def run_calibration(seeds: int, workers: int | None, scenario_dir: str, out: str,
-                    client: Any = None, progress: bool = False):
+                    client: Any = None, progress: bool = False, add: bool = False,
+                    stale: str = "refuse"):
     """Run the built-in study through the experiment runner (resumable, like any sweep) and
     evaluate it: (table, best MB per environment, checks, the sweep's report)."""
     from .sweep import run_specs
 
     specs = calibration_specs(seeds, scenario_dir)
     wanted = {(s.scenario.label, s.controller, s.seed) for s in specs}
-    report = run_specs(specs, out, workers=workers, client=client, progress=progress)
+    report = run_specs(specs, out, workers=workers, client=client, progress=progress,
+                       desc="calibration", study="calibration", add=add, stale=stale)
     summary = report.summary
     if "error" in summary.columns:
         summary = summary[summary["error"].isna()]

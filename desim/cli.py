@@ -78,15 +78,34 @@ def _cmd_run(args: argparse.Namespace) -> int:
     """Run one scenario, print its summary line and write its result files atomically."""
     import os
 
-    from desim.results import write_run
+    from desim.results import check_out_dir, write_run
     from desim.runner import run
+    from desim.scenario import MAX_STEPS
+    from desim.seeds import check_seed
 
-    if args.steps is not None and args.steps < 1:
-        raise DesimError(f"--steps: {args.steps} must be >= 1")
+    check_seed(args.seed, "--seed")
+    if args.steps is not None and not 1 <= args.steps <= MAX_STEPS:
+        raise DesimError(f"--steps: {args.steps} must be 1..{MAX_STEPS:,}")
     if args.trace_every < 1:
         raise DesimError(f"--trace-every: {args.trace_every} must be >= 1")
     if not os.path.exists(args.file):
         raise DesimError(f"{args.file}: file not found")
+    # Everything that can be checked before simulating is: the output, the scenario, the
+    # controller. A run is never simulated only to be lost for want of a place to write it.
+    check_out_dir(args.out)
+    from desim.behaviour import check_controller
+    from desim.scenario import load_scenario
+
+    scenario = load_scenario(args.file)
+    problem = check_controller(args.controller or scenario.controller)
+    if problem is not None:
+        raise DesimError(f"--controller: {problem}")
+    from desim.simulation import check_memory
+
+    try:
+        check_memory(scenario, args.steps or scenario.steps, args.trace_every)
+    except DesimError as exc:
+        raise DesimError(f"{args.file}: {exc}") from None
     bar = None
     progress = None
     if args.progress:
@@ -100,9 +119,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
             bar.refresh()
 
     try:
-        result = run(args.file, args.controller, args.seed, steps=args.steps, debug=args.debug,
+        result = run(scenario, args.controller, args.seed, steps=args.steps, debug=args.debug,
                      trace_every=args.trace_every, record_patterns=args.record_patterns,
-                     early_stop=not args.no_early_stop, progress=progress)
+                     early_stop=not args.no_early_stop, progress=progress,
+                     scenario_dir=os.path.dirname(os.path.abspath(args.file)))
     finally:
         if bar is not None:
             bar.close()
@@ -139,6 +159,41 @@ def _add_sweep(p: argparse.ArgumentParser) -> None:
                    help="run only the first N of the study's seeds (a quick look at a large "
                         "study; the runs are the same runs the full study makes, so a later full "
                         "sweep into the same directory skips them)")
+    _add_directory_options(p)
+
+
+def _add_directory_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--add", action="store_true",
+                   help="sweep into a directory that holds another study's runs (refused "
+                        "otherwise: one summary would mix both)")
+    p.add_argument("--stale", choices=["refuse", "keep", "rerun"], default="refuse",
+                   help="complete runs made by another desim version: refuse to go on (the "
+                        "default), keep them, or run them again")
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM (a batch scheduler's stop): handled exactly like Ctrl-C, exit status 143."""
+
+
+def _on_sigterm() -> None:
+    """Make SIGTERM raise `_Terminated` in the main thread, so a sweep stopped by Slurm keeps its
+    finished runs and rebuilds its summary as it does on Ctrl-C."""
+    import signal
+
+    def handler(signum: int, frame: object) -> None:
+        raise _Terminated()
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+def _directory_line(out: object, table: object) -> str:
+    """What an experiment directory holds, for the last line of a sweep."""
+    from desim.sweep_dir import studies
+
+    names = [str(r.get("name")) for r in studies(out)]
+    held = f" of {len(names)} studies ({', '.join(names)})" if len(names) > 1 else \
+        f" of study {names[0]}" if names else ""
+    return f"the directory holds {len(table)} runs{held}"
 
 
 def _sweep_duration(seconds: float) -> str:
@@ -181,12 +236,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out = args.out or str(default_out(study))
     client = _client(args.scheduler) if args.scheduler else None
     options = RunOptions(debug=args.debug, trace_every=args.trace_every, record_patterns=args.record_patterns)
-    interrupted = False
+    interrupted = terminated = False
+    _on_sigterm()
     try:
         report = run_specs(specs, out, workers=args.workers, client=client, progress=not args.no_progress,
-                           options=options, desc=study.study)
+                           options=options, desc=study.study, study=study.study, add=args.add,
+                           stale=args.stale)
     except SweepInterrupted as exc:
         report, interrupted = exc.report, True
+        terminated = isinstance(exc.__cause__, _Terminated)
     finally:
         if client is not None:
             client.close()
@@ -199,9 +257,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     state = f", {report.not_run} not run: interrupted after" if interrupted else " in"
     print(f"{study.study}: {report.runs} runs: {len(report.done)} done, {len(report.failed)} failed, "
           f"{len(report.skipped)} skipped{lost}{state} {_sweep_duration(report.seconds)}; "
-          f"summary: {report.out / 'summary.parquet'}", flush=True)
+          f"summary: {report.out / 'summary.parquet'} "
+          f"({_directory_line(report.out, report.summary)})", flush=True)
     if interrupted:
-        return 130
+        return 143 if terminated else 130
     return 0 if report.ok else 1
 
 
@@ -219,8 +278,12 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     """Write N generated scenario files and a study over them (experiment two)."""
     from desim.generator import generate
 
-    if args.seed < 0:
-        raise DesimError(f"--seed: {args.seed} must be >= 0")
+    from desim.results import check_out_dir
+    from desim.seeds import check_seed
+
+    check_seed(args.seed, "--seed")
+    if 1 <= args.count <= 1000:   # else generate() words the rule
+        check_out_dir(args.out)
     paths = generate(args.count, args.seed, args.out)
     print(f"wrote {len(paths)} scenarios ({paths[0].name} to {paths[-1].name}) and "
           f"{paths[0].parent / 'study.yaml'}")
@@ -246,20 +309,24 @@ def _cmd_render(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
 
     from analysis import draw_environment
-    from desim.results import write_atomic_bytes
+    from desim.results import check_out_file, write_atomic_bytes
     from desim.scenario import load_scenario, scenario_to_dict
 
+    check_out_file(args.out)
     sc = load_scenario(args.file)
     if args.stage is not None and not 0 <= args.stage < len(sc.stages):
         raise DesimError(f"--stage: {args.stage} is not a stage of {args.file} "
                          f"(0..{len(sc.stages) - 1})")
     data = scenario_to_dict(sc)
-    fig, ax = plt.subplots(figsize=(6, 6 * sc.arena.height / sc.arena.width + 0.4))
+    # 6 inches wide at 110 dpi; the height follows the arena's aspect, capped at 4:1 either
+    # way so that a 100 m x 100 km arena gives a 660 x 2,680 px picture, not 660 x 660,000.
+    aspect = min(4.0, max(0.25, sc.arena.height / sc.arena.width))
+    fig, ax = plt.subplots(figsize=(6, 6 * aspect + 0.4))
     draw_environment(ax, data, stage=args.stage)
     ax.set_title(f"{sc.name}" + (f" (label {sc.label})" if sc.label else ""), fontsize=10)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_aspect("equal")
+    ax.set_aspect("equal" if 0.25 <= sc.arena.height / sc.arena.width <= 4.0 else "auto")
     fig.tight_layout()
     import io
 
@@ -286,6 +353,7 @@ def _add_calibrate(p: argparse.ArgumentParser) -> None:
                    help="experiment directory; re-running resumes (default results/calibration)")
     p.add_argument("--report", metavar="MD", help="also write the table as Markdown here")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
+    _add_directory_options(p)
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
@@ -299,8 +367,14 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     if args.seeds < 1:
         raise DesimError(f"--seeds: {args.seeds} must be >= 1")
     client = _client(args.scheduler) if args.scheduler else None
+    if args.report:
+        from desim.results import check_out_file
+
+        check_out_file(args.report, "--report")
+    _on_sigterm()
     table, best, checks, report = run_calibration(args.seeds, args.workers, args.scenarios,
-                                                  args.out, client=client, progress=args.progress)
+                                                  args.out, client=client, progress=args.progress,
+                                                  add=args.add, stale=args.stale)
     cmd = "python -m desim " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
         if sys.argv[1:2] == ["calibrate"] else f"python -m desim calibrate --seeds {args.seeds}"
     text = render(table, best, checks, cmd, datetime.date.today().isoformat(),
@@ -346,6 +420,9 @@ def _add_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", default="behaviours/models/rhgn-designed.npz", metavar="PATH",
                    help="model file to write (its behaviour map goes beside it)")
     p.add_argument("--progress", action="store_true")
+    p.add_argument("--stale", choices=["refuse", "keep", "rerun"], default="refuse",
+                   help="pattern-recording runs made by another desim version: refuse (the "
+                        "default), keep them, or run them again")
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -354,8 +431,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     if args.seeds < 1 or args.every < 1 or args.cap < 1:
         raise DesimError("--seeds, --every and --cap must be >= 1")
+    from desim.results import check_out_file
+
+    check_out_file(args.model, "--model")
     client = _client(args.scheduler) if args.scheduler else None
-    rep = train(args.seeds, args.scenarios, args.model, args.work, workers=args.workers,
+    _on_sigterm()
+    rep = train(args.seeds, args.scenarios, args.model, args.work, workers=args.workers, stale=args.stale,
                 every=args.every, mode=args.mode, client=client, progress=args.progress,
                 counting=args.counting, cap=args.cap, balance=not args.no_balance,
                 compose=args.compose, map_rule=args.map_rule)
@@ -420,6 +501,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except DesimError as exc:
         print(exc, file=sys.stderr, flush=True)
         return 2
+    except _Terminated:
+        print("terminated", file=sys.stderr, flush=True)
+        return 143
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr, flush=True)
         return 130
+    except OSError as exc:
+        # The last resort: outputs are checked before work starts, but a disk can fill or a
+        # directory vanish mid-command. One line, never a traceback.
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"error: {where}{exc.strerror or exc}", file=sys.stderr, flush=True)
+        return 2

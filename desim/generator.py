@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -410,14 +409,9 @@ def _write(path: Path, header: str, data: dict[str, Any]) -> None:
     """YAML with a comment header, block style with flow-style leaves, atomically."""
     text = header + yaml.dump(_styled(data), Dumper=_Dumper, sort_keys=False, default_flow_style=None,
                               width=120, allow_unicode=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from desim.results import write_atomic_text
+
+    write_atomic_text(path, text)
 
 
 def generate(count: int, seed: int, out: str | os.PathLike[str]) -> list[Path]:

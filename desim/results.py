@@ -12,15 +12,65 @@ from typing import Any
 
 import pandas as pd
 
-__all__ = ["RunResult", "run_id", "write_run", "read_run", "write_atomic_bytes",
-           "write_atomic_text"]
+__all__ = ["RunResult", "check_out_dir", "check_out_file", "run_id", "write_run", "read_run",
+           "write_atomic_bytes", "write_atomic_text"]
 
 
-def run_id(scenario_name: str, scenario_hash: str, controller: str, seed: int) -> str:
+def _umask() -> int:
+    """The process's umask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def public(path: str | os.PathLike, directory: bool = False) -> None:
+    """Give a file made by mkstemp (0600) or a directory made by mkdtemp (0700) the permissions
+    an ordinary open() or mkdir() would: 0666 or 0777 less the umask. Results on a shared
+    filesystem are then readable by whoever the umask allows, as every other file is."""
+    os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
+
+
+def check_out_dir(path: str | os.PathLike, what: str = "--out") -> Path:
+    """Create directory ``path`` if needed and check that a file can be written in it, before
+    any work is done; a one-line DesimError (``--out: afile: exists and is not a directory``)
+    otherwise. Returns the path."""
+    from desim.errors import DesimError
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise DesimError(f"{what}: {path}: exists and is not a directory")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=p, prefix=".desim-write-check.")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise DesimError(f"{what}: {path}: cannot write there ({exc.strerror or exc})") from None
+    return p
+
+
+def check_out_file(path: str | os.PathLike, what: str = "--out") -> Path:
+    """Check that file ``path`` can be written (its directory is created if needed) before any
+    work is done; a one-line DesimError otherwise."""
+    from desim.errors import DesimError
+
+    p = Path(path)
+    if p.is_dir():
+        raise DesimError(f"{what}: {path}: is a directory, not a file")
+    if len(p.name.encode()) > 255:
+        raise DesimError(f"{what}: {path}: file name longer than 255 bytes")
+    check_out_dir(p.parent if str(p.parent) else ".", what)
+    return p
+
+def run_id(scenario_name: str, scenario_hash: str, controller: str, seed: int,
+           early_stop: bool = True) -> str:
     """``<name>-<hash[:12]>-<controller>-s<seed>``: unique per (scenario content, controller,
-    seed), readable in a directory listing."""
-    safe = "".join(c if c.isalnum() or c in "._-" else "_" for c in scenario_name)
-    return f"{safe}-{scenario_hash[:12]}-{controller}-s{seed}"
+    seed), readable in a directory listing. A run with early stop off (every step simulated, so
+    longer traces) ends in ``-full``. At most 64 + 12 + 64 + 20 + 8 characters: names are bounded
+    at validation, so an id always fits a file name."""
+    safe = "".join(c if c.isalnum() or c in "._-" else "_" for c in scenario_name)[:64]
+    ctl = "".join(c if c.isalnum() or c in "._-" else "_" for c in controller)[:64]
+    return f"{safe}-{scenario_hash[:12]}-{ctl}-s{seed}" + ("" if early_stop else "-full")
 
 
 @dataclass
@@ -48,6 +98,7 @@ def write_atomic_bytes(path: str | os.PathLike, data: bytes) -> None:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        public(tmp)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -68,10 +119,13 @@ def write_run(result: RunResult, out_dir: str | os.PathLike, name: str | None = 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     s = result.summary
-    name = name or run_id(s["scenario"], s["scenario_hash"], s["controller"], s["seed"])
+    name = name or run_id(s["scenario"], s["scenario_hash"], s["controller"], s["seed"],
+                          s.get("early_stop", True))
     final = out / name
-    tmp = Path(tempfile.mkdtemp(dir=out, prefix=f".{name}.tmp-"))
+    remove_orphans(out)
+    tmp = Path(tempfile.mkdtemp(dir=out, prefix=f".{name}.tmp-{_tmp_tag()}-"))
     try:
+        public(tmp, directory=True)
         (tmp / "summary.json").write_text(json.dumps(s, indent=2, sort_keys=True) + "\n")
         for key, df in result.traces.items():
             df.to_parquet(tmp / f"{key}.parquet", index=False)
@@ -79,7 +133,7 @@ def write_run(result: RunResult, out_dir: str | os.PathLike, name: str | None = 
         if result.patterns is not None:
             result.patterns.save(tmp / "patterns.npz")
         if final.exists():
-            old = out / f".{name}.old-{os.getpid()}"
+            old = out / f".{name}.old-{_tmp_tag()}-0"
             os.replace(final, old)
             os.replace(tmp, final)
             shutil.rmtree(old, ignore_errors=True)
@@ -89,6 +143,46 @@ def write_run(result: RunResult, out_dir: str | os.PathLike, name: str | None = 
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return final
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_orphans(out: str | os.PathLike) -> None:
+    """Remove the hidden temporary directories ``.<run id>.tmp-<pid>-*`` that a writer killed
+    mid-write (kill -9) left in ``out``: those whose process is gone. A live writer's are kept."""
+    import re
+
+    pattern = re.compile(r"^\..+\.(?:tmp|old)-(\d+)-([0-9a-f]{8})-")
+    try:
+        entries = list(Path(out).iterdir())
+    except OSError:
+        return
+    host = _host_tag()
+    for p in entries:
+        m = pattern.match(p.name)
+        # Only this host's: a pid means nothing on another machine sharing the filesystem.
+        if m and m.group(2) == host and int(m.group(1)) != os.getpid() and not _alive(int(m.group(1))):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def _host_tag() -> str:
+    import hashlib
+    import socket
+
+    return hashlib.sha1(socket.gethostname().encode()).hexdigest()[:8]
+
+
+def _tmp_tag() -> str:
+    """``<pid>-<host hash>``: names a writer's temporaries so orphans can be told from work."""
+    return f"{os.getpid()}-{_host_tag()}"
 
 
 def read_run(run_dir: str | os.PathLike) -> RunResult:

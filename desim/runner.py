@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from typing import Any, Callable
@@ -13,13 +14,46 @@ from .simulation import Simulation
 __all__ = ["run", "version"]
 
 
+#: The packages whose files decide a run's results: the kernel, the behaviours (with the
+#: shipped R-HGN model and its behaviour map) and the classifier.
+_RESULT_PACKAGES = ("desim", "behaviours", "rhgn")
+
+
+@functools.lru_cache(maxsize=1)
+def source_digest() -> str:
+    """sha256 (hex) of every .py, .npz and .json file of the packages that decide results, by
+    relative path and content. Any edit to the code or the shipped model changes it; docs,
+    tests and analysis do not. About 10 ms, once per process; the packages are not imported."""
+    import hashlib
+    import importlib.util
+    from pathlib import Path
+
+    h = hashlib.sha256()
+    for name in _RESULT_PACKAGES:
+        spec = importlib.util.find_spec(name)
+        if spec is None or not spec.submodule_search_locations:
+            continue
+        root = Path(list(spec.submodule_search_locations)[0])
+        files = sorted(p for p in root.rglob("*") if p.suffix in (".py", ".npz", ".json")
+                       and "__pycache__" not in p.parts and p.is_file())
+        for p in files:
+            h.update(f"{name}/{p.relative_to(root).as_posix()}\0".encode())
+            h.update(p.read_bytes())
+            h.update(b"\0")
+    return h.hexdigest()
+
+
 def version() -> str:
+    """desim's version as recorded in every run: ``<release>+src.<12 hex digits>``, the release
+    from the installed metadata and the digest of the sources that decide results
+    (`source_digest`). Two runs with one version were made by the same code and model."""
     from importlib.metadata import PackageNotFoundError, version as _v
 
     try:
-        return _v("desim")
+        release = _v("desim")
     except PackageNotFoundError:  # running from a source tree that is not installed
-        return "0+unknown"
+        release = "0"
+    return f"{release}+src.{source_digest()[:12]}"
 
 
 def run(
@@ -43,12 +77,29 @@ def run(
     every step in ``result.patterns``. ``scenario_dir`` resolves a relative ``rhgn.model``
     (default: the scenario file's directory when ``scenario`` is a path).
     """
-    from .scenario import load_scenario, scenario_hash, scenario_to_dict
+    from .behaviour import check_controller
+    from .errors import DesimError
+    from .scenario import MAX_STEPS, load_scenario, parse_scenario, scenario_hash, scenario_to_dict
+    from .seeds import check_seed
 
+    seed = check_seed(seed)
+    source = "<scenario>"
     if isinstance(scenario, (str, os.PathLike)):
+        source = os.fspath(scenario)
         scenario_dir = os.path.dirname(os.path.abspath(scenario))
         scenario = load_scenario(scenario)
+    if steps is not None:
+        if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_STEPS:
+            raise DesimError(f"steps: {steps!r} must be an integer 1..{MAX_STEPS:,}")
+        if steps != scenario.steps:
+            # The override becomes part of the scenario: its hash (so the run id) and the stored
+            # scenario.yaml then say what was run, and a shortened run never replaces a full one.
+            scenario = parse_scenario({**scenario_to_dict(scenario), "steps": steps}, source=source)
+        steps = None
     controller = controller or scenario.controller
+    problem = check_controller(controller)
+    if problem is not None:
+        raise DesimError(f"controller: {problem}")
     observers = []
     recorder = None
     if record_patterns:
@@ -91,6 +142,7 @@ def run(
         # ... and those whose every next hop on a route was full (back-pressure)
         "blocked_packets": len(sim.blocked),
         "version": version(),
+        "early_stop": bool(early_stop),
     }
     traces = {"agents": sim.trace.frame(list(sim.controller.labels)), "steps": sim.links.frame()}
     return RunResult(summary, traces, scenario_to_dict(scenario), recorder)

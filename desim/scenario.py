@@ -12,13 +12,13 @@ import json
 import math
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
 import yaml
 from pydantic import (
+    AfterValidator,
     BaseModel,
     BeforeValidator,
     ConfigDict,
@@ -33,6 +33,7 @@ from shapely.geometry import LineString, Polygon
 from shapely.geometry import Point as _ShapelyPoint
 from shapely.geometry.base import BaseGeometry
 
+from desim.seeds import SEED_MAX
 from desim.scenario_errors import (
     ScenarioError,
     _from_validation_error,
@@ -77,6 +78,22 @@ Dbm = float
 Db = float
 NodeId = str
 Point = tuple[float, float]
+
+#: Size limits (docs/scenario-reference.md, "Limits"), checked at validation so that a run
+#: never starts what it cannot finish. They are far above the paper's scale (8 agents, 50,000
+#: steps, 1,000 packets, a handful of walls); memory for a large swarm is estimated again when
+#: a run starts (desim.simulation), against the memory this machine has free.
+MAX_STEPS = 10_000_000
+MAX_AGENTS = 10_000
+MAX_BUFFER = 100_000
+MAX_PACKETS = 10_000_000      # per run, summed over stages
+MAX_WALL_SEGMENTS = 10_000
+MAX_NODES = 1_000
+MAX_JAMMERS = 1_000
+MAX_STAGES = 1_000
+MAX_WAYPOINTS = 10_000        # per node and stage
+MAX_ARENA_M = 1_000_000.0     # width and height
+MAX_NAME = 64                 # characters of a name (it becomes part of directory names)
 
 #: Outs (and ins) of a stage must sum to 100 within this many percentage points, so that
 #: 33/33/33 is accepted. The traffic model normalises by the actual sum.
@@ -137,6 +154,9 @@ def _name(v: Any) -> Any:
     """Before-validator for names that become parts of result directory names."""
     if not isinstance(v, str):
         raise PydanticCustomError("name", "must be a string, got {got}", {"got": _show(v)})
+    if len(v) > MAX_NAME:
+        raise PydanticCustomError("name", "must be at most {n} characters (it names result "
+                                  "directories), got {k}", {"n": MAX_NAME, "k": len(v)})
     if not _NAME_RE.match(v):
         raise PydanticCustomError(
             "name",
@@ -172,6 +192,16 @@ _Rect = Annotated[tuple[_Point, _Point], BeforeValidator(_corners)]
 _Percent = Annotated[_Num, Field(ge=0, le=100)]
 
 
+def _known_controller(v: str) -> str:
+    """After-validator: a controller desim knows (built in, or registered by the user)."""
+    from desim.behaviour import check_controller
+
+    problem = check_controller(v)
+    if problem is not None:
+        raise PydanticCustomError("controller", "{rule}", {"rule": problem})
+    return v
+
+
 class _Frozen(BaseModel):
     """Base of every file model: unknown keys are errors, values are immutable and finite."""
 
@@ -190,8 +220,8 @@ def _form_error(rule: str) -> PydanticCustomError:
 class Arena(_Frozen):
     """The rectangle [0, width] × [0, height], metres, origin bottom-left."""
 
-    width: Annotated[_Num, Field(gt=0)] = 100.0
-    height: Annotated[_Num, Field(gt=0)] = 100.0
+    width: Annotated[_Num, Field(gt=0, le=MAX_ARENA_M)] = 100.0
+    height: Annotated[_Num, Field(gt=0, le=MAX_ARENA_M)] = 100.0
 
     def contains(self, p: Point) -> bool:
         """True if point p (metres) lies in the arena, boundary included."""
@@ -270,10 +300,10 @@ _DEFAULT_START = StartRegion(center=(15.0, 50.0), radius=5.0)
 class Swarm(_Frozen):
     """The robot swarm: size, start region and per-agent limits."""
 
-    size: Annotated[_Int, Field(ge=1)] = 8
+    size: Annotated[_Int, Field(ge=1, le=MAX_AGENTS)] = 8
     start: StartRegion = _DEFAULT_START
     max_speed: Annotated[_Num, Field(gt=0)] = 0.22  # m/s
-    buffer: Annotated[_Int, Field(ge=1)] = 10  # packets
+    buffer: Annotated[_Int, Field(ge=1, le=MAX_BUFFER)] = 10  # packets
     lidar_range: Annotated[_Num, Field(gt=0)] = 4.0  # m
     collision_radius: Annotated[_Num, Field(ge=0)] = 0.2  # m
 
@@ -290,7 +320,7 @@ class Wall(_Frozen):
 
     start: _Point | None = None
     end: _Point | None = None
-    polyline: Annotated[tuple[_Point, ...], Field(min_length=2)] | None = None
+    polyline: Annotated[tuple[_Point, ...], Field(min_length=2, max_length=MAX_WALL_SEGMENTS + 1)] | None = None
     attenuation_db: Annotated[_Num, Field(ge=0)]
 
     @model_validator(mode="after")
@@ -337,10 +367,10 @@ class NodeTraffic(_Frozen):
 class Stage(_Frozen):
     """One stage: its packets, traffic percentages, active jammers and node waypoints."""
 
-    packets: Annotated[_Int, Field(ge=1)] = 1000
+    packets: Annotated[_Int, Field(ge=1, le=MAX_PACKETS)] = 1000
     traffic: dict[_Id, NodeTraffic]
     jammers_active: tuple[_Id, ...] = ()
-    waypoints: dict[_Id, Annotated[tuple[_Point, ...], Field(min_length=1)]] = {}
+    waypoints: dict[_Id, Annotated[tuple[_Point, ...], Field(min_length=1, max_length=MAX_WAYPOINTS)]] = {}
 
 
 class RhgnSettings(_Frozen):
@@ -370,18 +400,18 @@ class Scenario(_Frozen):
     name: _Name
     label: Annotated[Annotated[str, Field(min_length=1)] | None, BeforeValidator(_label)] = None
     description: str = ""
-    seed: Annotated[_Int, Field(ge=0)] = 0
-    steps: Annotated[_Int, Field(ge=1)] = 50000
+    seed: Annotated[_Int, Field(ge=0, le=SEED_MAX)] = 0
+    steps: Annotated[_Int, Field(ge=1, le=MAX_STEPS)] = 50000
     step_seconds: Annotated[_Num, Field(gt=0)] = 0.1
     arena: Arena = Arena()
     radio: Radio = Radio()
     swarm: Swarm = Swarm()
-    nodes: Annotated[tuple[Node, ...], Field(min_length=2)]
-    walls: tuple[Wall, ...] = ()
-    jammers: tuple[Jammer, ...] = ()
+    nodes: Annotated[tuple[Node, ...], Field(min_length=2, max_length=MAX_NODES)]
+    walls: Annotated[tuple[Wall, ...], Field(max_length=MAX_WALL_SEGMENTS)] = ()
+    jammers: Annotated[tuple[Jammer, ...], Field(max_length=MAX_JAMMERS)] = ()
     node_speed: Annotated[_Num, Field(gt=0)] = 0.11  # m/s
-    stages: Annotated[tuple[Stage, ...], Field(min_length=1)]
-    controller: Annotated[str, Field(min_length=1)] = "mb1"
+    stages: Annotated[tuple[Stage, ...], Field(min_length=1, max_length=MAX_STAGES)]
+    controller: Annotated[str, Field(min_length=1), AfterValidator(_known_controller)] = "mb1"
     rhgn: RhgnSettings = RhgnSettings()
 
     @model_validator(mode="after")
@@ -474,8 +504,18 @@ def _first_problem(sc: Scenario) -> tuple[str, str] | None:
         )
         return "swarm.start", f"the start {shape} reaches outside the arena {where}"
 
+    segments = sum(len(w.points) - 1 for w in sc.walls)
+    if segments > MAX_WALL_SEGMENTS:
+        return "walls", (f"{segments:,} wall segments; at most {MAX_WALL_SEGMENTS:,} are allowed "
+                         "(limit; docs/scenario-reference.md#limits)")
+    if sc.total_packets > MAX_PACKETS:
+        return "stages", (f"{sc.total_packets:,} packets over all stages; at most {MAX_PACKETS:,} "
+                          "are allowed (limit; docs/scenario-reference.md#limits)")
+    arena_box = box(0.0, 0.0, a.width, a.height)
     for i, w in enumerate(sc.walls):
         pts = w.points
+        if not all(a.contains(p) for p in pts) and not LineString(pts).intersects(arena_box):
+            return f"walls[{i}]", f"the wall lies entirely outside the arena {where}"
         for k in range(1, len(pts)):
             if pts[k] == pts[k - 1]:
                 if w.polyline is None:
@@ -533,9 +573,49 @@ def _first_problem(sc: Scenario) -> tuple[str, str] | None:
 # --------------------------------------------------------------------------------------------
 
 
+#: Limits on a YAML input file (docs/scenario-reference.md, "Limits"): far above any real
+#: scenario or study, low enough that a hostile file is refused in milliseconds. An alias bomb
+#: (nine anchors of nine aliases each: 9**9 values from 600 bytes) is caught by MAX_YAML_VALUES,
+#: which counts values as the aliases expand them, before anything is built.
+MAX_YAML_BYTES = 4 * 1024 * 1024
+MAX_YAML_DEPTH = 32
+MAX_YAML_ALIASES = 1000
+MAX_YAML_VALUES = 1_000_000
+
+
+class _YamlLimit(yaml.YAMLError):
+    """A file breaks one of the limits above; the message is the rule."""
+
+
 class _UniqueKeyLoader(yaml.SafeLoader):
     """yaml.SafeLoader (same safety as yaml.safe_load) that rejects duplicate keys, which
-    PyYAML would otherwise silently resolve to the last one."""
+    PyYAML would otherwise silently resolve to the last one, and files beyond the limits above
+    (nesting depth and alias uses while composing; the expanded size and depth, counted over the
+    node graph, before any Python object is constructed)."""
+
+    def __init__(self, stream: Any) -> None:
+        super().__init__(stream)
+        self._depth = 0
+        self._aliases = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        mark = self.peek_event().start_mark
+        if self.check_event(yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > MAX_YAML_ALIASES:
+                raise _YamlLimit(f"line {mark.line + 1}: more than {MAX_YAML_ALIASES} alias uses (*name)")
+            return super().compose_node(parent, index)
+        self._depth += 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                raise _YamlLimit(f"line {mark.line + 1}: nested more than {MAX_YAML_DEPTH} levels deep")
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_document(self, node: yaml.Node) -> Any:
+        _check_expanded(node)
+        return super().construct_document(node)
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         seen: set[Any] = set()
@@ -555,14 +635,57 @@ class _UniqueKeyLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+def _check_expanded(root: yaml.Node) -> None:
+    """Refuse a node graph whose aliases expand it beyond MAX_YAML_VALUES values or
+    MAX_YAML_DEPTH levels, or that refers to itself. Iterative, each distinct node once."""
+    size: dict[int, int] = {}
+    depth: dict[int, int] = {}
+    open_: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, children_done = stack.pop()
+        key = id(node)
+        if children_done:
+            kids = _children(node)
+            size[key] = 1 + sum(size[id(k)] for k in kids)
+            depth[key] = 1 + max((depth[id(k)] for k in kids), default=0)
+            open_.discard(key)
+            if size[key] > MAX_YAML_VALUES:
+                raise _YamlLimit(f"line {node.start_mark.line + 1}: aliases expand this value to more "
+                                 f"than {MAX_YAML_VALUES:,} values")
+            if depth[key] > MAX_YAML_DEPTH:
+                raise _YamlLimit(f"line {node.start_mark.line + 1}: aliases nest this value more "
+                                 f"than {MAX_YAML_DEPTH} levels deep")
+            continue
+        if key in size:
+            continue
+        if key in open_:
+            raise _YamlLimit(f"line {node.start_mark.line + 1}: an alias refers to the value that contains it")
+        open_.add(key)
+        stack.append((node, True))
+        stack.extend((k, False) for k in _children(node) if id(k) not in size)
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    return []
+
+
 def read_mapping(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Read a YAML file whose top level must be a mapping (a scenario or a study).
 
     Raises ScenarioError with one line for a missing/unreadable file, a YAML syntax error
-    (``FILE: line N: YAML syntax error: ...``), an empty file or a top level that is not a mapping.
+    (``FILE: line N: YAML syntax error: ...``), a file beyond the limits (MAX_YAML_*), an empty
+    file or a top level that is not a mapping.
     """
     source = str(path)
     try:
+        if os.path.getsize(path) > MAX_YAML_BYTES:
+            raise ScenarioError(source, None, f"file is larger than {MAX_YAML_BYTES // 2**20} MiB "
+                                              "(limit for scenario and study files)")
         text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(source, None, "file not found") from None
@@ -574,12 +697,17 @@ def read_mapping(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise ScenarioError(source, None, f"cannot read file: {exc.strerror or exc}") from None
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+    except _YamlLimit as exc:
+        raise ScenarioError(source, None, f"{exc} (limit; docs/scenario-reference.md#limits)") from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f"line {mark.line + 1}: " if mark is not None else ""
         raise ScenarioError(source, None, f"{where}YAML syntax error: {exc.problem or exc.context}") from None
     except yaml.YAMLError as exc:
         raise ScenarioError(source, None, f"YAML syntax error: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(source, None, f"nested more than {MAX_YAML_DEPTH} levels deep "
+                                          "(limit; docs/scenario-reference.md#limits)") from None
     if data is None:
         raise ScenarioError(source, None, "file is empty (expected a mapping of keys)")
     if not isinstance(data, dict):
@@ -623,13 +751,6 @@ def scenario_hash(sc: Scenario) -> str:
 def dump_scenario(sc: Scenario, path: str | os.PathLike[str]) -> None:
     """Write the scenario, defaults filled, as YAML; atomically (temporary file, then rename)."""
     text = yaml.safe_dump(scenario_to_dict(sc), sort_keys=False, default_flow_style=None, allow_unicode=True)
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    from desim.results import write_atomic_text
+
+    write_atomic_text(Path(path), text)

@@ -60,21 +60,53 @@ def _num(x: float | int) -> str:
 
 
 def _show(v: Any, limit: int = 60) -> str:
-    """Short YAML-like rendering of an offending value for an error message."""
-    if v is None:
-        s = "null"
-    elif isinstance(v, bool):
-        s = "true" if v else "false"
-    elif isinstance(v, (int, float)):
-        s = _num(v)
-    elif isinstance(v, str):
-        s = repr(v)
-    elif isinstance(v, (list, tuple)):
-        s = "[" + ", ".join(_show(i, limit) for i in v) + "]"
-    elif isinstance(v, dict):
-        s = "{" + ", ".join(f"{_show(k, limit)}: {_show(i, limit)}" for k, i in v.items()) + "}"
-    else:
-        s = repr(v)
+    """Short YAML-like rendering of an offending value for an error message.
+
+    Bounded work whatever the value: containers are rendered item by item only until the text
+    passes ``limit`` characters, so a value that YAML aliases expand to millions of items (or
+    nests hundreds deep) costs no more than a short one.
+    """
+    out: list[str] = []
+    budget = [limit + 1]  # characters still wanted; rendering stops once it is spent
+
+    def emit(text: str) -> None:
+        if budget[0] > 0:
+            out.append(text[: budget[0]])
+            budget[0] -= len(text)
+
+    def walk(x: Any, depth: int) -> None:
+        if budget[0] <= 0:
+            return
+        if depth > 8:
+            emit("...")
+        elif x is None:
+            emit("null")
+        elif isinstance(x, bool):
+            emit("true" if x else "false")
+        elif isinstance(x, (int, float)):
+            emit(_num(x) if not isinstance(x, int) or x.bit_length() < 200 else "<huge integer>")
+        elif isinstance(x, str):
+            emit(repr(x[: limit + 1]))
+        elif isinstance(x, (list, tuple, dict)):
+            items = x.items() if isinstance(x, dict) else x
+            emit("{" if isinstance(x, dict) else "[")
+            for i, item in enumerate(items):
+                if budget[0] <= 0:
+                    return
+                if i:
+                    emit(", ")
+                if isinstance(x, dict):
+                    walk(item[0], depth + 1)
+                    emit(": ")
+                    walk(item[1], depth + 1)
+                else:
+                    walk(item, depth + 1)
+            emit("}" if isinstance(x, dict) else "]")
+        else:
+            emit(repr(x)[: limit + 1])
+
+    walk(v, 0)
+    s = "".join(out)
     return s if len(s) <= limit else s[: limit - 3] + "..."
 
 
@@ -239,7 +271,8 @@ def _rule_for(err: dict[str, Any], ann: Any, constraints: list[Any], parent: Any
         return f"must have at most {_entries(ctx.get('max_length'))}, got {ctx.get('actual_length')}"
     if t in ("value_error", "assertion_error"):
         return str(ctx.get("error", err["msg"]))
-    if t in ("point", "corners", "form", "ident", "name", "seeds", "grid_key", "unique"):
+    if t in ("point", "corners", "form", "ident", "name", "seeds", "grid_key", "unique", "controller",
+             "limit"):
         return err["msg"]  # our own PydanticCustomErrors, already worded
     msg = err["msg"]
     return f"{msg[:1].lower()}{msg[1:]}, got {got}"

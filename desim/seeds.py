@@ -4,7 +4,22 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["STREAMS", "Streams"]
+__all__ = ["SEED_MAX", "STREAMS", "Streams", "check_seed"]
+
+#: Seeds (run seeds, scenario seeds, generator seeds) are integers 0..SEED_MAX: the range of a
+#: signed 64-bit integer, the type the summary table stores them in (docs/results.md).
+SEED_MAX = 2**63 - 1
+
+
+def check_seed(seed: object, what: str = "seed") -> int:
+    """``seed`` as an int if it is an integer in 0..SEED_MAX; else a one-line DesimError."""
+    from desim.errors import DesimError
+
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) <= SEED_MAX:
+        shown = seed if isinstance(seed, (int, np.integer)) and abs(int(seed)) < 10**30 else \
+            (f"an integer of {len(str(seed))} digits" if isinstance(seed, int) else repr(seed)[:40])
+        raise DesimError(f"{what}: {shown} is not a seed (an integer 0..2**63-1)")
+    return int(seed)
 
 #: The named streams of a run. The order is part of the reproducibility contract: a stream's
 #: spawn key is its index here, so adding a stream at the end never reshuffles the others.

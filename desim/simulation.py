@@ -62,6 +62,51 @@ def _served_pairs(out_pct: np.ndarray, in_pct: np.ndarray) -> list[tuple[int, in
     return pairs or [_primary_pair(out_pct, in_pct)]
 
 
+#: Bytes a run holds per pair of devices (the dense received-power, link and neighbour
+#: matrices of a step, measured: 2,000 agents take about 330 MB above the interpreter's own).
+_BYTES_PER_PAIR = 100
+#: Bytes per agent per recorded trace step (behaviour, prediction, selected, x, y), times three
+#: for the growing arrays and the frame and file built from them at the end.
+_BYTES_PER_TRACE_CELL = 12 * 3
+
+
+def memory_estimate(sc: Any, steps: int, trace_every: int = 1) -> int:
+    """Bytes a run of scenario ``sc`` for ``steps`` steps may hold at its peak, beyond the
+    interpreter and libraries (~300 MB): the pairwise matrices, the traces, the buffers and the
+    packet table. An upper estimate: early stop usually ends a run sooner."""
+    n = sc.swarm.size + len(sc.nodes)
+    pairs = _BYTES_PER_PAIR * n * n
+    traces = _BYTES_PER_TRACE_CELL * sc.swarm.size * (steps // max(1, trace_every) + 1)
+    buffers = 16 * n * sc.swarm.buffer
+    packets = 100 * sc.total_packets
+    return int(pairs + traces + buffers + packets)
+
+
+def _available_bytes() -> int | None:
+    """MemAvailable of /proc/meminfo (Linux), or None where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def check_memory(sc: Any, steps: int, trace_every: int = 1) -> None:
+    """Refuse (DesimError, before anything is allocated) a run whose `memory_estimate` exceeds
+    the memory this machine has available, rather than fail part-way with a numpy traceback."""
+    need = memory_estimate(sc, steps, trace_every)
+    have = _available_bytes()
+    if have is not None and need > have:
+        raise DesimError(
+            f"swarm.size: a run of {sc.swarm.size:,} agents for {steps:,} steps needs about "
+            f"{need / 2**30:.1f} GiB and this machine has {have / 2**30:.1f} GiB available "
+            "(estimate; fewer agents or steps, or --trace-every N, use less; "
+            "docs/scenario-reference.md#limits)")
+
+
 class Simulation:
     """Everything of one run: world state as numpy arrays over devices, the radio channel, the
     traffic, the controller and the SimPy environment that orders their work.
@@ -101,6 +146,7 @@ class Simulation:
         self.T = int(steps if steps is not None else sc.steps)
         if self.T <= 0:
             raise DesimError(f"steps: {self.T} must be >= 1")
+        check_memory(sc, self.T, trace_every)
         self.dt = float(sc.step_seconds)
         self.early_stop = early_stop
         self.debug = debug

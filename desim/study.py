@@ -15,6 +15,7 @@ from pydantic_core import PydanticCustomError
 
 # The schema walk and the error wording are shared with the scenario layer on purpose: an override
 # key is checked against the same schema and reads the same way as a key in a scenario file.
+from desim.seeds import SEED_MAX
 from desim.scenario import (
     Scenario,
     _form_error,
@@ -202,17 +203,29 @@ class RunSpec:
     grid: dict[str, Any] = field(default_factory=dict)  # this run's override values, {} if none
 
 
+#: Limits of a study (docs/experiments.md, "Limits"): seeds per study, grid points, and runs.
+MAX_SEEDS = 100_000
+MAX_GRID_POINTS = 10_000
+MAX_RUNS = 100_000
+
+
 def _seeds(v: Any) -> Any:
-    """Before-validator: a count n (-> 0..n-1) or an explicit list of distinct seeds >= 0."""
+    """Before-validator: a count n (-> 0..n-1) or an explicit list of distinct seeds 0..2**63-1."""
     if isinstance(v, int) and not isinstance(v, bool):
         if v < 1:
             raise PydanticCustomError("seeds", "a seed count must be >= 1, got {got}", {"got": _show(v)})
+        if v > MAX_SEEDS:
+            raise PydanticCustomError("seeds", "a seed count must be at most {n}, got {got} "
+                                      "(limit; docs/experiments.md#limits)", {"n": MAX_SEEDS, "got": _show(v)})
         return tuple(range(v))
     if isinstance(v, list) and v:
+        if len(v) > MAX_SEEDS:
+            raise PydanticCustomError("seeds", "at most {n} seeds, got {k} (limit; "
+                                      "docs/experiments.md#limits)", {"n": MAX_SEEDS, "k": len(v)})
         for i, s in enumerate(v):
-            if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+            if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s <= SEED_MAX:
                 raise PydanticCustomError(
-                    "seeds", "seeds[{i}] must be an integer >= 0, got {got}", {"i": i, "got": _show(s)}
+                    "seeds", "seeds[{i}] must be an integer 0..2**63-1, got {got}", {"i": i, "got": _show(s)}
                 )
         if len(set(v)) != len(v):
             dup = next(s for i, s in enumerate(v) if s in v[:i])
@@ -234,6 +247,15 @@ def _distinct(v: tuple[str, ...]) -> tuple[str, ...]:
 _Str = Annotated[str, Field(min_length=1)]
 
 
+def _known_controller(v: str) -> str:
+    from desim.behaviour import check_controller
+
+    problem = check_controller(v)
+    if problem is not None:
+        raise PydanticCustomError("controller", "{rule}", {"rule": problem})
+    return v
+
+
 class Study(_Frozen):
     """A validated study file. Build with ``load_study`` (paths resolve against its directory)."""
 
@@ -241,7 +263,8 @@ class Study(_Frozen):
     description: str = ""
     scenario: _Str | None = None
     scenarios: Annotated[tuple[_Str, ...], Field(min_length=1), AfterValidator(_distinct)] | None = None
-    controllers: Annotated[tuple[_Str, ...], Field(min_length=1), AfterValidator(_distinct)]
+    controllers: Annotated[tuple[Annotated[_Str, AfterValidator(_known_controller)], ...],
+                           Field(min_length=1), AfterValidator(_distinct)]
     seeds: Annotated[tuple[int, ...], BeforeValidator(_seeds)]
     grid: dict[Annotated[str, AfterValidator(_grid_key)], Annotated[tuple[Any, ...], Field(min_length=1)]] = {}
 
@@ -252,6 +275,16 @@ class Study(_Frozen):
     def _one_source(self) -> Study:
         if (self.scenario is None) == (self.scenarios is None):
             raise _form_error("give either scenario (one file) or scenarios (a list of files)")
+        points = 1
+        for values in self.grid.values():
+            points *= len(values)
+        if points > MAX_GRID_POINTS:
+            raise _form_error(f"grid: {points:,} grid points; at most {MAX_GRID_POINTS:,} are "
+                              "allowed (limit; docs/experiments.md#limits)")
+        if self.n_runs > MAX_RUNS:
+            raise _form_error(f"{self.n_runs:,} runs (grid points x scenarios x controllers x "
+                              f"seeds); at most {MAX_RUNS:,} are allowed (limit; "
+                              "docs/experiments.md#limits)")
         return self
 
     @property

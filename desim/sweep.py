@@ -10,6 +10,7 @@ client is given).
 from __future__ import annotations
 
 import concurrent.futures as cf
+import dataclasses
 import json
 import multiprocessing
 import os
@@ -158,6 +159,7 @@ class _Task:
     grid: dict[str, Any]
     options: RunOptions
     scenario_dir: str | None = None  # resolves a relative rhgn.model as `desim run FILE` does
+    replace: bool = False  # run again although a summary.json exists (stale runs, --stale rerun)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -172,7 +174,7 @@ def _execute(task: _Task) -> RunOutcome:
     does not grow with the sweep.
     """
     final = Path(task.runs_dir) / task.run_id
-    if (final / "summary.json").is_file():
+    if not task.replace and (final / "summary.json").is_file():
         # Another sweep (or an orphan of a killed one) finished it meanwhile.
         return RunOutcome(task.run_id, "skipped", read_json(final / "summary.json"))
     try:
@@ -209,10 +211,13 @@ def _write_error(task: _Task, message: str, trace: str) -> None:
     runs = Path(task.runs_dir)
     runs.mkdir(parents=True, exist_ok=True)
     final = runs / task.run_id
+    from desim.results import public
+
     tmp = Path(tempfile.mkdtemp(dir=runs, prefix=f".{task.run_id}.tmp-"))
     try:
+        public(tmp, directory=True)
         (tmp / "error.json").write_text(json.dumps(record, indent=2, sort_keys=True, default=str) + "\n")
-        if (final / "summary.json").is_file():
+        if (final / "summary.json").is_file() and not task.replace:
             return  # a complete run wins over a failure recorded by a racing duplicate
         if final.exists():  # an earlier failure of the same run: replace it
             old = runs / f".{task.run_id}.old-{uuid.uuid4().hex[:8]}"
@@ -408,6 +413,9 @@ def _bar(enabled: bool, total: int, desc: str, skipped: int) -> Any:
     return bar
 
 
+StalePolicy = Literal["refuse", "keep", "rerun"]
+
+
 def run_specs(
     specs: Sequence[RunSpec],
     out: str | os.PathLike[str],
@@ -417,6 +425,9 @@ def run_specs(
     *,
     options: RunOptions | None = None,
     desc: str = "runs",
+    study: str | None = None,
+    add: bool = False,
+    stale: StalePolicy = "refuse",
 ) -> SweepReport:
     """Run every spec not already complete in ``<out>/runs/`` and rebuild the summary table.
 
@@ -432,26 +443,57 @@ def run_specs(
     progress: True for a tqdm bar on stderr (with ETA), or a callable given each RunOutcome.
     options: how runs are recorded (RunOptions); it does not enter run ids.
     desc: label of the progress bar.
+    study: the study's name. The directory records the studies swept into it
+        (``<out>/study.json``, desim.sweep_dir); another study (another name, or other scenarios
+        or controllers; more or fewer seeds are the same study) is refused unless ``add``.
+        None: no record and no check (a library call with specs of its own making).
+    stale: what to do with complete runs that another desim version made (their summary's
+        ``version`` is not `desim.runner.version()`): ``refuse`` (DesimError naming how many),
+        ``keep`` them as they are, or ``rerun`` them.
 
-    Raises DesimError for bad arguments or a directory another sweep holds; SweepInterrupted
-    (a KeyboardInterrupt) on Ctrl-C, after stopping the workers and rebuilding the summary.
+    Raises DesimError for bad arguments, a directory another sweep holds, another study or stale
+    runs; SweepInterrupted (a KeyboardInterrupt) on Ctrl-C or SIGTERM, after stopping the
+    workers and rebuilding the summary (further signals are ignored until it is rebuilt).
     Cost in the parent: O(runs) small records; traces never leave the workers.
     """
+    from desim.results import check_out_dir
+    from desim.runner import version
+    from desim.sweep_dir import check_study, record_study, study_digest
+
     if client is None:
         workers = default_workers() if workers is None else workers
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise DesimError(f"workers: {workers!r} must be an integer >= 1")
+    if stale not in ("refuse", "keep", "rerun"):
+        raise DesimError(f"stale: {stale!r} must be refuse, keep or rerun")
     options = options or RunOptions()
     out = Path(out).absolute()
     if out.exists() and not out.is_dir():
         raise DesimError(f"{out}: exists and is not a directory; choose another --out")
     runs_dir = out / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    check_out_dir(runs_dir, "--out")
     t0 = time.perf_counter()
     with locked(out):
         remove_stale(out)
         tasks = _tasks(specs, runs_dir, options)
+        digest = study_digest(tasks) if study is not None else None
+        if study is not None:
+            check_study(out, study, digest, add)
         complete = {t.run_id for t in tasks if (runs_dir / t.run_id / "summary.json").is_file()}
+        current = version()
+        old = {rid: v for rid in complete
+               if (v := read_json(runs_dir / rid / "summary.json").get("version")) != current}
+        if old and stale == "refuse":
+            made = ", ".join(sorted({str(v) for v in old.values()})[:3])
+            raise DesimError(
+                f"{out}: {len(old)} of the {len(complete)} complete runs were made by another "
+                f"desim version ({made}; this is {current}); --stale rerun runs them again, "
+                f"--stale keep keeps them as they are")
+        if stale == "rerun":
+            complete -= set(old)
+            tasks = [dataclasses.replace(t, replace=True) if t.run_id in old else t for t in tasks]
+        if study is not None:
+            record_study(out, study, digest, len(tasks))
         skipped = [t.run_id for t in tasks if t.run_id in complete]
         todo = [t for t in tasks if t.run_id not in complete]
         state = _State(skipped=list(skipped))
@@ -462,6 +504,8 @@ def run_specs(
                 callback(RunOutcome(rid, "skipped"))
         backend: _Backend | None = None
         interrupted = False
+        signal_exc: BaseException | None = None
+        previous = None
         try:
             if todo:
                 if client is not None:
@@ -471,21 +515,43 @@ def run_specs(
                 else:
                     backend = _PoolBackend(min(workers, len(todo)))
                 _drive(backend, todo, runs_dir, state, lambda o: _report(o, bar, callback, state))
-        except KeyboardInterrupt:
-            interrupted = True
+        except KeyboardInterrupt as exc:
+            interrupted, signal_exc = True, exc
+            # A second Ctrl-C (or a scheduler's repeated SIGTERM) must not cut the clean-up
+            # short: the summary is rebuilt first, then the signals are restored.
+            previous = _ignore_signals()
         finally:
-            if backend is not None:
-                backend.close(now=interrupted)
-            if bar is not None:
-                bar.close()
-        if backend is None or backend.quiescent:
-            remove_stale(out)
-        table = rebuild_summary(out)
+            try:
+                if backend is not None:
+                    backend.close(now=interrupted)
+                if bar is not None:
+                    bar.close()
+                if backend is None or backend.quiescent:
+                    remove_stale(out)
+                table = rebuild_summary(out)
+            finally:
+                if previous is not None:
+                    _restore_signals(previous)
     report = SweepReport(out, len(tasks), tuple(state.done), dict(state.failed), tuple(state.skipped),
                          tuple(state.lost), time.perf_counter() - t0, table, interrupted)
     if interrupted:
-        raise SweepInterrupted(report)
+        raise SweepInterrupted(report) from signal_exc
     return report
+
+
+_SIGNALS = tuple(s for s in (getattr(signal, "SIGINT", None), getattr(signal, "SIGTERM", None)) if s)
+
+
+def _ignore_signals() -> dict[int, Any] | None:
+    """Ignore SIGINT and SIGTERM (main thread only); return the handlers to restore."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return {s: signal.signal(s, signal.SIG_IGN) for s in _SIGNALS}
+
+
+def _restore_signals(previous: dict[int, Any]) -> None:
+    for s, handler in previous.items():
+        signal.signal(s, handler)
 
 
 @dataclass

@@ -18,13 +18,14 @@ from desim.errors import DesimError
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["locked", "read_json", "rebuild_summary", "remove_stale", "summary_table"]
+__all__ = ["check_study", "locked", "read_json", "rebuild_summary", "record_study", "remove_stale",
+           "studies", "study_digest", "summary_table"]
 
 #: Summary columns in docs/results.md order; grid columns follow, then anything unknown.
 _SUMMARY_COLUMNS = (
     "run_id", "scenario", "label", "scenario_hash", "controller", "seed", "p", "p_s",
     "acks_delivered", "T", "T_s", "fitness", "completed", "n_agents", "stages", "wall_seconds",
-    "sim_seconds", "version", "error",
+    "sim_seconds", "version", "early_stop", "error",
 )
 _INT_COLUMNS = ("seed", "p", "p_s", "acks_delivered", "T", "T_s", "n_agents", "stages")
 #: summary.json / error.json keys that do not become columns: the label set is per-controller
@@ -36,6 +37,65 @@ _NOT_COLUMNS = frozenset({"labels", "grid", "traceback"})
 _SAME_AS_SUMMARY = frozenset({"label"})
 
 
+
+
+# --------------------------------------------------------------------------------------------
+# Which studies a directory holds: <out>/study.json
+# --------------------------------------------------------------------------------------------
+
+_STUDY_FILE = "study.json"
+
+
+def study_digest(tasks: Any) -> str:
+    """A study's identity apart from its seeds: sha256 over the sorted distinct (scenario content
+    hash, controller) pairs of its runs. More or fewer seeds (``--seeds N``) keep it; another
+    scenario, grid value or controller changes it."""
+    import hashlib
+
+    pairs = sorted({f"{t.scenario_hash}:{t.controller}" for t in tasks})
+    return hashlib.sha256("\n".join(pairs).encode()).hexdigest()
+
+
+def studies(out: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """The studies recorded in ``<out>/study.json`` (name, digest, runs), oldest first."""
+    path = Path(out) / _STUDY_FILE
+    if not path.is_file():
+        return []
+    data = read_json(path)
+    return list(data.get("studies", [])) if isinstance(data, dict) else []
+
+
+def check_study(out: Path, name: str, digest: str, add: bool) -> None:
+    """Refuse (DesimError) to sweep study ``name``/``digest`` into a directory that holds
+    another study's runs, unless ``add``. A directory of runs and no record (made before desim
+    kept one) counts as another study's."""
+    if add:
+        return
+    recorded = studies(out)
+    if any(r.get("name") == name and r.get("digest") == digest for r in recorded):
+        return
+    runs = out / "runs"
+    has_runs = runs.is_dir() and any(not p.name.startswith(".") for p in runs.iterdir())
+    if not recorded and not has_runs:
+        return
+    if recorded:
+        held = ", ".join(sorted({str(r.get("name")) for r in recorded}))
+        same = any(r.get("name") == name for r in recorded)
+        what = (f"holds study {held} with other scenarios or controllers" if same
+                else f"holds the runs of study {held}")
+    else:
+        what = "holds runs of no recorded study"
+    raise DesimError(f"{out}: {what}; sweeping {name} into it would mix the two in one summary. "
+                     f"Choose another --out, or give --add to sweep into it anyway")
+
+
+def record_study(out: Path, name: str, digest: str, runs: int) -> None:
+    """Add (or update) the record of study ``name`` in ``<out>/study.json``, atomically."""
+    from desim.results import write_atomic_text
+
+    recorded = [r for r in studies(out) if not (r.get("name") == name and r.get("digest") == digest)]
+    recorded.append({"name": name, "digest": digest, "runs": runs})
+    write_atomic_text(out / _STUDY_FILE, json.dumps({"studies": recorded}, indent=2) + "\n")
 
 
 def read_json(path: Path) -> dict[str, Any]:
@@ -91,6 +151,31 @@ def _flat(value: Any) -> Any:
     return json.dumps(value) if isinstance(value, (list, tuple, dict)) else value
 
 
+_INT64 = (-(2**63), 2**63 - 1)
+
+
+def _record_problem(row: dict[str, Any]) -> str | None:
+    """Why a summary.json cannot be a row as it is (edited by hand or damaged), or None. The
+    offending integer cells are cleared so the column keeps its type; the row keeps the reason
+    in ``error`` and analysis lists it as failed."""
+    if row.get("error") is None:
+        for key in ("scenario", "controller"):
+            if not isinstance(row.get(key), str) or not row.get(key):
+                return f"summary.json: no {key!r}"
+    problem = None
+    for col in _INT_COLUMNS:
+        v = row.get(col)
+        if v is None:
+            continue
+        ok = (isinstance(v, int) and not isinstance(v, bool) and _INT64[0] <= v <= _INT64[1]) or (
+            isinstance(v, float) and v.is_integer() and abs(v) < 2**53)
+        if not ok:
+            shown = str(v) if len(str(v)) <= 30 else str(v)[:27] + "..."
+            problem = problem or f"summary.json: {col} {shown} is not an integer 0..2**63-1"
+            row[col] = None
+    return problem
+
+
 def summary_table(out: str | os.PathLike[str]) -> pd.DataFrame:
     """The summary table of an experiment directory, rebuilt from ``<out>/runs/*/``.
 
@@ -116,7 +201,12 @@ def summary_table(out: str | os.PathLike[str]) -> pd.DataFrame:
                 rec = read_json(d / "error.json")
             else:
                 continue
+            if not isinstance(rec, dict):
+                rec = {"error": "summary.json: not a mapping"}
             row = {"run_id": d.name, **{k: v for k, v in rec.items() if k not in _NOT_COLUMNS}}
+            problem = _record_problem(row)
+            if problem is not None and row.get("error") is None:
+                row["error"] = problem
             for key, value in (rec.get("grid") or {}).items():
                 if key in _SAME_AS_SUMMARY:
                     continue
@@ -130,8 +220,9 @@ def summary_table(out: str | os.PathLike[str]) -> pd.DataFrame:
     for col in _INT_COLUMNS:
         if col in table:
             table[col] = table[col].astype("Int64")
-    if "completed" in table:
-        table["completed"] = table["completed"].astype("boolean")
+    for col in ("completed", "early_stop"):
+        if col in table:
+            table[col] = table[col].astype("boolean")
     for col in table.columns:
         if table[col].dtype == object:
             kinds = {type(v) for v in table[col] if v is not None and not (isinstance(v, float) and math.isnan(v))}
@@ -149,9 +240,12 @@ def rebuild_summary(out: str | os.PathLike[str]) -> pd.DataFrame:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     table = summary_table(out)
+    from desim.results import public
+
     fd, tmp = tempfile.mkstemp(dir=out, prefix=".summary.parquet.", suffix=".tmp")
     os.close(fd)
     try:
+        public(tmp)
         table.to_parquet(tmp, index=False)
         os.replace(tmp, out / "summary.parquet")
     except BaseException:

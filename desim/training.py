@@ -83,7 +83,7 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
           workers: int | None = None, every: int = 10, mode: str = "exact",
           client: Any = None, progress: bool = False,
           counting: str = "frequency", cap: int = 1, balance: bool = True,
-          compose: str = "upper", map_rule: str = "robust") -> dict[str, Any]:
+          compose: str = "upper", map_rule: str = "robust", stale: str = "refuse") -> dict[str, Any]:
     """Run MB-1..MB-3 on the six labelled designed environments over ``seeds`` seeds with
     pattern recording (through the experiment runner, so it resumes), fit an `rhgn.RHGN` on
     every ``every``-th step's patterns of every agent, and save it to ``model_path`` with the
@@ -112,7 +112,7 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
         specs += [RunSpec(sc, path, c, s, {}) for c in MBS for s in range(seeds)]
     report = run_specs(specs, work_dir, workers=workers, client=client, progress=progress,
                        options=RunOptions(record_patterns=True, trace_every=100),
-                       desc="training runs")
+                       desc="training runs", study="training", stale=stale)
     if report.failed:
         first = next(iter(report.failed.items()))
         raise DesimError(f"train: {len(report.failed)} runs failed, e.g. {first[0]}: {first[1]}")

@@ -27,6 +27,12 @@ __all__ = ["FORMAT", "VERSION", "ModelFileError", "read_model", "write_model"]
 FORMAT = "rhgn-model"
 VERSION = 1
 _ZIP_MAGIC = b"PK\x03\x04"
+#: Limits checked against the zip's central directory before anything is decompressed: the
+#: header member, and all members together (uncompressed). The shipped model is about 10 MB.
+MAX_HEADER_BYTES = 1 << 20
+MAX_MODEL_BYTES = 2 << 30
+#: Room for the .npy preamble of a member beyond its array's bytes.
+_NPY_PREAMBLE = 4096
 
 
 class ModelFileError(ValueError):
@@ -70,16 +76,21 @@ def read_model(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, np.nd
         raise ModelFileError(f"{name}: cannot read ({err.strerror or err})") from None
     if magic != _ZIP_MAGIC:
         raise ModelFileError(f"{name}: not an R-HGN model file (not an npz archive)")
+    sizes = _declared_sizes(name)
     try:
         with np.load(name, allow_pickle=False) as z:
             members = set(z.files)
             if "header" not in members:
                 raise ModelFileError(f"{name}: not an R-HGN model file (no header)")
+            if sizes.get("header.npy", 0) > MAX_HEADER_BYTES:
+                raise ModelFileError(f"{name}: header member is larger than "
+                                     f"{MAX_HEADER_BYTES >> 20} MiB")
             header = _parse_header(name, z["header"])
             declared = header["arrays"]
             if members - {"header"} != set(declared):
                 raise ModelFileError(f"{name}: arrays {sorted(members - {'header'})} do not "
                                      f"match the header's {sorted(declared)}")
+            _check_sizes(name, sizes, declared)
             arrays = {key: z[key] for key in declared}
     except ModelFileError:
         raise
@@ -97,6 +108,37 @@ def read_model(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, np.nd
         raise ModelFileError(f"{name}: checksum mismatch (the file was altered after writing)")
     fields = {k: v for k, v in header.items() if k not in ("format", "version", "arrays")}
     return fields, {key: a.astype(np.int64) for key, a in arrays.items()}
+
+
+def _declared_sizes(name: str) -> dict[str, int]:
+    """Each member's uncompressed size as the zip's central directory declares it (zipfile
+    never inflates a member past its declared size, so these bound the memory a read takes).
+    Refuses an archive whose members together declare more than MAX_MODEL_BYTES."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(name) as zf:
+            sizes = {info.filename: int(info.file_size) for info in zf.infolist()}
+    except (zipfile.BadZipFile, OSError, ValueError) as err:
+        raise ModelFileError(f"{name}: damaged or truncated ({err})") from None
+    total = sum(sizes.values())
+    if total > MAX_MODEL_BYTES:
+        raise ModelFileError(f"{name}: members declare {total:,} bytes uncompressed, more than "
+                             f"the {MAX_MODEL_BYTES >> 30} GiB limit")
+    return sizes
+
+
+def _check_sizes(name: str, sizes: Mapping[str, int], declared: Mapping[str, Any]) -> None:
+    """Every member's declared size must fit the array the header says it holds."""
+    for key, (dtype, shape) in declared.items():
+        try:
+            itemsize = np.dtype(dtype).itemsize
+        except TypeError:
+            raise ModelFileError(f"{name}: array {key}: {dtype!r} is not a dtype") from None
+        need = itemsize * int(np.prod(shape, dtype=object)) + _NPY_PREAMBLE
+        if sizes.get(f"{key}.npy", 0) > need:
+            raise ModelFileError(f"{name}: array {key}: member declares {sizes[f'{key}.npy']:,} "
+                                 f"bytes, more than its header's {dtype} {shape} needs")
 
 
 def _parse_header(name: str, blob: np.ndarray) -> dict[str, Any]:

@@ -71,10 +71,10 @@ BAD: list[tuple[str, str | None, str]] = [
     ("unknown-key", _with(_set("radio.path_los_exponent", 3)),
      "radio.path_los_exponent: unknown key (did you mean 'path_loss_exponent'?)"),
     ("unknown-top-key", _with(_set("stepz", 3)), "stepz: unknown key (did you mean 'steps'?)"),
-    ("wrong-type", _with(_set("steps", "many")), "steps: must be an integer >= 1, got 'many'"),
+    ("wrong-type", _with(_set("steps", "many")), "steps: must be an integer from 1 to 10000000, got 'many'"),
     ("bool-for-number", _with(_set("radio.tx_power_dbm", True)), "radio.tx_power_dbm: must be a number, got true"),
-    ("negative-size", _with(_set("swarm.size", -3)), "swarm.size: must be an integer >= 1, got -3"),
-    ("fractional-int", _with(_set("swarm.buffer", 2.5)), "swarm.buffer: must be an integer >= 1, got 2.5"),
+    ("negative-size", _with(_set("swarm.size", -3)), "swarm.size: must be an integer from 1 to 10000, got -3"),
+    ("fractional-int", _with(_set("swarm.buffer", 2.5)), "swarm.buffer: must be an integer from 1 to 100000, got 2.5"),
     ("negative-attenuation", _with(_set("walls.0.attenuation_db", -5)),
      "walls[0].attenuation_db: must be a number >= 0, got -5"),
     ("percent-above-100", _with(_set("stages.0.traffic.sink.in", 120)), "stages[0].traffic.sink.in: 120 is above 100"),
@@ -214,7 +214,7 @@ def test_validate_good_and_bad_files(tmp_path: Path, capsys: pytest.CaptureFixtu
     both = _validate(good, bad)
     assert both.returncode == 2
     assert both.stdout == f"{good}: ok\n"
-    assert both.stderr == f"{bad}: swarm.size: must be an integer >= 1, got 0\n"
+    assert both.stderr == f"{bad}: swarm.size: must be an integer from 1 to 10000, got 0\n"
 
 
 def test_defaults_are_filled_as_designed() -> None:

@@ -129,7 +129,7 @@ def test_agents_never_cross_walls_or_exceed_max_speed(small_dict):
 
 def test_unknown_controller_is_a_one_line_error(small):
     """A controller that does not exist is refused with the known names listed."""
-    with pytest.raises(desim.DesimError, match="controller: 'mb9' is not known"):
+    with pytest.raises(desim.DesimError, match="controller: .mb9. is not a known controller"):
         desim.run(small, "mb9")
 
 

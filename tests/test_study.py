@@ -137,7 +137,7 @@ BAD_OVERRIDES = [
     ({"swarm[0]": 1}, "study.yaml: grid.swarm[0]: swarm is a mapping, not a list"),
     ({"rhgn.model.x": 1}, "study.yaml: grid.rhgn.model.x: rhgn.model holds a single value, not a mapping"),
     ({"a..b": 1}, "study.yaml: grid.a..b: not a key path"),
-    ({"swarm.size": 0}, "study.yaml: grid.swarm.size: must be an integer >= 1, got 0"),
+    ({"swarm.size": 0}, "study.yaml: grid.swarm.size: must be an integer from 1 to 10000, got 0"),
     ({"jammers[0].power_dbm": "loud"}, "study.yaml: grid.jammers[0].power_dbm: must be a number, got 'loud'"),
     ({"stages[0].traffic.B.in": 120}, "study.yaml: grid.stages[0].traffic.B.in: 120 is above 100"),
     ({"stages[1].traffic.B.ot": 5}, "study.yaml: grid.stages[1].traffic.B.ot: unknown key 'ot' (did you mean 'out'?)"),
@@ -161,11 +161,11 @@ def test_bad_override_gives_one_line_error(overrides: dict[str, Any], expected: 
 def test_bad_grid_value_in_a_study_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """expand() reports the first bad grid value with the study file; `validate` prints it and exits 2."""
     path = _study(tmp_path, grid={"swarm.size": [8, -1]})
-    with pytest.raises(StudyError, match=re.escape(f"{path}: grid.swarm.size: must be an integer >= 1, got -1")):
+    with pytest.raises(StudyError, match=re.escape(f"{path}: grid.swarm.size: must be an integer from 1 to 10000, got -1")):
         load_study(path).expand()
     assert main(["validate", str(path)]) == 2
     out, err = capsys.readouterr()
-    assert out == "" and err == f"{path}: grid.swarm.size: must be an integer >= 1, got -1\n"
+    assert out == "" and err == f"{path}: grid.swarm.size: must be an integer from 1 to 10000, got -1\n"
     good = _study(tmp_path, grid={"swarm.size": [8, 16]})
     assert main(["validate", str(good)]) == 0
     assert capsys.readouterr().out == f"{good}: ok\n"
@@ -196,7 +196,7 @@ BAD_STUDIES = [
     ({"controllers": []}, "controllers: must have at least 1 entry, got 0"),
     ({"controllers": ["mb1", "mb1"]}, "controllers: 'mb1' is listed twice"),
     ({"seeds": 0}, "seeds: a seed count must be >= 1, got 0"),
-    ({"seeds": [1, -2]}, "seeds: seeds[1] must be an integer >= 0, got -2"),
+    ({"seeds": [1, -2]}, "seeds: seeds[1] must be an integer 0..2**63-1, got -2"),
     ({"seeds": [1, 1]}, "seeds: seed 1 is listed twice"),
     ({"seeds": "many"}, "seeds: must be a count (e.g. 20 for seeds 0..19) or a non-empty list of seeds, got 'many'"),
     ({"grid": {"swarm.size": 16}}, "grid.swarm.size: must be a list, got 16"),
@@ -227,7 +227,7 @@ def test_bad_base_scenario_names_the_scenario_file(tmp_path: Path) -> None:
     """An invalid base scenario is reported against its own file, as `validate` would."""
     _write(tmp_path / "env.yaml", {**BASE, "steps": -1})
     path = _write(tmp_path / "s.yaml", {"study": "s", "scenario": "env.yaml", "controllers": ["mb1"], "seeds": 1})
-    with pytest.raises(ScenarioError, match=re.escape(f"{tmp_path / 'env.yaml'}: steps: must be an integer >= 1")):
+    with pytest.raises(ScenarioError, match=re.escape(f"{tmp_path / 'env.yaml'}: steps: must be an integer from 1 to 10000000")):
         load_study(path).expand()
 
 

@@ -125,7 +125,7 @@ linux_only = pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="us
     [
         ({"swarm.sise": [2]}, "grid.swarm.sise", "did you mean 'size'"),
         ({"jammers[3].power_dbm": [5]}, "grid.jammers[3].power_dbm", "index 3 out of range (1 jammers)"),
-        ({"swarm.size": [2, 0]}, "grid.swarm.size", "must be an integer >= 1, got 0"),
+        ({"swarm.size": [2, 0]}, "grid.swarm.size", "must be an integer from 1 to 10000, got 0"),
     ],
 )
 def test_bad_override_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str],
@@ -224,7 +224,9 @@ def test_killed_worker_and_failing_run(tmp_path: Path, capsys: pytest.CaptureFix
     """A worker killed with -9 loses nothing (its runs start again); a run that raises writes
     error.json while the others complete; the exit status is 1; a re-run skips the complete runs
     and retries the failed ones."""
-    study = _study(tmp_path, _slow(1000), controllers=["mb1", "no-such-controller"], seeds=3)
+    # The rhgn runs fail in the worker: their model file does not exist (known only at run time).
+    failing = {**_slow(1000), "rhgn": {"model": "no-such-model.npz"}}
+    study = _study(tmp_path, failing, controllers=["mb1", "rhgn"], seeds=3)
     out = tmp_path / "out"
     proc = _sweep_process(study, out, "--workers", "2")
     _wait_for_runs(out, 1, proc)
@@ -232,16 +234,16 @@ def test_killed_worker_and_failing_run(tmp_path: Path, capsys: pytest.CaptureFix
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 1, stderr
     assert "6 runs: 3 done, 3 failed, 0 skipped" in stdout
-    assert stderr.count("failed: ") == 3 and "'no-such-controller' is not known" in stderr
+    assert stderr.count("failed: ") == 3 and "model file not found" in stderr
 
     names = _run_dirs(out)
     assert len(names) == 6 and not any(n.startswith(".") for n in names)
     for name in names:
         files = sorted(p.name for p in (out / "runs" / name).iterdir())
-        if "no-such-controller" in name:
+        if "-rhgn-" in name:
             assert files == ["error.json"]
             record = json.loads((out / "runs" / name / "error.json").read_text())
-            assert "is not known" in record["error"] and "Traceback" in record["traceback"]
+            assert "model file not found" in record["error"] and "Traceback" in record["traceback"]
         else:
             assert "summary.json" in files and "error.json" not in files
     table = pd.read_parquet(out / "summary.parquet")
