@@ -78,8 +78,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     """Run one scenario, print its summary line and write its result files atomically."""
     import os
 
-    from desim.results import check_out_dir, write_run
-    from desim.runner import run
+    from desim.results import check_out_dir
     from desim.scenario import MAX_STEPS
     from desim.seeds import check_seed
 
@@ -100,6 +99,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     problem = check_controller(args.controller or scenario.controller)
     if problem is not None:
         raise DesimError(f"--controller: {problem}")
+    from desim.results import write_run
+    from desim.runner import run
     from desim.simulation import check_memory
 
     try:
