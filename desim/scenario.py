@@ -228,6 +228,30 @@ class Arena(_Frozen):
         return 0.0 <= p[0] <= self.width and 0.0 <= p[1] <= self.height
 
 
+def _known_model(v: str) -> str:
+    """After-validator: a registered path-loss model (built in, or from an installed plug-in)."""
+    from desim import registry
+
+    known = registry.names("desim.propagation")
+    if v not in known:
+        guess = _did_you_mean_word(v, known)
+        hint = f" (did you mean {guess!r}?)" if guess else ""
+        raise PydanticCustomError("controller", "{rule}",
+                                  {"rule": f"{v!r} is not a path-loss model{hint}; known: {', '.join(known)}"})
+    return v
+
+
+def _did_you_mean_word(word: str, choices: list[str]) -> str | None:
+    import difflib
+
+    close = difflib.get_close_matches(word, choices, n=1)
+    return close[0] if close else None
+
+
+#: Radio keys that are left out of the canonical form at these values (see Radio).
+_MODEL_DEFAULTS = {"model": "log_distance", "frequency_hz": 2.4e9, "antenna_height_m": 0.2}
+
+
 class Radio(_Frozen):
     """Radio channel: propagation, shadowing, noise, reception and carrier-sense parameters."""
 
@@ -242,6 +266,20 @@ class Radio(_Frozen):
     snir_threshold_db: _Num = 10.0
     carrier_sense_dbm: _Num = -68.0
     backoff_slots: Annotated[_Int, Field(ge=1)] = 16
+    # The path-loss model (desim.registry group desim.propagation) and the parameters the
+    # non-default models use. Written out (and so hashed) only when not at their defaults, so
+    # every scenario of the default model keeps its content hash and its run ids.
+    model: Annotated[str, Field(min_length=1), AfterValidator(_known_model)] = "log_distance"
+    frequency_hz: Annotated[_Num, Field(gt=0)] = 2.4e9
+    antenna_height_m: Annotated[_Num, Field(gt=0)] = 0.2
+
+    @model_serializer(mode="wrap")
+    def _drop_default_model(self, handler: Any) -> dict[str, Any]:
+        out = handler(self)
+        for key, default in _MODEL_DEFAULTS.items():
+            if out.get(key) == default:
+                out.pop(key)
+        return out
 
 
 class StartRegion(_Frozen):

@@ -70,6 +70,24 @@ _BYTES_PER_PAIR = 100
 _BYTES_PER_TRACE_CELL = 12 * 3
 
 
+def make_path_loss(settings: Any) -> "radio.PathLoss":
+    """The path-loss model a scenario's ``radio`` settings name (``model``, default
+    log_distance), built by its registered factory (desim.registry, group desim.propagation)."""
+    from . import registry
+
+    data = settings.model_dump() if hasattr(settings, "model_dump") else dict(settings)
+    data = {**_RADIO_MODEL_DEFAULTS, **data}
+    try:
+        return registry.load("desim.propagation", data["model"])(data)
+    except (ValueError, KeyError) as exc:
+        raise DesimError(f"radio.model: {data['model']}: {exc}") from None
+
+
+_RADIO_MODEL_DEFAULTS = {"model": "log_distance", "frequency_hz": 2.4e9, "antenna_height_m": 0.2,
+                         "path_loss_exponent": 2.5, "reference_distance_m": 1.0,
+                         "reference_loss_db": 40.05}
+
+
 def memory_estimate(sc: Any, steps: int, trace_every: int = 1) -> int:
     """Bytes a run of scenario ``sc`` for ``steps`` steps may hold at its peak, beyond the
     interpreter and libraries (~300 MB): the pairwise matrices, the traces, the buffers and the
@@ -167,11 +185,7 @@ class Simulation:
 
         # -- radio ------------------------------------------------------------------------------
         r = sc.radio
-        self.path_loss = radio.LogDistance(
-            exponent=r.path_loss_exponent,
-            reference_distance_m=r.reference_distance_m,
-            reference_loss_db=r.reference_loss_db,
-        )
+        self.path_loss = make_path_loss(r)
         segs, att = sc.wall_segments()
         self.walls = radio.Walls(segs, att)
         self.has_walls = len(segs) > 0

@@ -8,11 +8,13 @@ from radio.channel import BROADCAST, Channel, Reception, StepChannel
 from radio.jammers import Jammers
 from radio.linkgraph import link_graph, link_metrics
 from radio.noise import NOISE_STATE_EDGES_DBM, dbm_to_mw, mw_to_dbm, noise_dbm, noise_state
-from radio.propagation import Db, Dbm, LogDistance, Metres, Mw, Shadowing
+from radio.propagation import (
+    Db, Dbm, FreeSpace, LogDistance, Metres, Mw, PathLoss, Shadowing, TwoRayGround,
+)
 from radio.walls import Walls
 
 __all__ = [
-    "BROADCAST", "BackoffSlots", "Channel", "Db", "Dbm", "Jammers", "LogDistance", "Metres", "Mw",
-    "NOISE_STATE_EDGES_DBM", "Reception", "Shadowing", "StepChannel", "Walls", "dbm_to_mw",
+    "BROADCAST", "BackoffSlots", "Channel", "Db", "Dbm", "FreeSpace", "Jammers", "LogDistance",
+    "Metres", "Mw", "NOISE_STATE_EDGES_DBM", "PathLoss", "Reception", "Shadowing", "TwoRayGround", "StepChannel", "Walls", "dbm_to_mw",
     "link_graph", "link_metrics", "mw_to_dbm", "noise_dbm", "noise_state",
 ]

@@ -11,7 +11,7 @@ from scipy.spatial import cKDTree
 from radio._kernels import (beacon_rows, budget_rows, capture, moved_rows, row_distances,
                             within_reach)
 from radio.jammers import Jammers
-from radio.propagation import Db, Dbm, LogDistance, Metres, Shadowing, _finite
+from radio.propagation import Db, Dbm, LogDistance, Metres, PathLoss, Shadowing, _finite
 from radio.walls import Walls
 
 __all__ = ["BROADCAST", "Channel", "StepChannel", "Reception"]
@@ -37,12 +37,12 @@ class Channel:
     All power arguments in dBm/dB; shadowing is required (``Shadowing(0)`` for none).
     """
 
-    def __init__(self, path_loss: LogDistance, walls: Walls | None, jammers: Jammers | None, *,
+    def __init__(self, path_loss: PathLoss, walls: Walls | None, jammers: Jammers | None, *,
                  tx_power_dbm: Dbm = 12.0, noise_floor_dbm: Dbm = -100.0,
                  sensitivity_dbm: Dbm = -65.0, snir_threshold_db: Db = 10.0,
                  carrier_sense_dbm: Dbm = -68.0, shadowing: Shadowing,
                  cutoff_margin_db: Db = 10.0, dense_max_n: int = 40) -> None:
-        for name, value, kind, optional in (("path_loss", path_loss, LogDistance, False),
+        for name, value, kind, optional in (("path_loss", path_loss, PathLoss, False),
                                             ("walls", walls, Walls, True),
                                             ("jammers", jammers, Jammers, True),
                                             ("shadowing", shadowing, Shadowing, False)):
@@ -165,6 +165,13 @@ class Channel:
         pl = self.path_loss
         # (q, n + j) distances and path-loss ratios: to every device, then to folded jammers.
         d, ratio = row_distances(P, idx, pl.reference_distance_m)
+        if isinstance(pl, LogDistance):
+            # Evaluated inline by the kernel: v = log10(ratio) · (−10 n) + (tx − PL(d0)).
+            terms, neg_slope = np.log10(ratio), -pl._slope
+            offset, jam_offset = self.tx_power_dbm - pl.reference_loss_db, 0.0 - pl.reference_loss_db
+        else:
+            # Any other model: its loss, handed over as the term with slope −1 (v = tx − PL(d)).
+            terms, neg_slope, offset, jam_offset = pl._loss(d), -1.0, self.tx_power_dbm, 0.0
         loss = _NO_LOSS
         if self.walls is not None:
             # Sides of unmoved points stay valid across steps; the moved ones are refreshed inside.
@@ -174,10 +181,9 @@ class Channel:
         # Rows then columns idx of the budget (LogDistance._rx minus the walls; -inf beyond
         # interference range and on the diagonal: a device does not receive itself) and of the
         # distances (kept for mean_rx_dbm's link-range cut, read every step by the core).
-        budget_rows(self._budget, self._dist, np.log10(ratio), d, idx, self.interference_range_m,
-                    -pl._slope, self.tx_power_dbm - pl.reference_loss_db, loss, self._jam_delta,
-                    self._jam_exp, 0.0 - pl.reference_loss_db, self.jammers.power_dbm,
-                    self._jam_dbm)
+        budget_rows(self._budget, self._dist, terms, d, idx, self.interference_range_m,
+                    neg_slope, offset, loss, self._jam_delta, self._jam_exp, jam_offset,
+                    self.jammers.power_dbm, self._jam_dbm)
         self._recomputed = q * (n - q) + q * (q - 1) // 2
         if self._fold:
             # Every row: the unmoved ones' exponents are unchanged, so are their powers.

@@ -7,7 +7,7 @@ import shapely
 from shapely.geometry import Polygon
 
 from radio._kernels import point_ratios, rx_from_log
-from radio.propagation import Dbm, LogDistance
+from radio.propagation import Dbm, LogDistance, PathLoss
 from radio.walls import Walls, _points
 
 __all__ = ["Jammers"]
@@ -23,12 +23,12 @@ class Jammers:
     caller passes a shadowing draw.
 
     positions: (j, 2) float64 metres; power_dbm: (j,) dBm; j may be 0.
-    path_loss: the LogDistance model; walls: Walls or None (no walls).
+    path_loss: the path-loss model (a PathLoss); walls: Walls or None (no walls).
     """
 
     __slots__ = ("_pos", "_power", "path_loss", "walls")
 
-    def __init__(self, positions, power_dbm, path_loss: LogDistance,
+    def __init__(self, positions, power_dbm, path_loss: PathLoss,
                  walls: Walls | None = None) -> None:
         self._pos = _points("positions", positions).copy()  # private: frozen below
         self._pos.setflags(write=False)
@@ -41,8 +41,8 @@ class Jammers:
             raise ValueError(f"power_dbm[{bad[0]}]: {p[bad[0]]} must be a finite dBm value")
         self._power = p
         self._power.setflags(write=False)
-        if not isinstance(path_loss, LogDistance):
-            raise ValueError(f"path_loss: {path_loss!r} must be a LogDistance")
+        if not isinstance(path_loss, PathLoss):
+            raise ValueError(f"path_loss: {path_loss!r} must be a PathLoss")
         if walls is not None and not isinstance(walls, Walls):
             raise ValueError(f"walls: {walls!r} must be a Walls or None")
         self.path_loss = path_loss
@@ -73,9 +73,14 @@ class Jammers:
     def _mean_dbm(self, points: np.ndarray) -> np.ndarray:
         """(n, j) power in dBm of every jammer, all taken as active (validated points)."""
         pl = self.path_loss
-        # LogDistance._rx(0, d) + power: compiled but for the logarithm (a numpy ufunc).
-        ratio = point_ratios(np.ascontiguousarray(points), self._pos, pl.reference_distance_m)
-        out = rx_from_log(np.log10(ratio), -pl._slope, 0.0 - pl.reference_loss_db, self._power)
+        if isinstance(pl, LogDistance):
+            # LogDistance._rx(0, d) + power: compiled but for the logarithm (a numpy ufunc).
+            ratio = point_ratios(np.ascontiguousarray(points), self._pos, pl.reference_distance_m)
+            out = rx_from_log(np.log10(ratio), -pl._slope, 0.0 - pl.reference_loss_db, self._power)
+        else:
+            d = np.hypot(points[:, None, 0] - self._pos[None, :, 0],
+                         points[:, None, 1] - self._pos[None, :, 1])
+            out = self._power[None, :] - pl._loss(d)
         if self.walls is not None and len(self.walls):
             out -= self.walls._loss_block(points, self._pos)
         return out
@@ -147,7 +152,7 @@ class Jammers:
             box = shapely.box(x0, y0, x1, y1)
         budget = self._power[i] - t  # dB of loss the jammer can afford before dropping below t
         pl = self.path_loss
-        if budget < pl.reference_loss_db:
+        if budget < pl.min_loss_db:
             return Polygon()
         jx, jy = self._pos[i]
         theta = np.linspace(0.0, 2 * np.pi, int(rays), endpoint=False)
