@@ -1,7 +1,7 @@
 """Named, pluggable components found through entry points.
 
 A component kind is an entry-point group: ``desim.propagation`` maps a name (the scenario's
-``radio.model``) to a factory. desim registers its own components in its pyproject.toml the same
+``radio.model``) to a factory, ``desim.mac`` a ``mac.kind``. desim registers its own components in its pyproject.toml the same
 way a user's package registers one, so an installed plug-in is found by every process that
 imports desim, sweep and Dask workers included, with no edit to desim. A source tree run without
 installing (no metadata) still finds the built-ins.
@@ -26,6 +26,11 @@ BUILTIN: dict[str, dict[str, str]] = {
         "log_distance": "radio.propagation:log_distance_from",
         "free_space": "radio.propagation:free_space_from",
         "two_ray_ground": "radio.propagation:two_ray_ground_from",
+    },
+    "desim.mac": {
+        "csma": "radio.mac:csma_from",
+        "aloha": "radio.mac:aloha_from",
+        "tdma": "radio.mac:tdma_from",
     },
 }
 GROUPS = tuple(BUILTIN)

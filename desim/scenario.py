@@ -50,6 +50,7 @@ __all__ = [
     "Db",
     "Dbm",
     "Jammer",
+    "MacSettings",
     "Metres",
     "Node",
     "NodeId",
@@ -228,6 +229,19 @@ class Arena(_Frozen):
         return 0.0 <= p[0] <= self.width and 0.0 <= p[1] <= self.height
 
 
+def _known_mac(v: str) -> str:
+    """After-validator: a registered MAC (built in, or from an installed plug-in)."""
+    from desim import registry
+
+    known = registry.names("desim.mac")
+    if v not in known:
+        guess = _did_you_mean_word(v, known)
+        hint = f" (did you mean {guess!r}?)" if guess else ""
+        raise PydanticCustomError("controller", "{rule}",
+                                  {"rule": f"{v!r} is not a MAC{hint}; known: {', '.join(known)}"})
+    return v
+
+
 def _known_model(v: str) -> str:
     """After-validator: a registered path-loss model (built in, or from an installed plug-in)."""
     from desim import registry
@@ -280,6 +294,25 @@ class Radio(_Frozen):
             if out.get(key) == default:
                 out.pop(key)
         return out
+
+
+_MAC_DEFAULTS = {"kind": "csma", "transmit_probability": 0.5, "tdma_frame": None}
+
+
+class MacSettings(_Frozen):
+    """Medium access (radio.mac): ``kind`` csma (the default), aloha or tdma, or a plug-in.
+
+    Written out (and hashed) only where a key differs from its default, so scenarios that keep
+    CSMA keep their hash and run ids.
+    """
+
+    kind: Annotated[str, Field(min_length=1), AfterValidator(_known_mac)] = "csma"
+    transmit_probability: Annotated[_Num, Field(gt=0, le=1)] = 0.5   # aloha
+    tdma_frame: Annotated[_Int, Field(ge=1, le=100_000)] | None = None  # tdma; None: devices
+
+    @model_serializer(mode="wrap")
+    def _drop_defaults(self, handler: Any) -> dict[str, Any]:
+        return {k: v for k, v in handler(self).items() if _MAC_DEFAULTS.get(k, object()) != v}
 
 
 class StartRegion(_Frozen):
@@ -451,6 +484,14 @@ class Scenario(_Frozen):
     stages: Annotated[tuple[Stage, ...], Field(min_length=1, max_length=MAX_STAGES)]
     controller: Annotated[str, Field(min_length=1), AfterValidator(_known_controller)] = "mb1"
     rhgn: RhgnSettings = RhgnSettings()
+    mac: MacSettings = MacSettings()
+
+    @model_serializer(mode="wrap")
+    def _drop_default_mac(self, handler: Any) -> dict[str, Any]:
+        out = handler(self)
+        if out.get("mac") == {}:
+            out.pop("mac")
+        return out
 
     @model_validator(mode="after")
     def _sane(self) -> Scenario:

@@ -75,8 +75,7 @@ def make_path_loss(settings: Any) -> "radio.PathLoss":
     log_distance), built by its registered factory (desim.registry, group desim.propagation)."""
     from . import registry
 
-    data = settings.model_dump() if hasattr(settings, "model_dump") else dict(settings)
-    data = {**_RADIO_MODEL_DEFAULTS, **data}
+    data = {**_RADIO_MODEL_DEFAULTS, **dict(settings)}   # fields, defaults included
     try:
         return registry.load("desim.propagation", data["model"])(data)
     except (ValueError, KeyError) as exc:
@@ -86,6 +85,19 @@ def make_path_loss(settings: Any) -> "radio.PathLoss":
 _RADIO_MODEL_DEFAULTS = {"model": "log_distance", "frequency_hz": 2.4e9, "antenna_height_m": 0.2,
                          "path_loss_exponent": 2.5, "reference_distance_m": 1.0,
                          "reference_loss_db": 40.05}
+
+
+def make_mac(sc: Any, rng: np.random.Generator, n_devices: int) -> Any:
+    """The medium-access rule a scenario's ``mac.kind`` names (default csma), built by its
+    registered factory (desim.registry, group desim.mac) with the run's mac stream."""
+    from . import registry
+
+    mac = dict(sc.mac)   # the fields themselves: the canonical form leaves defaults out
+    try:
+        return registry.load("desim.mac", mac["kind"])(mac, dict(sc.radio), rng=rng,
+                                                       n_devices=n_devices)
+    except ValueError as exc:
+        raise DesimError(f"mac: {exc}") from None
 
 
 def memory_estimate(sc: Any, steps: int, trace_every: int = 1) -> int:
@@ -203,8 +215,7 @@ class Simulation:
         self.sensitivity = float(r.sensitivity_dbm)
         self.noise_floor = float(r.noise_floor_dbm)
         self.backoff_base = int(r.backoff_slots)
-        self.cw = [self.backoff_base] * self.n     # contention window of every device
-        self._slots = radio.BackoffSlots(self.streams.mac, 4 * self.backoff_base)
+        self.mac = make_mac(sc, self.streams.mac, self.n)
 
         # -- world ------------------------------------------------------------------------------
         self.positions = np.zeros((self.n, 2))
@@ -497,30 +508,10 @@ class Simulation:
                 if t >= 0]
 
     def _contend(self, intents: list[tuple[int, int, int]]) -> None:
-        """CSMA in mini-slots: each sender draws a backoff slot; slot by slot, in slot order, the
-        slot's senders sense the channel (floor, jammers and the transmissions started in earlier
-        slots) and transmit if it is clear, else defer to the next step. Same-slot senders sense
-        before any of them starts: they collide, as in CSMA. The slots are resolved here in one
-        call, with no SimPy event each: no other process acts between them."""
+        """Open the step's channel and let the MAC (``mac.kind``, radio.mac) start the intents it
+        admits; CSMA by default."""
         self._step_channel = ch = self.channel.begin_step(self.streams.radio, self.active_jammers)
-        self._started = started = []
-        if not intents:
-            return
-        cw = self.cw
-        slots = self._slots.draw([cw[i[0]] for i in intents])
-        groups: dict[int, list[tuple[int, int, int]]] = {}
-        for s, it in zip(slots, intents):
-            groups.setdefault(s, []).append(it)
-        for s in sorted(groups):
-            group = groups[s]
-            clear = [ch.clear_to_send(g[0]) for g in group]
-            for g, ok in zip(group, clear):
-                if ok:
-                    ch.start(g[0], g[1])
-                    started.append(g)
-                    cw[g[0]] = self.backoff_base
-                else:
-                    cw[g[0]] = min(cw[g[0]] * 2, 4 * self.backoff_base)
+        self._started = self.mac.contend(ch, intents, self.traffic.now) if intents else []
 
     def _receive(self, intents) -> None:
         ch = self._step_channel
