@@ -20,11 +20,12 @@ for _name, _cls in (("mb1", MB1), ("mb2", MB2), ("mb3", MB3)):
 register_controller("rand", RandomController)
 
 
-def _rhgn(ctx):
-    # Imported on use: the rhgn package and its model are needed only by this controller.
+def rhgn_controller(ctx):
+    """The R-HGN controller (entry point ``rhgn`` of desim.controllers). Imported on use: the
+    rhgn package and its model are needed only by this controller."""
     from .rhgn_controller import RHGNController
 
     return RHGNController(ctx)
 
 
-register_controller("rhgn", _rhgn)
+register_controller("rhgn", rhgn_controller)

@@ -6,12 +6,13 @@ from typing import Any
 
 import numpy as np
 
-from desim.behaviour import ControllerContext, Decision, behaviour_class
+from desim.behaviour import ControllerContext, Decision, behaviour_numbers, make_behaviour
 from desim.sensing import Observation
 
 __all__ = ["FixedController", "RandomController", "BEHAVIOUR_NAMES"]
 
-#: Behaviour number → registered name.
+#: Behaviour number → name of the built-in behaviours (`desim.behaviour.behaviour_numbers`
+#: gives every registered one, plug-ins included).
 BEHAVIOUR_NAMES = {1: "mb1", 2: "mb2", 3: "mb3"}
 
 
@@ -20,7 +21,7 @@ class FixedController:
 
     def __init__(self, ctx: ControllerContext, behaviour: str, name: str | None = None) -> None:
         self.name = name or behaviour
-        self.behaviour = behaviour_class(behaviour)(ctx.n_agents, ctx.rng, dt=ctx.dt)
+        self.behaviour = make_behaviour(behaviour, ctx)
         self.n = ctx.n_agents
         self.active = np.full(self.n, self.behaviour.number, np.int8)
         self.selected = np.zeros(self.n, bool)
@@ -49,8 +50,13 @@ class FixedController:
 
 
 class RandomController(FixedController):
-    """Rand(MB): one MB drawn for the whole swarm at the start (behaviour stream), kept."""
+    """Rand(MB): one MB drawn for the whole swarm at the start (behaviour stream), kept.
+
+    The draw is uniform over every registered behaviour, in order of behaviour number (with the
+    built-in three, ``integers(0, 3)`` picks MB-1, MB-2 or MB-3; an installed MB-4 joins them)."""
 
     def __init__(self, ctx: ControllerContext) -> None:
-        choice = int(ctx.rng.integers(1, 4))
-        super().__init__(ctx, BEHAVIOUR_NAMES[choice], name="rand")
+        numbers = behaviour_numbers()
+        order = sorted(numbers)
+        choice = order[int(ctx.rng.integers(0, len(order)))]
+        super().__init__(ctx, numbers[choice], name="rand")

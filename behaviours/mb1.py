@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from desim.behaviour import Decision
+from desim.behaviour import Decision, parameter_objects
 from desim.sensing import Observation
 
 from .spacing import SpacingParams, spacing_velocity, wall_repulsion
@@ -21,11 +21,13 @@ class MB1:
     """
 
     number = 1
+    #: The parameter dataclasses a scenario sets through ``behaviours.mb1.<key>``.
+    parameter_classes = (SpacingParams,)
 
     def __init__(self, n_agents: int, rng: np.random.Generator, dt: float = 0.1,
-                 params: SpacingParams | None = None) -> None:
+                 params: SpacingParams | None = None, overrides: dict | None = None) -> None:
         self.dt = dt
-        self.params = params or SpacingParams()
+        self.params = params or parameter_objects(self.parameter_classes, overrides)[0]
 
     def decide(self, obs: Observation, agents: np.ndarray) -> Decision:
         v = spacing_velocity(obs, agents, self.params, self.dt)

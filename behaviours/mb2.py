@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ._kernels import mb2_steer
-from desim.behaviour import Decision
+from desim.behaviour import Decision, parameter_objects
 from desim.sensing import Observation
 
 from .spacing import SpacingParams, spacing_velocity
@@ -13,6 +15,7 @@ from .spacing import SpacingParams, spacing_velocity
 __all__ = ["MB2", "MB2Params"]
 
 
+@dataclass(frozen=True)
 class MB2Params:
     """Calibrated constants of MB-2 (docs/behaviours.md, "Calibrated constants", gives the reasons).
 
@@ -25,11 +28,9 @@ class MB2Params:
         rule so an agent leaves a wall once the wall is no longer between it and its goal.
     """
 
-    def __init__(self, keep_m: float = 2.0, radial_gain: float = 1.0,
-                 release_cos: float = -0.3) -> None:
-        self.keep_m = keep_m
-        self.radial_gain = radial_gain
-        self.release_cos = release_cos
+    keep_m: float = 2.0
+    radial_gain: float = 1.0
+    release_cos: float = -0.3
 
 
 class MB2:
@@ -49,12 +50,16 @@ class MB2:
     """
 
     number = 2
+    #: The parameter dataclasses a scenario sets through ``behaviours.mb2.<key>``.
+    parameter_classes = (MB2Params, SpacingParams)
 
     def __init__(self, n_agents: int, rng: np.random.Generator, dt: float = 0.1,
-                 params: MB2Params | None = None, spacing: SpacingParams | None = None) -> None:
+                 params: MB2Params | None = None, spacing: SpacingParams | None = None,
+                 overrides: dict | None = None) -> None:
         self.dt = dt
-        self.p = params or MB2Params()
-        self.spacing = spacing or SpacingParams()
+        mine, space = parameter_objects(self.parameter_classes, overrides)
+        self.p = params or mine
+        self.spacing = spacing or space
         self.orbit = np.zeros(n_agents, np.int8)
         self.orbit_dist = np.full(n_agents, np.inf)
         self.last_pos = np.full((n_agents, 2), np.nan)

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ._kernels import mb3_step
-from desim.behaviour import Decision
+from desim.behaviour import Decision, parameter_objects
 from desim.sensing import Observation
 
 from .spacing import SpacingParams, spacing_velocity, wall_repulsion
@@ -13,6 +15,7 @@ from .spacing import SpacingParams, spacing_velocity, wall_repulsion
 __all__ = ["MB3", "MB3Params"]
 
 
+@dataclass(frozen=True)
 class MB3Params:
     """Calibrated constants of MB-3 (docs/behaviours.md, "Calibrated constants", gives the reasons).
 
@@ -30,12 +33,10 @@ class MB3Params:
         step, a collision is not, so only runs of busy steps give false positives.
     """
 
-    def __init__(self, detect_margin_db: float = 3.0, memory_steps: int = 500,
-                 retreat: float = 1.0, persist_steps: int = 50) -> None:
-        self.detect_margin_db = detect_margin_db
-        self.memory_steps = memory_steps
-        self.retreat = retreat
-        self.persist_steps = persist_steps
+    detect_margin_db: float = 3.0
+    memory_steps: int = 500
+    retreat: float = 1.0
+    persist_steps: int = 50
 
 
 class MB3:
@@ -48,12 +49,16 @@ class MB3:
     """
 
     number = 3
+    #: The parameter dataclasses a scenario sets through ``behaviours.mb3.<key>``.
+    parameter_classes = (MB3Params, SpacingParams)
 
     def __init__(self, n_agents: int, rng: np.random.Generator, dt: float = 0.1,
-                 params: MB3Params | None = None, spacing: SpacingParams | None = None) -> None:
+                 params: MB3Params | None = None, spacing: SpacingParams | None = None,
+                 overrides: dict | None = None) -> None:
         self.dt = dt
-        self.p = params or MB3Params()
-        self.spacing = spacing or SpacingParams()
+        mine, space = parameter_objects(self.parameter_classes, overrides)
+        self.p = params or mine
+        self.spacing = spacing or space
         self.last_detect = np.full(n_agents, -10**9, np.int64)
         self.streak = np.zeros(n_agents, np.int64)
         self.avoid_dir = np.zeros((n_agents, 2))

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from desim.behaviour import ControllerContext, Decision, behaviour_class
+from desim.behaviour import ControllerContext, Decision, behaviour_numbers, make_behaviour
 from desim.errors import DesimError
 from desim.patterns import PatternBuilder
 from desim.sensing import Observation
@@ -32,7 +32,7 @@ def read_behaviour_map(model_path: str) -> dict[str, int]:
     """The environment → behaviour map beside a model (``<model>.map.json``), else the paper's.
 
     The file must hold ``{"map": {label: n}}`` with each n a behaviour number of
-    `BEHAVIOUR_NAMES`; anything else is a one-line DesimError naming the file and the key.
+    a registered behaviour (`desim.behaviour.behaviour_numbers`); anything else is a one-line DesimError naming the file and the key.
     """
     side = os.path.splitext(model_path)[0] + ".map.json"
     if not os.path.exists(side):
@@ -42,7 +42,8 @@ def read_behaviour_map(model_path: str) -> dict[str, int]:
             data = json.load(fh)
     except (OSError, ValueError) as err:
         raise DesimError(f"{side}: not a behaviour map ({' '.join(str(err).split())})") from None
-    known = ", ".join(str(n) for n in sorted(BEHAVIOUR_NAMES))
+    numbers = behaviour_numbers()
+    known = ", ".join(str(n) for n in sorted(numbers))
     if not isinstance(data, dict) or not isinstance(data.get("map"), dict) or not data["map"]:
         got = "no map key" if not isinstance(data, dict) or "map" not in data else \
             f"got {json.dumps(data['map'])[:40]}"
@@ -50,7 +51,7 @@ def read_behaviour_map(model_path: str) -> dict[str, int]:
                          f"number ({known}), {got}")
     out: dict[str, int] = {}
     for label, number in data["map"].items():
-        if isinstance(number, bool) or not isinstance(number, int) or number not in BEHAVIOUR_NAMES:
+        if isinstance(number, bool) or not isinstance(number, int) or number not in numbers:
             raise DesimError(f"{side}: map.{label}: must be a behaviour number ({known}), "
                              f"got {json.dumps(number)[:40]}")
         out[str(label)] = number
@@ -103,8 +104,8 @@ class RHGNController:
         first = _NUMBER[opts.get("initial_behaviour") or "mb1"]
         self.active = np.full(n, first, np.int8)
         self.selected = np.zeros(n, bool)
-        self.behaviours = {num: behaviour_class(name)(n, ctx.rng, dt=ctx.dt)
-                           for num, name in BEHAVIOUR_NAMES.items()}
+        self.behaviours = {num: make_behaviour(name, ctx)
+                           for num, name in sorted(behaviour_numbers().items())}
         self.builder = PatternBuilder(n)
         k = len(self.labels)
         self.sum = np.zeros((n, k))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from desim._kernels import spacing_targets
@@ -10,6 +12,7 @@ from desim.sensing import Observation
 __all__ = ["SpacingParams", "spacing_velocity", "wall_repulsion", "toward"]
 
 
+@dataclass(frozen=True)
 class SpacingParams:
     """Calibrated constants of the spacing force (docs/behaviours.md, "Calibrated constants", gives the reasons).
 
@@ -19,9 +22,8 @@ class SpacingParams:
         the LIDAR range.
     """
 
-    def __init__(self, separation_m: float = 2.0, wall_gain: float = 0.8) -> None:
-        self.separation_m = separation_m
-        self.wall_gain = wall_gain
+    separation_m: float = 2.0
+    wall_gain: float = 0.8
 
 
 def toward(pos: np.ndarray, target: np.ndarray, max_speed: float, dt: float) -> np.ndarray:

@@ -11,14 +11,14 @@ from typing import Any
 
 from .errors import DesimError
 
-__all__ = ["DesimError", "RunResult", "load_scenario", "read_run", "run", "sweep", "version",
-           "write_run"]
+__all__ = ["DesimError", "RunResult", "Simulation", "load_scenario", "read_run", "run", "sweep",
+           "version", "write_run"]
 
 # Public names resolved on first use: `python -m desim validate` need not import pandas,
 # scipy and networkx, which the runner and results modules pull in.
 _LAZY = {
     "RunResult": "results", "read_run": "results", "write_run": "results",
-    "run": "runner", "version": "runner", "load_scenario": "scenario", "sweep": "sweep",
+    "run": "runner", "version": "runner", "Simulation": "simulation", "load_scenario": "scenario", "sweep": "sweep",
 }
 
 

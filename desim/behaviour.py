@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import typing
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable, Protocol
 
 import numpy as np
@@ -14,8 +15,9 @@ if TYPE_CHECKING:
 
 __all__ = [
     "NO_TX", "Behaviour", "Controller", "ControllerContext", "Decision",
-    "controller_names", "make_controller", "register_behaviour", "register_controller",
-    "behaviour_class",
+    "behaviour_class", "behaviour_names", "behaviour_numbers", "behaviour_parameters",
+    "check_controller", "controller_names", "known_controllers", "make_behaviour",
+    "make_controller", "parameter_objects", "register_behaviour", "register_controller",
 ]
 
 #: ``Decision.target`` value of an agent that sends nothing this step.
@@ -64,6 +66,8 @@ class ControllerContext:
     labels: list[str]                 # environment labels a predicting controller chooses from
     scenario_dir: str | None = None   # for resolving relative model paths
     dt: float = 0.1                   # step length, s
+    # the scenario's ``behaviours`` section: {behaviour name: {parameter: value}}
+    behaviour_params: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 class Controller(Protocol):
@@ -105,9 +109,31 @@ def register_controller(name: str, factory: Callable[[ControllerContext], Contro
     _CONTROLLERS[name] = factory
 
 
+_LOADED: list[bool] = []
+
+
 def _load_builtin() -> None:
-    # Imported on first use, never at import time: desim does not depend on behaviours.
-    import behaviours  # noqa: F401
+    """Register the built-in behaviours and controllers (the ``behaviours`` package) and every
+    plug-in of the entry-point groups ``desim.behaviours`` and ``desim.controllers``. Imported
+    on first use, never at import time: desim does not depend on behaviours."""
+    if _LOADED:
+        return
+    _LOADED.append(True)
+    import behaviours  # noqa: F401 - registers mb1..mb3, rand and rhgn
+
+    from desim import registry
+
+    for name in registry.names("desim.behaviours"):
+        if name not in _BEHAVIOURS:
+            cls = registry.load("desim.behaviours", name)
+            register_behaviour(name, cls)
+            if name not in _CONTROLLERS:
+                from behaviours.controllers import FixedController
+
+                register_controller(name, lambda ctx, _n=name: FixedController(ctx, _n))
+    for name in registry.names("desim.controllers"):
+        if name not in _CONTROLLERS:
+            register_controller(name, registry.load("desim.controllers", name))
 
 
 def behaviour_class(name: str) -> Callable[..., Behaviour]:
@@ -120,14 +146,76 @@ def behaviour_class(name: str) -> Callable[..., Behaviour]:
         ) from None
 
 
-#: The controllers desim ships (behaviours/): known without importing them, so validating a
-#: file stays fast. A controller registered with `register_controller` is known as well.
-BUILTIN_CONTROLLERS = ("mb1", "mb2", "mb3", "rand", "rhgn")
+def behaviour_names() -> list[str]:
+    """Registered behaviour names (built-ins and plug-ins), from package metadata: nothing is
+    imported. Each is also a controller that runs it for the whole run."""
+    from desim import registry
+
+    return sorted(set(registry.names("desim.behaviours")) | set(_BEHAVIOURS))
+
+
+def behaviour_numbers() -> dict[int, str]:
+    """Behaviour number (as traces record it) -> name, of every registered behaviour."""
+    _load_builtin()
+    return {int(cls.number): name for name, cls in sorted(_BEHAVIOURS.items())}
+
+
+def behaviour_parameters(name: str) -> dict[str, tuple[type, Any]]:
+    """The parameters a scenario may set for behaviour ``name`` (``behaviours.<name>.<key>``):
+    {key: (type, default)}, from the fields of the dataclasses its class lists in
+    ``parameter_classes``."""
+    import dataclasses
+
+    cls = behaviour_class(name)
+    out: dict[str, tuple[type, Any]] = {}
+    for pc in getattr(cls, "parameter_classes", ()):
+        hints = typing.get_type_hints(pc)
+        for f in dataclasses.fields(pc):
+            out[f.name] = (hints.get(f.name, float), f.default)
+    return out
+
+
+def make_behaviour(name: str, ctx: ControllerContext) -> Behaviour:
+    """Behaviour ``name`` for this run, with the scenario's parameters for it applied."""
+    cls = behaviour_class(name)
+    overrides = dict(ctx.behaviour_params.get(name) or {})
+    if overrides:
+        return cls(ctx.n_agents, ctx.rng, dt=ctx.dt, overrides=overrides)
+    return cls(ctx.n_agents, ctx.rng, dt=ctx.dt)
+
+
+def parameter_objects(classes: tuple[type, ...], overrides: dict[str, Any] | None) -> list[Any]:
+    """One instance of each parameter dataclass, defaults replaced by ``overrides`` (keys of any
+    of them; a key no class has is a DesimError)."""
+    import dataclasses
+
+    rest = dict(overrides or {})
+    out = []
+    for pc in classes:
+        hints = typing.get_type_hints(pc)
+        mine = {f.name: rest.pop(f.name) for f in dataclasses.fields(pc) if f.name in rest}
+        # A scenario's numbers arrive as floats; integer parameters get ints (5e2 -> 500).
+        mine = {k: int(v) if hints.get(k) is int else float(v) if hints.get(k) is float else v
+                for k, v in mine.items()}
+        out.append(pc(**mine))
+    if rest:
+        raise DesimError(f"behaviours: unknown parameter(s) {', '.join(sorted(rest))}")
+    return out
+
+
+def known_controllers() -> list[str]:
+    """Every controller name: the registered behaviours (each a fixed controller), the
+    registered controllers (entry points desim.behaviours and desim.controllers, read from
+    package metadata without importing them) and any registered with `register_controller`."""
+    from desim import registry
+
+    return sorted(set(registry.names("desim.behaviours")) | set(registry.names("desim.controllers"))
+                  | set(_CONTROLLERS))
 
 
 def check_controller(name: str) -> str | None:
     """None if ``name`` is a known controller, else the rule it breaks (with a did-you-mean)."""
-    known = sorted(set(BUILTIN_CONTROLLERS) | set(_CONTROLLERS))
+    known = known_controllers()
     if name in known:
         return None
     import difflib

@@ -27,6 +27,15 @@ BUILTIN: dict[str, dict[str, str]] = {
         "free_space": "radio.propagation:free_space_from",
         "two_ray_ground": "radio.propagation:two_ray_ground_from",
     },
+    "desim.behaviours": {
+        "mb1": "behaviours.mb1:MB1",
+        "mb2": "behaviours.mb2:MB2",
+        "mb3": "behaviours.mb3:MB3",
+    },
+    "desim.controllers": {
+        "rand": "behaviours.controllers:RandomController",
+        "rhgn": "behaviours:rhgn_controller",
+    },
     "desim.mac": {
         "csma": "radio.mac:csma_from",
         "aloha": "radio.mac:aloha_from",

@@ -485,12 +485,17 @@ class Scenario(_Frozen):
     controller: Annotated[str, Field(min_length=1), AfterValidator(_known_controller)] = "mb1"
     rhgn: RhgnSettings = RhgnSettings()
     mac: MacSettings = MacSettings()
+    # {behaviour name: {parameter: number}}: the behaviours' calibrated constants, checked
+    # against each behaviour's parameter dataclasses (desim.behaviour.behaviour_parameters)
+    behaviours: dict[str, dict[str, _Num]] = {}
 
     @model_serializer(mode="wrap")
     def _drop_default_mac(self, handler: Any) -> dict[str, Any]:
+        # Sections at their defaults stay out of the canonical form (and the hash).
         out = handler(self)
-        if out.get("mac") == {}:
-            out.pop("mac")
+        for key in ("mac", "behaviours"):
+            if out.get(key) == {}:
+                out.pop(key)
         return out
 
     @model_validator(mode="after")
@@ -560,10 +565,40 @@ class Scenario(_Frozen):
 # --------------------------------------------------------------------------------------------
 
 
+def _behaviours_problem(sc: Scenario) -> tuple[str, str] | None:
+    """The first bad ``behaviours.<name>.<key>``: an unknown behaviour or parameter (with a
+    did-you-mean), or a fractional value for an integer parameter."""
+    if not sc.behaviours:
+        return None
+    from desim.behaviour import behaviour_names, behaviour_parameters
+
+    names = behaviour_names()
+    for name, values in sc.behaviours.items():
+        where = f"behaviours{_key_piece(name)}"
+        if name not in names:
+            guess = _did_you_mean_word(name, names)
+            hint = f" (did you mean {guess!r}?)" if guess else ""
+            return where, f"{name!r} is not a behaviour{hint}; known: {', '.join(names)}"
+        params = behaviour_parameters(name)
+        for key, value in values.items():
+            if key not in params:
+                guess = _did_you_mean_word(key, list(params))
+                hint = f"did you mean {guess!r}?" if guess else f"allowed: {', '.join(params)}"
+                return f"{where}{_key_piece(key)}", f"unknown parameter of {name} ({hint})"
+            kind = params[key][0]
+            if kind is int and not float(value).is_integer():
+                return f"{where}{_key_piece(key)}", f"must be an integer, got {_num(value)}"
+    return None
+
+
 def _first_problem(sc: Scenario) -> tuple[str, str] | None:
     """The first broken cross-reference or geometric rule as (key path, rule), or None."""
     a = sc.arena
     where = f"(x 0..{_num(a.width)}, y 0..{_num(a.height)} m)"
+
+    problem = _behaviours_problem(sc)
+    if problem is not None:
+        return problem
 
     seen: dict[str, int] = {}
     for i, n in enumerate(sc.nodes):

@@ -265,7 +265,8 @@ class Simulation:
         if getattr(sc, "rhgn", None) is not None:
             options = sc.rhgn.model_dump() if hasattr(sc.rhgn, "model_dump") else dict(sc.rhgn)
         ctx = ControllerContext(n_agents=A, rng=self.streams.behaviour, options=options,
-                                labels=labels, scenario_dir=scenario_dir, dt=self.dt)
+                                labels=labels, scenario_dir=scenario_dir, dt=self.dt,
+                                behaviour_params={k: dict(v) for k, v in sc.behaviours.items()})
         self.controller = make_controller(controller, ctx)
 
         # -- outputs ----------------------------------------------------------------------------
