@@ -72,6 +72,23 @@ def _add_run(p: argparse.ArgumentParser) -> None:
                    help="record agent traces every N steps (selections always; default 1)")
     p.add_argument("--no-early-stop", action="store_true",
                    help="run all T steps even when every packet is home")
+    _add_record(p)
+
+
+def _add_record(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--record", action="append", default=[], metavar="NAME",
+                   help="also write NAME.parquet from a registered recorder (e.g. degree; "
+                        "entry-point group desim.recorders); may be repeated")
+
+
+def _check_record(names: list[str]) -> tuple[str, ...]:
+    from desim import registry
+
+    known = registry.names("desim.recorders")
+    for n in names:
+        if n not in known:
+            raise DesimError(f"--record: {n!r} is not a registered recorder; known: {', '.join(known)}")
+    return tuple(dict.fromkeys(names))
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -83,6 +100,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from desim.seeds import check_seed
 
     check_seed(args.seed, "--seed")
+    record = _check_record(args.record)
     if args.steps is not None and not 1 <= args.steps <= MAX_STEPS:
         raise DesimError(f"--steps: {args.steps} must be 1..{MAX_STEPS:,}")
     if args.trace_every < 1:
@@ -123,7 +141,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         result = run(scenario, args.controller, args.seed, steps=args.steps, debug=args.debug,
                      trace_every=args.trace_every, record_patterns=args.record_patterns,
                      early_stop=not args.no_early_stop, progress=progress,
-                     scenario_dir=os.path.dirname(os.path.abspath(args.file)))
+                     scenario_dir=os.path.dirname(os.path.abspath(args.file)), recorders=list(record))
     finally:
         if bar is not None:
             bar.close()
@@ -161,6 +179,7 @@ def _add_sweep(p: argparse.ArgumentParser) -> None:
                         "study; the runs are the same runs the full study makes, so a later full "
                         "sweep into the same directory skips them)")
     _add_directory_options(p)
+    _add_record(p)
 
 
 def _add_directory_options(p: argparse.ArgumentParser) -> None:
@@ -236,7 +255,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         specs = [sp for sp in specs if sp.seed in keep]
     out = args.out or str(default_out(study))
     client = _client(args.scheduler) if args.scheduler else None
-    options = RunOptions(debug=args.debug, trace_every=args.trace_every, record_patterns=args.record_patterns)
+    options = RunOptions(debug=args.debug, trace_every=args.trace_every, record_patterns=args.record_patterns,
+                         record=_check_record(args.record))
     interrupted = terminated = False
     _on_sigterm()
     try:

@@ -36,6 +36,9 @@ BUILTIN: dict[str, dict[str, str]] = {
         "rand": "behaviours.controllers:RandomController",
         "rhgn": "behaviours:rhgn_controller",
     },
+    "desim.recorders": {
+        "degree": "desim.recorders:degree_recorder",
+    },
     "desim.mac": {
         "csma": "radio.mac:csma_from",
         "aloha": "radio.mac:aloha_from",

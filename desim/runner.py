@@ -69,13 +69,17 @@ def run(
     grid: dict | None = None,
     progress: Callable[[int, int], None] | None = None,
     scenario_dir: str | None = None,
+    recorders: list | tuple = (),
 ) -> RunResult:
     """Run ``scenario`` (a `Scenario` or a path to a YAML file) and return its `RunResult`.
 
     ``controller`` defaults to the scenario's ``controller`` key. Same scenario, controller and
     seed give identical results. ``record_patterns`` stores every agent's 49-component pattern
     every step in ``result.patterns``. ``scenario_dir`` resolves a relative ``rhgn.model``
-    (default: the scenario file's directory when ``scenario`` is a path).
+    (default: the scenario file's directory when ``scenario`` is a path). ``grid``: dotted-key
+    overrides (``{"radio.model": "free_space"}``), applied to the scenario and recorded in the
+    summary. ``recorders``: objects of desim.recorders.Recorder (or names of registered ones)
+    whose frames join ``result.traces`` (``<name>.parquet`` when written).
     """
     from .behaviour import check_controller
     from .errors import DesimError
@@ -88,6 +92,11 @@ def run(
         source = os.fspath(scenario)
         scenario_dir = os.path.dirname(os.path.abspath(scenario))
         scenario = load_scenario(scenario)
+    if grid:
+        from .study import apply_overrides
+
+        data = apply_overrides(scenario_to_dict(scenario), dict(grid), source)
+        scenario = parse_scenario(data, source=source)
     if steps is not None:
         if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_STEPS:
             raise DesimError(f"steps: {steps!r} must be an integer 1..{MAX_STEPS:,}")
@@ -102,6 +111,15 @@ def run(
         raise DesimError(f"controller: {problem}")
     observers = []
     recorder = None
+    if any(isinstance(r, str) for r in recorders):
+        from .recorders import make_recorders
+
+        recorders = [*(r for r in recorders if not isinstance(r, str)),
+                     *make_recorders([r for r in recorders if isinstance(r, str)])]
+    for r in recorders:
+        if getattr(r, "name", None) in ("agents", "steps", "summary", "scenario", "patterns"):
+            raise DesimError(f"recorders: {r.name!r} is the name of a file desim writes itself")
+        observers.append(r.on_step)
     if record_patterns:
         from .patterns import PatternRecorder
 
@@ -145,4 +163,8 @@ def run(
         "early_stop": bool(early_stop),
     }
     traces = {"agents": sim.trace.frame(list(sim.controller.labels)), "steps": sim.links.frame()}
+    for r in recorders:
+        frame = r.frame()
+        if frame is not None:
+            traces[r.name] = frame
     return RunResult(summary, traces, scenario_to_dict(scenario), recorder)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
@@ -135,6 +136,24 @@ def check_memory(sc: Any, steps: int, trace_every: int = 1) -> None:
             f"{need / 2**30:.1f} GiB and this machine has {have / 2**30:.1f} GiB available "
             "(estimate; fewer agents or steps, or --trace-every N, use less; "
             "docs/scenario-reference.md#limits)")
+
+
+@dataclass(frozen=True)
+class SimState:
+    """`Simulation.state`: where a run is. Positions in metres; ``behaviour`` the active
+    behaviour number of each agent; ``buffer_fill`` packets each agent holds."""
+
+    step: int
+    stage: int
+    positions: np.ndarray        # (A, 2) agents
+    node_positions: np.ndarray   # (N, 2) network nodes
+    behaviour: np.ndarray        # (A,) int8
+    buffer_fill: np.ndarray      # (A,) int
+    delivered: int
+    acknowledged: int
+    packets: int
+    finished: bool
+    completed_step: int | None
 
 
 class Simulation:
@@ -664,9 +683,50 @@ class Simulation:
                         f"destination has room (livelock, DESIGN §4.6)")
 
     # -- running --------------------------------------------------------------------------------
-    def run(self) -> "Simulation":
-        """Run to completion or T. Cost per step O(A·n) plus the radio's per-link work."""
+    def run(self, until: int | None = None) -> "Simulation":
+        """Run to completion or T; with ``until``, only up to step ``until`` (steps
+        0..until−1 simulated), so a notebook can step a run, look at `state`, and go on with
+        another ``run(until=...)`` or ``run()``. A run stepped in parts gives exactly the
+        results of one run. Cost per step O(A·n) plus the radio's per-link work."""
         t0 = time.perf_counter()
-        self.env.run(until=self._finished)
-        self.wall_seconds = time.perf_counter() - t0
+        if not self.finished:
+            if until is None:
+                self.env.run(until=self._finished)
+                self._done = True
+            else:
+                if isinstance(until, bool) or not isinstance(until, int) or until < 0:
+                    raise DesimError(f"until: {until!r} must be a step >= 0")
+                target = min(int(until), self.T)
+                if target > self.env.now:
+                    self.env.run(until=target)
+                # Ended within the part just run: every event before `target` is processed,
+                # the steps process's bookkeeping of the end included.
+                self._done = bool(self._finished.triggered)
+        self.wall_seconds = getattr(self, "wall_seconds", 0.0) + time.perf_counter() - t0
         return self
+
+    @property
+    def finished(self) -> bool:
+        """True once the run has ended (completion, or T)."""
+        return bool(getattr(self, "_done", False))
+
+    @property
+    def state(self) -> "SimState":
+        """A read-only snapshot of the run now (arrays are copies marked read-only)."""
+        def frozen(a: np.ndarray) -> np.ndarray:
+            out = np.array(a, copy=True)
+            out.setflags(write=False)
+            return out
+
+        tr = self.traffic
+        return SimState(
+            step=int(min(self.env.now, self.T)) if not self.finished else int(self.end_step or self.T),
+            stage=int(max(self.stage, 0)),
+            positions=frozen(self.positions[: self.A]),
+            node_positions=frozen(self.positions[self.A:]),
+            behaviour=frozen(self.controller.active),
+            buffer_fill=frozen(tr.fill[: self.A]),
+            delivered=int(tr.delivered_data), acknowledged=int(tr.delivered_acks),
+            packets=int(self.total_packets), finished=self.finished,
+            completed_step=self.completed_step,
+        )

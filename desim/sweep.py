@@ -77,11 +77,14 @@ class RunOptions:
     debug: check packet conservation every step (slower).
     trace_every: record agent traces every N steps (selections always).
     record_patterns: store every agent's 49-component pattern every step (patterns.npz).
+    record: names of registered recorders (entry-point group desim.recorders) whose frames each
+        run writes as ``<name>.parquet``.
     """
 
     debug: bool = False
     trace_every: int = 1
     record_patterns: bool = False
+    record: tuple[str, ...] = ()   # registered recorders (desim.recorders), by name
 
     def __post_init__(self) -> None:
         if isinstance(self.trace_every, bool) or not isinstance(self.trace_every, int) or self.trace_every < 1:
@@ -186,7 +189,7 @@ def _execute(task: _Task) -> RunOutcome:
         result = run(scenario, task.controller, task.seed, grid=task.grid, debug=task.options.debug,
                      trace_every=task.options.trace_every,
                      record_patterns=task.options.record_patterns,
-                     scenario_dir=task.scenario_dir)
+                     scenario_dir=task.scenario_dir, recorders=list(task.options.record))
         write_run(result, task.runs_dir, name=task.run_id)
     except Exception as exc:  # noqa: BLE001 - any failure of one run is recorded, the sweep goes on
         message = _one_line(exc)
