@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import re
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +39,7 @@ _SUMMARY_KEYS = frozenset({
 #: starts with one of these (guards against extra bookkeeping columns a summary writer may add).
 _SCENARIO_KEYS = frozenset({
     "name", "label", "description", "steps", "step_seconds", "arena", "radio", "swarm", "nodes",
-    "walls", "jammers", "node_speed", "stages", "controller",
+    "walls", "jammers", "node_speed", "stages", "controller", "mac", "behaviours", "rhgn",
 })
 #: The paper's order: MB-1, MB-2, MB-3, R-HGN, Rand(MB); other controllers follow alphabetically.
 _CONTROLLER_ORDER = ("mb1", "mb2", "mb3", "rhgn", "rand")
@@ -68,6 +68,12 @@ class Experiment:
     failed: pd.DataFrame
     grid_keys: tuple[str, ...]
     source: str
+    #: grid keys with more than one value among the runs: the study's axes. A run's
+    #: `environment` names its grid point on these (`2.3 · jammers[0].power_dbm=3`), so no
+    #: statistic pools grid points; `base_environment` is the label (or name) alone.
+    grid_axes: tuple[str, ...] = ()
+    #: grid keys with a single value among the runs: fixed settings (e.g. sweep --steps), not axes
+    fixed_settings: dict[str, Any] = field(default_factory=dict)
 
     @property
     def environments(self) -> list[Environment]:
@@ -254,6 +260,13 @@ def load_experiment(results_dir: str | Path) -> Experiment:
     if "completed" in runs.columns:
         runs["completed"] = runs["completed"].astype(bool)
     grid_keys = tuple(c for c in runs.columns if _is_grid_key(c) and runs[c].notna().any())
+    axes = tuple(k for k in grid_keys if runs[k].dropna().map(_cell).nunique() > 1)
+    fixed = {k: runs[k].dropna().iloc[0] for k in grid_keys if k not in axes}
+    runs["base_environment"] = runs["environment"]
+    if axes:
+        runs["environment"] = [
+            env + "".join(f" · {k}={_cell(row[k])}" for k in axes if not _is_null(row[k]))
+            for env, (_, row) in zip(runs["base_environment"], runs[list(axes)].iterrows())]
     fail = pd.DataFrame([{
         "run_id": f.get("run_id") or _safe_run_id(f),
         "environment": _environment(f.get("label"), f.get("scenario")),
@@ -261,7 +274,14 @@ def load_experiment(results_dir: str | Path) -> Experiment:
         "error": str(f.get("error") or "").splitlines()[0] if f.get("error") else "",
     } for f in failed], columns=["run_id", "environment", "controller", "seed", "error"])
     return Experiment(root=root, runs=runs.reset_index(drop=True), failed=fail,
-                      grid_keys=grid_keys, source=source)
+                      grid_keys=grid_keys, source=source, grid_axes=axes, fixed_settings=fixed)
+
+
+def _cell(value: Any) -> str:
+    """A grid value as it reads in an environment's name: 3, 0.5, free_space, [1, 2]."""
+    if isinstance(value, float) and value.is_integer() and abs(value) < 1e15:
+        return str(int(value))
+    return str(value)
 
 
 def read_scenario(run_dir: str | Path) -> dict[str, Any]:

@@ -213,7 +213,13 @@ def _overview(w: _Writer, exp: Experiment) -> None:
     w.text(f"Results: {exp.root} (table from {exp.source}). {len(runs)} runs, "
            f"{len(exp.failed)} failed, {len(exp.environments)} environments, "
            f"{len(exp.controllers)} controllers. Environment = scenario label when set, else its "
-           f"name.")
+           f"name" + (f", followed by the run's grid point on the study's axes ("
+                      f"{', '.join(exp.grid_axes)}): every statistic keeps grid points apart"
+                      if exp.grid_axes else "") + ".")
+    if exp.fixed_settings:
+        fixed = ", ".join(f"{k} = {v}" for k, v in exp.fixed_settings.items())
+        w.text(f"Fixed settings (an override with one value in every run, not a study axis): "
+               f"{fixed}.")
     if len(runs):
         counts = runs.pivot_table(index="environment", columns="controller", values="fitness",
                                   aggfunc="size")
@@ -338,8 +344,16 @@ def _confusion_shown(parts: list[RunPredictions]) -> pd.DataFrame:
 def _maps(w: _Writer, runs: pd.DataFrame, scans: list[_RunScan | None]) -> None:
     w.heading("Behaviour maps")
     envs, ctls = runs["environment"].to_numpy(), runs["controller"].to_numpy()
+    # An environment (a label, at a grid point) that several scenarios share (the generated
+    # environments) gets one map per scenario, named by the scenario's name; by its content
+    # hash only where two scenarios of one name differ.
+    names = runs["scenario"].astype(str).to_numpy()
     hashes = runs["scenario_hash"].to_numpy() if "scenario_hash" in runs else [None] * len(runs)
     split = {e for e, n in pd.Series(list(hashes)).groupby(envs).nunique().items() if n > 1}
+    same_name = {(e, nm) for (e, nm), n in pd.Series(list(hashes)).groupby([envs, names]).nunique().items() if n > 1}
+    hashes = [None if envs[i] not in split else
+              (f"{names[i]}-{str(hashes[i])[:8]}" if (envs[i], names[i]) in same_name else names[i])
+              for i in range(len(runs))]
     groups: dict[tuple[str, str, str | None], list[int]] = {}
     for i, scan in enumerate(scans):
         if scan is not None and scan.selections is not None and len(scan.selections):
@@ -356,9 +370,9 @@ def _maps(w: _Writer, runs: pd.DataFrame, scans: list[_RunScan | None]) -> None:
                 scenario = read_scenario(runs.at[members[0], "run_dir"])
                 n_stages = len(scenario.get("stages") or [])
                 points = pd.concat([scans[i].selections for i in members], ignore_index=True)
-                title = f"Env {env}, {ctl}" + (f", scenario {str(h)[:8]}" if h else "")
+                title = f"Env {env}, {ctl}" + (f", scenario {h}" if h else "")
                 stages = list(range(n_stages)) if n_stages > 1 else None
-                w.figure(f"map_{env}_{ctl}" + (f"_{str(h)[:8]}" if h else ""),
+                w.figure(f"map_{env}_{ctl}" + (f"_{h}" if h else ""),
                          plot_behaviour_map(points, scenario, title, len(members), stages),
                          f"{title}: agent positions at each behaviour selection over "
                          f"{len(members)} runs ({len(points)} selections; MB-1 red, MB-2 blue, "
@@ -390,10 +404,11 @@ def _network(w: _Writer, runs: pd.DataFrame, scans: list[_RunScan | None]) -> No
 
 
 def _studies(w: _Writer, exp: Experiment, seed: int) -> None:
-    if not exp.grid_keys:
+    if not exp.grid_axes:
         return
     w.heading("Study")
-    table = study_table(exp.runs, exp.grid_keys, seed)
+    # Per axis value, pooled over the other axes (study_table groups by base_environment).
+    table = study_table(exp.runs, exp.grid_axes, seed)
     shown = table.assign(median=table["median"].map(_num),
                          ci=[f"[{_num(a)}, {_num(b)}]" for a, b in
                              zip(table["ci_low"], table["ci_high"])]).drop(
@@ -402,7 +417,7 @@ def _studies(w: _Writer, exp: Experiment, seed: int) -> None:
             f"Median fitness per grid value and controller, pooled over the other grid keys; ci = "
             f"percentile bootstrap 95% interval of the median (2000 resamples, seed {seed}).")
     for env in environment_order(table["environment"]):
-        for key in exp.grid_keys:
+        for key in exp.grid_axes:
             n = int(table.loc[(table["environment"] == env) & (table["parameter"] == key),
                               "n"].sum())
             w.figure(f"study_{env}_{key}", plot_study(table, env, key),

@@ -42,13 +42,17 @@ def study_table(runs: pd.DataFrame, grid_keys: Sequence[str], seed: int = 0,
     """Median fitness and its bootstrap 95% interval per environment, grid key, value, controller.
 
     For grid key K and value v the runs are all runs with K = v, pooled over the other grid keys'
-    values. Each cell's generator is seeded from (seed, crc32 of the cell's name), so a cell's
+    values (the environment is ``base_environment`` when the runs have it: the label without the
+    grid point). Each cell's generator is seeded from (seed, crc32 of the cell's name), so a cell's
     interval does not depend on which other cells exist. Columns: environment, parameter, value,
     controller, n, median, ci_low, ci_high.
     """
     out = []
-    for env in environment_order(runs["environment"]):
-        in_env = runs[runs["environment"] == env]
+    # A value of one key pools the other keys' values: group by the environment without its
+    # grid point (Experiment.runs' base_environment) where the table has it.
+    env_col = "base_environment" if "base_environment" in runs.columns else "environment"
+    for env in environment_order(runs[env_col]):
+        in_env = runs[runs[env_col] == env]
         for key in grid_keys:
             for value in _sorted_values(in_env[key]):
                 at = in_env[in_env[key] == value]

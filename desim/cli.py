@@ -178,6 +178,10 @@ def _add_sweep(p: argparse.ArgumentParser) -> None:
                    help="run only the first N of the study's seeds (a quick look at a large "
                         "study; the runs are the same runs the full study makes, so a later full "
                         "sweep into the same directory skips them)")
+    p.add_argument("--steps", type=int, metavar="N",
+                   help="set every scenario's time limit T to N steps (a quick try of a study "
+                        "without editing it); part of the run ids, and the report lists it as a "
+                        "fixed setting")
     _add_directory_options(p)
     _add_record(p)
 
@@ -214,6 +218,26 @@ def _directory_line(out: object, table: object) -> str:
     held = f" of {len(names)} studies ({', '.join(names)})" if len(names) > 1 else \
         f" of study {names[0]}" if names else ""
     return f"the directory holds {len(table)} runs{held}"
+
+
+def _with_steps(specs: list, steps: int) -> list:
+    """``specs`` with every scenario's ``steps`` set to ``steps``: the scenario (so its hash and
+    run id) changes, and the grid records ``steps`` so summaries and the report show it."""
+    import dataclasses
+
+    from desim.scenario import MAX_STEPS, parse_scenario, scenario_to_dict
+
+    if not 1 <= steps <= MAX_STEPS:
+        raise DesimError(f"--steps: {steps} must be 1..{MAX_STEPS:,}")
+    cache: dict[int, object] = {}
+    out = []
+    for sp in specs:
+        key = id(sp.scenario)
+        if key not in cache:
+            cache[key] = parse_scenario({**scenario_to_dict(sp.scenario), "steps": steps},
+                                        source=sp.scenario_path)
+        out.append(dataclasses.replace(sp, scenario=cache[key], grid={**sp.grid, "steps": steps}))
+    return out
 
 
 def _sweep_duration(seconds: float) -> str:
@@ -253,6 +277,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             raise DesimError(f"--seeds: {args.seeds} must be >= 1")
         keep = set(study.seeds[: args.seeds])
         specs = [sp for sp in specs if sp.seed in keep]
+    if args.steps is not None:
+        specs = _with_steps(specs, args.steps)
     out = args.out or str(default_out(study))
     client = _client(args.scheduler) if args.scheduler else None
     options = RunOptions(debug=args.debug, trace_every=args.trace_every, record_patterns=args.record_patterns,

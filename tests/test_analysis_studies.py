@@ -56,3 +56,37 @@ def test_report_draws_one_study_figure_per_key(study_dir: Path, tmp_path: Path) 
     result = report(study_dir, tmp_path / "r")
     assert {"study_1.1_jammers[0].power_dbm", "study_1.1_swarm.size"} <= set(result.figures)
     assert len(result.tables["study"]) == 7  # power 0, 5 × 2 controllers; size 8 × 2, 16 × 1
+
+
+def test_grid_points_are_their_own_environments(study_dir: Path, tmp_path: Path) -> None:
+    """Fitness, Mann-Whitney and ≥ 95% keep every grid point apart (n = 3 seeds, never the
+    12 runs of four grid points pooled), each labelled by its grid values."""
+    exp = load_experiment(study_dir)
+    assert exp.grid_axes == ("jammers[0].power_dbm", "swarm.size") and exp.fixed_settings == {}
+    assert set(exp.runs["environment"]) == {
+        "1.1 · jammers[0].power_dbm=0 · swarm.size=8", "1.1 · jammers[0].power_dbm=0 · swarm.size=16",
+        "1.1 · jammers[0].power_dbm=5 · swarm.size=8", "1.1 · jammers[0].power_dbm=5 · swarm.size=16"}
+    result = report(study_dir, tmp_path / "r")
+    fit = result.tables["fitness"]
+    row = fit[(fit["environment"] == "1.1 · jammers[0].power_dbm=5 · swarm.size=16")
+              & (fit["controller"] == "mb1")].iloc[0]
+    assert row["n"] == 3 and row["median"] == pytest.approx(-0.4)
+    mw = result.tables["mann_whitney"]
+    assert set(mw["n_reference"]) == {3}
+    # The study section still pools the other key per value (6 runs for power 0, mb1).
+    study = result.tables["study"].set_index(["parameter", "value", "controller"])
+    assert study.loc[("jammers[0].power_dbm", 0, "mb1"), "n"] == 6
+
+
+def test_a_grid_key_with_one_value_is_a_fixed_setting(tmp_path: Path) -> None:
+    for seed, f in enumerate([0.4, 0.5, 0.6]):
+        for ctl in ("mb1", "rhgn"):
+            write_run(tmp_path / "runs", "1.1", ctl, seed, f, grid={"steps": 5000})
+    write_summary_parquet(tmp_path)
+    exp = load_experiment(tmp_path)
+    assert exp.grid_axes == () and exp.fixed_settings == {"steps": 5000}
+    assert set(exp.runs["environment"]) == {"1.1"}
+    result = report(tmp_path, tmp_path / "r")
+    text = result.markdown.read_text()
+    assert "Fixed settings (an override with one value in every run, not a study axis): steps = 5000" in text
+    assert "study" not in result.tables and not any(f.startswith("study_") for f in result.figures)

@@ -1,0 +1,55 @@
+"""`desim sweep STUDY --seeds N --steps N`: a study tried small, without editing it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+from desim.cli import main
+
+ENV = {
+    "name": "q", "steps": 3000,
+    "arena": {"width": 80, "height": 40},
+    "swarm": {"size": 2, "start": {"center": [30, 20], "radius": 3}},
+    "nodes": [{"id": "source", "position": [10, 20]}, {"id": "sink", "position": [50, 20]}],
+    "jammers": [{"id": "j1", "position": [30, 32], "power_dbm": 0}],
+    "stages": [{"packets": 5, "traffic": {"source": {"out": 100}, "sink": {"in": 100}},
+                "jammers_active": ["j1"]}],
+}
+
+
+def test_steps_override_changes_run_ids_and_is_reported(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "env.yaml").write_text(yaml.safe_dump(ENV))
+    study = {"study": "q", "scenario": "env.yaml", "controllers": ["mb1"], "seeds": 3,
+             "grid": {"jammers[0].power_dbm": [0, 6]}}
+    (tmp_path / "q.yaml").write_text(yaml.safe_dump(study))
+    short, full = tmp_path / "short", tmp_path / "full"
+    assert main(["sweep", str(tmp_path / "q.yaml"), "--seeds", "2", "--steps", "120", "--out", str(short),
+                 "--workers", "1", "--no-progress"]) == 0
+    assert main(["sweep", str(tmp_path / "q.yaml"), "--seeds", "2", "--out", str(full),
+                 "--workers", "1", "--no-progress"]) == 0
+    capsys.readouterr()
+    short_ids = {p.name for p in (short / "runs").iterdir()}
+    full_ids = {p.name for p in (full / "runs").iterdir()}
+    assert len(short_ids) == len(full_ids) == 4 and not short_ids & full_ids
+    for d in (short / "runs").iterdir():
+        summary = json.loads((d / "summary.json").read_text())
+        assert summary["T"] == 120 and summary["grid"]["steps"] == 120
+        assert yaml.safe_load((d / "scenario.yaml").read_text())["steps"] == 120
+    table = pd.read_parquet(short / "summary.parquet")
+    assert set(table["grid.steps"] if "grid.steps" in table else table["steps"]) == {120}
+
+    from analysis import report
+
+    rep = report(short, tmp_path / "rep")
+    text = rep.markdown.read_text()
+    assert "Fixed settings (an override with one value in every run, not a study axis): steps = 120" in text
+    assert "q · jammers[0].power_dbm=6" in text
+    capsys.readouterr()
+    assert main(["sweep", str(tmp_path / "q.yaml"), "--steps", "0", "--out", str(short),
+                 "--no-progress"]) == 2
+    assert capsys.readouterr().err.strip() == "--steps: 0 must be 1..10,000,000"
