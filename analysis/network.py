@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -57,3 +58,107 @@ def network_table(per_run: pd.DataFrame) -> pd.DataFrame:
                         if cur["components_mean"].notna().any() else math.nan})
     return pd.DataFrame(out, columns=["environment", "controller", "runs", "connected_fraction",
                                       "hops_mean", "runs_connected", "components_mean"])
+
+
+# --------------------------------------------------------------------------------------------
+# Graph metrics from the recorded edge changes (edges.parquet), with networkx
+# --------------------------------------------------------------------------------------------
+
+#: Churn is counted per this many steps.
+CHURN_STEPS = 100
+
+
+def _pairs(scenario: dict) -> list[tuple[int, int]]:
+    """Each stage's main origin → destination as node indices (the rule the run's steps trace
+    uses: highest out %, then highest in % among the others, file order on ties)."""
+    ids = [n["id"] for n in scenario.get("nodes", [])]
+    out = []
+    for st in scenario.get("stages", []):
+        tr = st.get("traffic", {})
+        o_pct = np.array([float((tr.get(i) or {}).get("out", 0)) for i in ids])
+        i_pct = np.array([float((tr.get(i) or {}).get("in", 0)) for i in ids])
+        o = int(np.argmax(o_pct))
+        w = i_pct.copy()
+        w[o] = -1.0
+        out.append((o, int(np.argmax(w))))
+    return out
+
+
+def run_graph_metrics(edges: pd.DataFrame, steps: pd.DataFrame, n_agents: int,
+                      scenario: dict) -> dict[str, Any]:
+    """Link-graph metrics of one run, from its edge changes and its steps trace (for the stage
+    of every step), with networkx. The graph is constant between two changes, so each is
+    computed once per change and weighed by the steps it lasts.
+
+    churn_per_100: links made or broken per 100 steps.
+    algebraic_connectivity_mean: time mean of the Fiedler value (second-smallest Laplacian
+        eigenvalue, `networkx.laplacian_matrix`, numpy eigvalsh; 0 while the graph is split).
+    critical_fraction: share of steps at which some agent is a critical relay: an articulation
+        point (`networkx.articulation_points`) whose removal disconnects the stage's main origin
+        from its destination.
+    critical_steps: {agent: steps it was a critical relay}.
+    """
+    import networkx as nx
+
+    T = int(len(steps))
+    n_nodes = len(scenario.get("nodes", []))
+    pairs = _pairs(scenario)
+    stage_of = steps["stage"].to_numpy(np.int64) if "stage" in steps else np.zeros(T, np.int64)
+    g = nx.Graph()
+    g.add_nodes_from(range(n_agents + n_nodes))
+    change_steps = sorted(set(edges["step"].tolist()))
+    by_step = {s: grp for s, grp in edges.groupby("step")}
+    bounds = change_steps + [T]
+    fiedler_time = 0.0
+    critical_time = 0
+    per_agent: dict[int, int] = {}
+    for k, s in enumerate(change_steps):
+        for row in by_step[s].itertuples(index=False):
+            if row.added:
+                g.add_edge(int(row.i), int(row.j))
+            elif g.has_edge(int(row.i), int(row.j)):
+                g.remove_edge(int(row.i), int(row.j))
+        start, end = max(0, s), min(T, bounds[k + 1])
+        if end <= start:
+            continue
+        lap = nx.laplacian_matrix(g, nodelist=sorted(g.nodes())).toarray().astype(float)
+        fiedler = float(np.linalg.eigvalsh(lap)[1]) if len(lap) > 1 else 0.0
+        fiedler_time += max(fiedler, 0.0) * (end - start)
+        # Critical relays, per stage spell inside [start, end).
+        spells = np.split(np.arange(start, end), np.flatnonzero(np.diff(stage_of[start:end])) + 1)
+        cut = [v for v in nx.articulation_points(g) if v < n_agents]
+        for spell in spells:
+            st = int(stage_of[spell[0]]) if len(spell) else 0
+            if not cut or st >= len(pairs):
+                continue
+            a, b = (n_agents + pairs[st][0], n_agents + pairs[st][1])
+            if not nx.has_path(g, a, b):
+                continue
+            crit = [v for v in cut if not nx.has_path(nx.restricted_view(g, [v], []), a, b)]
+            if crit:
+                critical_time += len(spell)
+                for v in crit:
+                    per_agent[v] = per_agent.get(v, 0) + len(spell)
+    return {"churn_per_100": len(edges) * CHURN_STEPS / T if T else math.nan,
+            "algebraic_connectivity_mean": fiedler_time / T if T else math.nan,
+            "critical_fraction": critical_time / T if T else math.nan,
+            "critical_steps": per_agent}
+
+
+def graph_table(per_run: pd.DataFrame) -> pd.DataFrame:
+    """Per environment × controller: means over runs of `run_graph_metrics`' figures, and the
+    mean over runs of the longest time any one agent was a critical relay (steps)."""
+    out = []
+    for env in environment_order(per_run["environment"]):
+        in_env = per_run[per_run["environment"] == env]
+        for ctl in controller_order(in_env["controller"]):
+            cur = in_env[in_env["controller"] == ctl]
+            longest = [max(d.values(), default=0) for d in cur["critical_steps"]]
+            out.append({"environment": env, "controller": ctl, "runs": len(cur),
+                        "churn_per_100": float(cur["churn_per_100"].mean()),
+                        "algebraic_connectivity_mean": float(cur["algebraic_connectivity_mean"].mean()),
+                        "critical_fraction": float(cur["critical_fraction"].mean()),
+                        "longest_critical_steps": float(np.mean(longest))})
+    return pd.DataFrame(out, columns=["environment", "controller", "runs", "churn_per_100",
+                                      "algebraic_connectivity_mean", "critical_fraction",
+                                      "longest_critical_steps"])

@@ -17,6 +17,9 @@ from matplotlib.figure import Figure
 from analysis.accuracy import (RunPredictions, accuracy_table, confusion_table, error_rate_table,
                                plot_error_rate, run_predictions)
 from analysis.fitness import fitness_table, plot_fitness, plot_fitness_grid
+from analysis.network import graph_table, run_graph_metrics
+from analysis.packets import (RunPackets, delay_table, plot_delay_cdf, plot_delivery_rate, plot_hops,
+                              run_packets, undelivered_table)
 from analysis.loading import (AnalysisError, Experiment, controller_order, environment_order,
                               load_experiment, read_run_summary, read_scenario, read_trace)
 from analysis.maps import plot_behaviour_map, run_selections
@@ -61,6 +64,8 @@ class _RunScan:
     predictions: RunPredictions | None
     selections: pd.DataFrame | None
     network: dict[str, float] | None
+    packets: RunPackets | None = None
+    graph: dict | None = None
 
 
 def _scan_run(run_dir: str, controller: str, label: str | None) -> _RunScan:
@@ -82,10 +87,16 @@ def _scan_run(run_dir: str, controller: str, label: str | None) -> _RunScan:
             predictions = run_predictions(agents, controller, str(label), labels)
         if {"selected", "x", "y", "behaviour"} <= set(agents.column_names):
             selections = run_selections(agents)
-    steps = read_trace(run_dir, "steps", STEP_COLUMNS)
+    steps = read_trace(run_dir, "steps", list(dict.fromkeys([*STEP_COLUMNS, "stage"])))
     network = run_network(steps) if steps is not None and "connected" in steps.column_names \
         else None
-    return _RunScan(predictions, selections, network)
+    graph = None
+    edges_path = Path(run_dir) / "edges.parquet"
+    if edges_path.is_file() and steps is not None and "stage" in steps.column_names:
+        summary = read_run_summary(run_dir)
+        graph = run_graph_metrics(pd.read_parquet(edges_path), steps.to_pandas(),
+                                  int(summary.get("n_agents", 0)), read_scenario(run_dir))
+    return _RunScan(predictions, selections, network, run_packets(run_dir), graph)
 
 
 def _scan_all(runs: pd.DataFrame, workers: int) -> list[_RunScan | None]:
@@ -403,6 +414,51 @@ def _network(w: _Writer, runs: pd.DataFrame, scans: list[_RunScan | None]) -> No
             "components = connected components of agents + nodes, mean over steps and runs.")
 
 
+def _graph(w: _Writer, runs: pd.DataFrame, scans: list[_RunScan | None]) -> None:
+    rows = [{"environment": runs.at[i, "environment"], "controller": runs.at[i, "controller"],
+             **s.graph} for i, s in enumerate(scans) if s is not None and s.graph]
+    if not rows:
+        return
+    table = graph_table(pd.DataFrame(rows))
+    shown = table.assign(**{c: table[c].map(_num) for c in
+                            ("churn_per_100", "algebraic_connectivity_mean", "longest_critical_steps")},
+                         critical_fraction=table["critical_fraction"].map(_pct))
+    w.table("graph", table, shown,
+            "Link-graph metrics from the recorded link changes (edges.parquet, networkx), mean "
+            "over runs: churn = links made or broken per 100 steps; algebraic connectivity = "
+            "time mean of the Laplacian's second-smallest eigenvalue (0 while split); critical = "
+            "share of steps at which some agent is an articulation point whose loss disconnects "
+            "the stage's origin from its destination; longest critical = the longest total time "
+            "one agent of a run was such a relay (steps).")
+
+
+def _packets(w: _Writer, runs: pd.DataFrame, scans: list[_RunScan | None]) -> None:
+    packs = [s.packets if s is not None else None for s in scans]
+    if not any(p is not None for p in packs):
+        return
+    w.heading("Packets")
+    table = delay_table(runs, packs)
+    shown = table.assign(delay_median=table["delay_median"].map(_num),
+                         delay_p95=table["delay_p95"].map(_num), hops_mean=table["hops_mean"].map(_num))
+    w.table("packets", table, shown,
+            "Data packets (packets.parquet) per environment × controller over all its runs: "
+            "delivered and never delivered; end-to-end delay = delivered − created step, median "
+            "and 95th percentile (numpy linear interpolation); mean hand-overs of the delivered.")
+    for env in environment_order(table["environment"]):
+        slug = _slug(env)
+        w.figure(f"delay_cdf_{slug}", plot_delay_cdf(runs, packs, env),
+                 f"Env {env}: empirical CDF of the delivered data packets' end-to-end delay.")
+        w.figure(f"hops_{slug}", plot_hops(runs, packs, env),
+                 f"Env {env}: hop counts of the delivered data packets (share per count).")
+        w.figure(f"delivery_{slug}", plot_delivery_rate(runs, packs, env),
+                 f"Env {env}: data packets delivered per 1,000 steps, mean over runs.")
+    left = undelivered_table(runs, packs)
+    if len(left):
+        w.table("undelivered", left, left,
+                "Packets never delivered (data and acknowledgements; up to 20 per run), with the "
+                "device that held each at the end (held_by: agent index, or A + node index).")
+
+
 def _studies(w: _Writer, exp: Experiment, seed: int) -> None:
     if not exp.grid_axes:
         return
@@ -555,6 +611,8 @@ def report(results_dir: str | Path, out_dir: str | Path, reference: str | None =
         _accuracy(w, [s.predictions for s in scans if s is not None and s.predictions])
         _maps(w, runs, scans)
         _network(w, runs, scans)
+        _graph(w, runs, scans)
+        _packets(w, runs, scans)
         _studies(w, exp, seed)
         if facts is not None:
             _paper(w, exp, result.tables.get("accuracy"), facts)

@@ -76,6 +76,8 @@ def _add_run(p: argparse.ArgumentParser) -> None:
 
 
 def _add_record(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--trace-hops", action="store_true",
+                   help="also write hops.parquet: every hand-over (step, packet, from, to)")
     p.add_argument("--record", action="append", default=[], metavar="NAME",
                    help="also write NAME.parquet from a registered recorder (e.g. degree; "
                         "entry-point group desim.recorders); may be repeated")
@@ -141,7 +143,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         result = run(scenario, args.controller, args.seed, steps=args.steps, debug=args.debug,
                      trace_every=args.trace_every, record_patterns=args.record_patterns,
                      early_stop=not args.no_early_stop, progress=progress,
-                     scenario_dir=os.path.dirname(os.path.abspath(args.file)), recorders=list(record))
+                     scenario_dir=os.path.dirname(os.path.abspath(args.file)), recorders=list(record),
+                     trace_hops=args.trace_hops)
     finally:
         if bar is not None:
             bar.close()
@@ -282,7 +285,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out = args.out or str(default_out(study))
     client = _client(args.scheduler) if args.scheduler else None
     options = RunOptions(debug=args.debug, trace_every=args.trace_every, record_patterns=args.record_patterns,
-                         record=_check_record(args.record))
+                         record=_check_record(args.record), trace_hops=args.trace_hops)
     interrupted = terminated = False
     _on_sigterm()
     try:

@@ -24,6 +24,9 @@ class LinkStats:
         self._metrics: tuple[bool, int, int, int] | None = None   # connected, hops, comps, largest
         self._version = -2
         self.rows: list[tuple] = []
+        # The usable links' changes (edges.parquet): (step, i, j, added, rx_dbm at the change).
+        self._edges: set[tuple[int, int]] = set()
+        self.edge_rows: list[tuple[int, int, int, bool, float]] = []
 
     def record(self, step: int, stage: int, rx_dbm, pair: tuple[int, int],
                delivered: int, transmissions: int, version: int = -1) -> None:
@@ -36,7 +39,30 @@ class LinkStats:
             hops, components, largest = two_way_metrics(
                 np.ascontiguousarray(m, float), float(self.sensitivity), pair[0], pair[1])
             self._metrics = (hops >= 0, hops, components, largest)
+            self._edge_changes(step, np.asarray(m, float))
         self.rows.append((step, stage, *self._metrics, delivered, transmissions))
+
+    def _edge_changes(self, step: int, m: np.ndarray) -> None:
+        """Record the links (usable both ways, `radio.link_graph`'s rule) made and broken since
+        the last recomputation. O(n²) numpy, O(changes) Python."""
+        weaker = np.minimum(m, m.T)
+        i, j = np.nonzero(np.triu(weaker >= self.sensitivity, 1))
+        now = set(zip(i.tolist(), j.tolist()))
+        if now == self._edges:
+            return
+        for a, b in sorted(now - self._edges):
+            self.edge_rows.append((step, a, b, True, float(weaker[a, b])))
+        for a, b in sorted(self._edges - now):
+            self.edge_rows.append((step, a, b, False, float("nan")))
+        self._edges = now
+
+    def edge_frame(self) -> pd.DataFrame:
+        """edges.parquet: one row per link made (``added``, with its ``rx_dbm`` then, the weaker
+        direction) or broken, at the step of the change; the graph at step t is the replay of
+        the rows with step <= t."""
+        df = pd.DataFrame(self.edge_rows, columns=["step", "i", "j", "added", "rx_dbm"])
+        return df.astype({"step": "int32", "i": "int16", "j": "int16", "added": "bool",
+                          "rx_dbm": "float32"})
 
     def frame(self) -> pd.DataFrame:
         cols = ["step", "stage", "connected", "hops", "components", "largest", "delivered",

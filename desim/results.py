@@ -87,6 +87,57 @@ class RunResult:
     def fitness(self) -> float:
         return float(self.summary["fitness"])
 
+    def link_graph(self, step: int):
+        """The `networkx.Graph` of usable links at ``step`` (both directions at or above the
+        sensitivity, on the mean budget): devices 0..n−1 as nodes (agents first, then network
+        nodes) with ``kind`` ("agent" or "node"), ``name`` (agent index or node id) and
+        ``pos`` (x, y metres at that step, when recorded), edges with ``rx_dbm`` (the weaker
+        direction when the link was made). Replayed from the run's edge changes (edges.parquet),
+        so O(changes up to ``step``); see `link_graphs` for many steps in one pass."""
+        return next(iter(self.link_graphs([step]).values()))
+
+    def link_graphs(self, steps) -> dict[int, Any]:
+        """`link_graph` of each of ``steps`` (any order), replaying the edge changes once."""
+        import networkx as nx
+        import numpy as np
+
+        edges = self.traces.get("edges")
+        if edges is None:
+            raise ValueError("this run has no edges trace (made before desim recorded one)")
+        A = int(self.summary["n_agents"])
+        names = [n["id"] for n in self.scenario.get("nodes", [])]
+        agents = self.traces.get("agents")
+        nodes = self.traces.get("nodes")
+        wanted = sorted(set(int(s) for s in steps))
+        out: dict[int, Any] = {}
+        current: dict[tuple[int, int], float] = {}
+        rows = edges.sort_values("step", kind="stable").itertuples(index=False)
+        pending = next(rows, None)
+        for step in wanted:
+            while pending is not None and pending.step <= step:
+                key = (int(pending.i), int(pending.j))
+                if pending.added:
+                    current[key] = float(pending.rx_dbm)
+                else:
+                    current.pop(key, None)
+                pending = next(rows, None)
+            g = nx.Graph(step=step)
+            for a in range(A):
+                g.add_node(a, kind="agent", name=a)
+            for k, nid in enumerate(names):
+                g.add_node(A + k, kind="node", name=nid)
+            if agents is not None and len(agents):
+                at = agents[agents["step"] == step]
+                for a, x, y in zip(at["agent"].tolist(), at["x"].tolist(), at["y"].tolist()):
+                    g.nodes[int(a)]["pos"] = (x, y)
+            if nodes is not None and len(nodes):
+                known = nodes[nodes["step"] <= step].groupby("node", observed=True).last()
+                for nid, row in known.iterrows():
+                    g.nodes[A + names.index(str(nid))]["pos"] = (float(row["x"]), float(row["y"]))
+            g.add_edges_from((i, j, {"rx_dbm": v}) for (i, j), v in sorted(current.items()))
+            out[step] = g
+        return out
+
 
 def write_atomic_text(path: Path, text: str) -> None:
     """Write a text file so that readers see the old content or the new, never a part."""

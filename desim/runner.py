@@ -70,6 +70,7 @@ def run(
     progress: Callable[[int, int], None] | None = None,
     scenario_dir: str | None = None,
     recorders: list | tuple = (),
+    trace_hops: bool = False,
 ) -> RunResult:
     """Run ``scenario`` (a `Scenario` or a path to a YAML file) and return its `RunResult`.
 
@@ -79,7 +80,8 @@ def run(
     (default: the scenario file's directory when ``scenario`` is a path). ``grid``: dotted-key
     overrides (``{"radio.model": "free_space"}``), applied to the scenario and recorded in the
     summary. ``recorders``: objects of desim.recorders.Recorder (or names of registered ones)
-    whose frames join ``result.traces`` (``<name>.parquet`` when written).
+    whose frames join ``result.traces`` (``<name>.parquet`` when written). ``trace_hops``:
+    also record every hand-over (``result.traces["hops"]``, hops.parquet).
     """
     from .behaviour import check_controller
     from .errors import DesimError
@@ -117,7 +119,8 @@ def run(
         recorders = [*(r for r in recorders if not isinstance(r, str)),
                      *make_recorders([r for r in recorders if isinstance(r, str)])]
     for r in recorders:
-        if getattr(r, "name", None) in ("agents", "steps", "summary", "scenario", "patterns"):
+        if getattr(r, "name", None) in ("agents", "steps", "packets", "hops", "edges", "nodes", "summary", "scenario",
+                                         "patterns"):
             raise DesimError(f"recorders: {r.name!r} is the name of a file desim writes itself")
         observers.append(r.on_step)
     if record_patterns:
@@ -129,6 +132,8 @@ def run(
     sim = Simulation(scenario, controller, seed, steps=steps, early_stop=early_stop, debug=debug,
                      trace_every=trace_every, observers=observers, scenario_dir=scenario_dir,
                      progress=progress)
+    if trace_hops:
+        sim.traffic.hop_log = []
     sim.run()
     wall = time.perf_counter() - t0
     tr = sim.traffic
@@ -162,9 +167,22 @@ def run(
         "version": version(),
         "early_stop": bool(early_stop),
     }
-    traces = {"agents": sim.trace.frame(list(sim.controller.labels)), "steps": sim.links.frame()}
+    traces = {"agents": sim.trace.frame(list(sim.controller.labels)), "steps": sim.links.frame(),
+              "packets": sim.traffic.packet_frame(sim.node_ids),
+              "edges": sim.links.edge_frame(), "nodes": _node_frame(sim)}
+    if trace_hops:
+        traces["hops"] = sim.traffic.hop_frame()
     for r in recorders:
         frame = r.frame()
         if frame is not None:
             traces[r.name] = frame
     return RunResult(summary, traces, scenario_to_dict(scenario), recorder)
+
+
+def _node_frame(sim: Simulation):
+    """nodes.parquet: each network node's position at step 0 and at every step it moved."""
+    import pandas as pd
+
+    df = pd.DataFrame(sim.node_track, columns=["step", "node", "x", "y"])
+    df["node"] = pd.Categorical([sim.node_ids[i] for i in df["node"]], categories=sim.node_ids)
+    return df.astype({"step": "int32", "x": "float32", "y": "float32"})

@@ -239,6 +239,9 @@ class Simulation:
         # -- world ------------------------------------------------------------------------------
         self.positions = np.zeros((self.n, 2))
         self.positions[A:] = np.array([nd.position for nd in sc.nodes], float)
+        #: (step, node, x, y) at the start and whenever a node moved (nodes.parquet)
+        self.node_track: list[tuple[int, int, float, float]] = [
+            (0, i, float(x), float(y)) for i, (x, y) in enumerate(self.positions[A:].tolist())]
         self.positions[:A] = self._place_agents(self.streams.placement)
         self.active_jammers = np.zeros(len(self.jammer_ids), bool)
         self._jamming = False          # some jammer is active
@@ -388,6 +391,7 @@ class Simulation:
             if np.any(self.positions[dev] != pos):
                 self.positions[dev] = pos
                 self._pos_version += 1
+                self.node_track.append((self.traffic.now, dev - self.A, float(pos[0]), float(pos[1])))
 
     def _steps(self):
         """The step loop: sense, decide, contend, receive, move the agents then the mobile nodes,
@@ -550,7 +554,10 @@ class Simulation:
                     if r < A:
                         self.controller.receive_belief(int(r), payload)
             elif taken[tgt] == k and self.traffic.has_room(tgt, pkt):
+                self.traffic.sent(pkt, True)
                 self.traffic.transfer(pkt, snd, tgt)
+            else:
+                self.traffic.sent(pkt, False)
         self._hearing(rec)
 
     def _hearing(self, rec: radio.Reception | None) -> None:

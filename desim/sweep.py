@@ -85,6 +85,7 @@ class RunOptions:
     trace_every: int = 1
     record_patterns: bool = False
     record: tuple[str, ...] = ()   # registered recorders (desim.recorders), by name
+    trace_hops: bool = False       # hops.parquet: every hand-over
 
     def __post_init__(self) -> None:
         if isinstance(self.trace_every, bool) or not isinstance(self.trace_every, int) or self.trace_every < 1:
@@ -189,7 +190,8 @@ def _execute(task: _Task) -> RunOutcome:
         result = run(scenario, task.controller, task.seed, grid=task.grid, debug=task.options.debug,
                      trace_every=task.options.trace_every,
                      record_patterns=task.options.record_patterns,
-                     scenario_dir=task.scenario_dir, recorders=list(task.options.record))
+                     scenario_dir=task.scenario_dir, recorders=list(task.options.record),
+                     trace_hops=task.options.trace_hops)
         write_run(result, task.runs_dir, name=task.run_id)
     except Exception as exc:  # noqa: BLE001 - any failure of one run is recorded, the sweep goes on
         message = _one_line(exc)

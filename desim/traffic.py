@@ -72,6 +72,18 @@ class Traffic:
         self._recover = np.full(64, np.inf)
         self._moved = np.zeros(64, np.int64)
         self._routed = np.full(64, -1, np.int64)   # first check since which it had a route
+        # Flow records (packets.parquet): creation and delivery steps, the stage, the hand-overs
+        # it took, transmissions of it that were sent and that failed, and for a data packet the
+        # acknowledgement it caused (for an acknowledgement, its data packet). Bookkeeping only.
+        self._created = np.zeros(64, np.int64)
+        self._done = np.full(64, -1, np.int64)
+        self._pstage = np.zeros(64, np.int64)
+        self._hops = np.zeros(64, np.int64)
+        self._attempts = np.zeros(64, np.int64)
+        self._failures = np.zeros(64, np.int64)
+        self._pair = np.full(64, -1, np.int64)
+        #: (step, packet, from, to) of every hand-over when a list (``--trace-hops``), else None
+        self.hop_log: list[tuple[int, int, int, int]] | None = None
         #: (n,) int: the step at which each device last handed a packet on (-1: never).
         self.last_send = np.full(n, -1, np.int64)
         # (n, N): the step at which each device last chose to send a packet for each node
@@ -130,14 +142,19 @@ class Traffic:
         pkt = self.count
         if pkt == len(self._kind):
             # Amortised doubling keeps creation O(1).
-            for name in ("_kind", "_origin", "_dest", "_moved"):
+            for name in ("_kind", "_origin", "_dest", "_moved", "_created", "_pstage", "_hops",
+                         "_attempts", "_failures"):
                 arr = getattr(self, name)
                 setattr(self, name, np.concatenate([arr, np.zeros_like(arr)]))
-            self._routed = np.concatenate([self._routed, np.full(len(self._routed), -1)])
+            for name in ("_routed", "_done", "_pair"):
+                arr = getattr(self, name)
+                setattr(self, name, np.concatenate([arr, np.full(len(arr), -1)]))
 
             self._recover = np.concatenate([self._recover, np.full(len(self._recover), np.inf)])
         self._kind[pkt] = kind
         self._moved[pkt] = self.now
+        self._created[pkt] = self.now
+        self._pstage[pkt] = self.stage
         self._origin[pkt] = origin
         self._dest[pkt] = dest
         self.count += 1
@@ -251,6 +268,9 @@ class Traffic:
         self.queues[src].remove(pkt)
         self._changed(src)
         self._moved[pkt] = self.now
+        self._hops[pkt] += 1
+        if self.hop_log is not None:
+            self.hop_log.append((self.now, pkt, src, dst))
         self._routed[pkt] = -1
         self.last_send[src] = self.now
         self.fill[src] -= 1
@@ -262,17 +282,76 @@ class Traffic:
             self.fill[dst] += 1
             self.by_dest[dst, col] += 1
             return False
+        self._done[pkt] = self.now
         if self._kind[pkt] == DATA:
             self.delivered_data += 1
             self.stage_data_left -= 1
             # The acknowledgement goes ahead of the node's own waiting data: a node with hundreds
             # of packets to send would otherwise hold every acknowledgement until it is done.
-            self._new(ACK, dst, self._origin[pkt], first=True)
+            ack = self._new(ACK, dst, self._origin[pkt], first=True)
+            self._pair[pkt], self._pair[ack] = ack, pkt
             self.created_acks += 1
         else:
             self.delivered_acks += 1
             self.stage_acks_left -= 1
         return True
+
+    # -- flow records ---------------------------------------------------------------------------
+    def sent(self, pkt: int, ok: bool) -> None:
+        """A transmission of ``pkt`` was sent this step; ``ok``: its next hop took it."""
+        self._attempts[pkt] += 1
+        if not ok:
+            self._failures[pkt] += 1
+
+    def packet_frame(self, node_ids: list[str]) -> "pd.DataFrame":
+        """One row per packet created (packets.parquet, docs/results.md): id, kind, origin,
+        destination (node ids), stage, created, delivered, acknowledged (steps; null if never),
+        hops (hand-overs), attempts and failures (transmissions of it sent, and not taken by
+        their next hop), held_by (the device holding an undelivered packet at the end: agent
+        index, or A + node index; null once delivered). O(packets)."""
+        import pandas as pd
+
+        P, A = self.count, self.n_agents
+        kind = self._kind[:P]
+        done = self._done[:P]
+        pair = self._pair[:P]
+        acked = np.full(P, -1, np.int64)
+        data = (kind == DATA) & (pair >= 0)
+        acked[data] = done[pair[data]]
+        holder = np.full(P, -1, np.int64)
+        for device, q in enumerate(self.queues):
+            if q:
+                holder[np.fromiter(q, np.int64, len(q))] = device
+        names = np.array(list(node_ids), dtype=object)
+
+        def steps(a: np.ndarray) -> "pd.arrays.IntegerArray":
+            out = pd.array(a, dtype="Int64")   # -1 (never) becomes a null
+            out[a < 0] = pd.NA
+            return out
+
+        return pd.DataFrame({
+            "id": np.arange(P, dtype=np.int64),
+            "kind": pd.Categorical(np.where(kind == DATA, "data", "ack"), categories=["data", "ack"]),
+            "origin": pd.Categorical(names[self._origin[:P] - A]),
+            "destination": pd.Categorical(names[self._dest[:P] - A]),
+            "stage": self._pstage[:P].astype(np.int16),
+            "created": self._created[:P].astype(np.int64),
+            "delivered": steps(done),
+            "acknowledged": steps(acked),
+            "hops": self._hops[:P].astype(np.int32),
+            "attempts": self._attempts[:P].astype(np.int32),
+            "failures": self._failures[:P].astype(np.int32),
+            "held_by": steps(holder),
+        })
+
+    def hop_frame(self) -> "pd.DataFrame":
+        """hops.parquet: one row per hand-over, in order: step, packet, from, to (devices:
+        agent index, or A + node index). Empty unless ``hop_log`` was set before the run."""
+        import pandas as pd
+
+        rows = np.array(self.hop_log or [], np.int64).reshape(-1, 4)
+        return pd.DataFrame({"step": rows[:, 0].astype(np.int32), "packet": rows[:, 1],
+                             "from": rows[:, 2].astype(np.int16), "to": rows[:, 3].astype(np.int16)})
 
     # -- liveness -------------------------------------------------------------------------------
     def stalled(self, step: int, hops: np.ndarray, node_reach: np.ndarray,
