@@ -42,10 +42,12 @@ def _validate_file(path: str) -> None:
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     """Print ``FILE: ok`` for each good file and the one-line error for each bad one; 2 if any bad."""
+    from desim.shipped import resolve
+
     bad = 0
     for path in args.files:
         try:
-            _validate_file(path)
+            _validate_file(resolve(path))
         except DesimError as exc:
             bad += 1
             print(exc, file=sys.stderr, flush=True)
@@ -59,7 +61,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _add_run(p: argparse.ArgumentParser) -> None:
-    p.add_argument("file", metavar="FILE", help="scenario YAML file")
+    p.add_argument("file", metavar="FILE",
+                   help="scenario YAML file, or the name of a shipped one (env-1.1; desim list)")
     p.add_argument("--controller", help="mb1, mb2, mb3, rand or rhgn (default: the scenario's)")
     p.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     p.add_argument("--steps", type=int, help="time limit T in steps (default: the scenario's)")
@@ -100,6 +103,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from desim.results import check_out_dir
     from desim.scenario import MAX_STEPS
     from desim.seeds import check_seed
+    from desim.shipped import resolve
+
+    args.file = resolve(args.file, ("designed", "generated"))
 
     check_seed(args.seed, "--seed")
     record = _check_record(args.record)
@@ -165,7 +171,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _add_sweep(p: argparse.ArgumentParser) -> None:
-    p.add_argument("study", metavar="STUDY.yaml", help="study file (docs/experiments.md)")
+    p.add_argument("study", metavar="STUDY.yaml",
+                   help="study file (docs/experiments.md), or the name of a shipped one "
+                        "(paper-exp1; desim list)")
     p.add_argument("--out", metavar="DIR", help="experiment directory (default results/<study name>)")
     p.add_argument("--workers", type=int, metavar="K",
                    help="local worker processes (default: the usable cores)")
@@ -273,7 +281,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise DesimError(f"--workers: {args.workers} must be >= 1")
     if args.trace_every < 1:
         raise DesimError(f"--trace-every: {args.trace_every} must be >= 1")
-    study = load_study(args.study)
+    from desim.shipped import resolve
+
+    study = load_study(resolve(args.study, ("studies",)))
     specs = study.expand()
     if args.seeds is not None:
         if args.seeds < 1:
@@ -362,8 +372,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from desim.results import check_out_file, write_atomic_bytes
     from desim.scenario import load_scenario, scenario_to_dict
 
+    from desim.shipped import resolve
+
     check_out_file(args.out)
-    sc = load_scenario(args.file)
+    sc = load_scenario(resolve(args.file, ("designed", "generated")))
     if args.stage is not None and not 0 <= args.stage < len(sc.stages):
         raise DesimError(f"--stage: {args.stage} is not a stage of {args.file} "
                          f"(0..{len(sc.stages) - 1})")
@@ -495,6 +507,27 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+# -------------------------------------------------------------------------------------- list
+
+
+def _add_list(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--paths", action="store_true", help="print each file's path too")
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    """Print the shipped scenarios and studies, by section; each name works as FILE or STUDY."""
+    from desim.shipped import shipped, shipped_root
+
+    root = shipped_root()
+    if root is None:
+        raise DesimError("no shipped scenarios found (package desim_scenarios is not installed)")
+    for section, names in shipped().items():
+        print(f"{section} ({len(names)}):")
+        for name in names:
+            print(f"  {name}" + (f"  {root / section / (name + '.yaml')}" if args.paths else ""))
+    return 0
+
+
 # >>> Add run, sweep, calibrate, generate, render here: write _add_<name>(parser) and
 # >>> _cmd_<name>(args) -> int above this line, then register them in _COMMANDS below.
 
@@ -510,6 +543,8 @@ _COMMANDS: dict[str, tuple[str, _AddArgs, _Handler]] = {
     "generate": ("write generated environments and their study (experiment two)", _add_generate, _cmd_generate),
     "render": ("draw a scenario (walls, nodes, jammer zones, start region) to a PNG",
                _add_render, _cmd_render),
+    "list": ("list the shipped scenarios and studies (each name works as a FILE or STUDY)",
+             _add_list, _cmd_list),
 }
 
 
@@ -557,6 +592,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr, flush=True)
         return 130
+    except BrokenPipeError:
+        # `desim list | head`: the reader left; nothing is lost and nothing needs saying.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except OSError as exc:
         # The last resort: outputs are checked before work starts, but a disk can fill or a
         # directory vanish mid-command. One line, never a traceback.

@@ -1,0 +1,49 @@
+"""The shipped scenarios and studies (package desim_scenarios): found by name from any
+directory, listed by `desim list`."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from desim.cli import main
+from desim.shipped import resolve, shipped
+
+
+def test_every_designed_environment_and_study_ships() -> None:
+    names = shipped()
+    assert names["designed"] == ["env-1.1", "env-1.2", "env-1.3", "env-2.1", "env-2.2", "env-2.3",
+                                 "env-3.1", "env-3.2"]
+    assert {"paper-exp1", "paper-exp2", "jammer-power"} <= set(names["studies"])
+    assert len(names["generated"]) == 50
+
+
+def test_run_by_name_from_an_empty_directory(tmp_path: Path) -> None:
+    """Nothing copied: a subprocess in an empty directory runs a shipped environment by name."""
+    proc = subprocess.run([sys.executable, "-m", "desim", "run", "env-1.1", "--steps", "500",
+                           "--out", "res"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("env-1.1 mb1 seed 0: fitness ")
+    (run_dir,) = (tmp_path / "res").iterdir()
+    assert json.loads((run_dir / "summary.json").read_text())["T"] == 500
+
+
+def test_names_resolve_and_files_win(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                     capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert resolve("env-2.3").endswith("designed/env-2.3.yaml")
+    assert resolve("paper-exp1", ("studies",)).endswith("studies/paper-exp1.yaml")
+    assert resolve("no-such") == "no-such"
+    (tmp_path / "env-2.3").write_text("name: mine\n")     # a file of that name wins
+    assert resolve("env-2.3") == "env-2.3"
+    assert main(["validate", "env-1.2", "paper-exp2"]) == 0
+    assert capsys.readouterr().out == "env-1.2: ok\npaper-exp2: ok\n"
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("designed (8):\n  env-1.1\n") and "studies (" in out and "generated (50):" in out
+    assert main(["run", "no-such", "--out", str(tmp_path / "r")]) == 2
+    assert capsys.readouterr().err.strip() == "no-such: file not found"
