@@ -114,7 +114,7 @@ def plot_delay_cdf(runs: pd.DataFrame, scans: list[RunPackets | None], env: str)
     ax.set_xlabel("end-to-end delay (steps)")
     ax.set_ylabel("share of delivered data packets")
     ax.set_title(f"Env {env}: delay CDF")
-    ax.legend(fontsize=8)
+    _legend(ax)
     return fig
 
 
@@ -132,7 +132,7 @@ def plot_hops(runs: pd.DataFrame, scans: list[RunPackets | None], env: str) -> F
     ax.set_xlabel("hand-overs (hops)")
     ax.set_ylabel("share of delivered data packets")
     ax.set_title(f"Env {env}: hop counts")
-    ax.legend(fontsize=8)
+    _legend(ax)
     return fig
 
 
@@ -153,5 +153,14 @@ def plot_delivery_rate(runs: pd.DataFrame, scans: list[RunPackets | None], env: 
     ax.set_xlabel("step")
     ax.set_ylabel(f"data packets delivered per {RATE_BIN:,} steps")
     ax.set_title(f"Env {env}: delivery over time")
-    ax.legend(fontsize=8)
+    _legend(ax)
     return fig
+
+
+def _legend(ax) -> None:
+    """A legend of the controllers drawn, or a note that no data packet was delivered."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "no data packet delivered", ha="center", va="center",
+                transform=ax.transAxes)

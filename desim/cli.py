@@ -507,6 +507,34 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+# ------------------------------------------------------------------------------------ report
+
+
+def _add_report(p: argparse.ArgumentParser) -> None:
+    p.add_argument("results_dir", metavar="RESULTS_DIR",
+                   help="experiment directory (runs/<run_id>/... + summary.parquet)")
+    p.add_argument("--out", required=True, metavar="REPORT_DIR", help="output directory")
+    p.add_argument("--reference", default=None,
+                   help="controller compared against the others (default: rhgn when present)")
+    p.add_argument("--seed", type=int, default=0, help="bootstrap seed for study intervals")
+    p.add_argument("--workers", type=int, default=1, help="processes reading traces (default 1)")
+    p.add_argument("--paper", action="store_true",
+                   help="add 'Beside the paper': the paper's published tables beside desim's")
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    """`python -m analysis report`, as a desim command: same options, errors and exit codes."""
+    from analysis.__main__ import main as analysis_main
+
+    argv = ["report", args.results_dir, "--out", args.out, "--seed", str(args.seed),
+            "--workers", str(args.workers)]
+    if args.reference:
+        argv += ["--reference", args.reference]
+    if args.paper:
+        argv.append("--paper")
+    return analysis_main(argv)
+
+
 # -------------------------------------------------------------------------------------- list
 
 
@@ -543,6 +571,8 @@ _COMMANDS: dict[str, tuple[str, _AddArgs, _Handler]] = {
     "generate": ("write generated environments and their study (experiment two)", _add_generate, _cmd_generate),
     "render": ("draw a scenario (walls, nodes, jammer zones, start region) to a PNG",
                _add_render, _cmd_render),
+    "report": ("write report.md, report.html, figures and tables for an experiment directory "
+               "(the same as python -m analysis report)", _add_report, _cmd_report),
     "list": ("list the shipped scenarios and studies (each name works as a FILE or STUDY)",
              _add_list, _cmd_list),
 }

@@ -47,3 +47,13 @@ def test_names_resolve_and_files_win(tmp_path: Path, monkeypatch: pytest.MonkeyP
     assert out.startswith("designed (8):\n  env-1.1\n") and "studies (" in out and "generated (50):" in out
     assert main(["run", "no-such", "--out", str(tmp_path / "r")]) == 2
     assert capsys.readouterr().err.strip() == "no-such: file not found"
+
+
+def test_desim_report_is_analysis_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", "env-2.2", "--steps", "300", "--out", str(tmp_path / "exp" / "runs")]) == 0
+    capsys.readouterr()
+    assert main(["report", str(tmp_path / "exp"), "--out", str(tmp_path / "rep")]) == 0
+    assert (tmp_path / "rep" / "report.md").is_file() and "wrote" in capsys.readouterr().out
+    assert main(["report", str(tmp_path / "nowhere"), "--out", str(tmp_path / "rep2")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "results directory does not exist" in err and "\n" not in err
