@@ -479,8 +479,12 @@ def _add_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--map", choices=["robust", "best"], default="robust", dest="map_rule",
                    help="behaviour map: best median per environment (best), or of the MBs within "
                         "5%% of it the one best over all environments (robust, the default)")
-    p.add_argument("--model", default="behaviours/models/rhgn-designed.npz", metavar="PATH",
-                   help="model file to write (its behaviour map goes beside it)")
+    p.add_argument("--model", default="models/rhgn-designed.npz", metavar="PATH",
+                   help="model file to write, its behaviour map beside it (default "
+                        "models/rhgn-designed.npz in the current directory; use it with "
+                        "rhgn.model in a scenario)")
+    p.add_argument("--replace-shipped", action="store_true",
+                   help="allow --model to be the model that ships with desim (refused otherwise)")
     p.add_argument("--progress", action="store_true")
     p.add_argument("--stale", choices=["refuse", "keep", "rerun"], default="refuse",
                    help="pattern-recording runs made by another desim version: refuse (the "
@@ -493,8 +497,15 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     if args.seeds < 1 or args.every < 1 or args.cap < 1:
         raise DesimError("--seeds, --every and --cap must be >= 1")
+    import os
+
     from desim.results import check_out_file
 
+    from behaviours.rhgn_controller import default_model_path
+
+    if os.path.abspath(args.model) == os.path.abspath(default_model_path()) and not args.replace_shipped:
+        raise DesimError(f"--model: {args.model} is the model that ships with desim; give "
+                         "--replace-shipped to overwrite it, or another path")
     check_out_file(args.model, "--model")
     client = _client(args.scheduler) if args.scheduler else None
     _on_sigterm()

@@ -57,3 +57,13 @@ def test_desim_report_is_analysis_report(tmp_path: Path, capsys: pytest.CaptureF
     assert main(["report", str(tmp_path / "nowhere"), "--out", str(tmp_path / "rep2")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and "results directory does not exist" in err and "\n" not in err
+
+
+def test_train_never_overwrites_the_shipped_model_unless_asked(capsys: pytest.CaptureFixture[str]) -> None:
+    from behaviours.rhgn_controller import default_model_path
+
+    before = Path(default_model_path()).read_bytes()
+    assert main(["train", "--model", default_model_path()]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("is the model that ships with desim; give --replace-shipped to overwrite it, or another path")
+    assert Path(default_model_path()).read_bytes() == before
