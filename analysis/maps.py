@@ -16,7 +16,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Polygon, Rectangle
 
 __all__ = ["draw_environment", "jammer_zone_radius", "jammer_zones", "run_selections", "plot_behaviour_map",
-           "BEHAVIOUR_COLOURS"]
+           "BEHAVIOUR_COLOURS", "environment_legend"]
 
 #: MB-1 red, MB-2 blue, MB-3 green, as in the paper's Figures 7 and 8.
 BEHAVIOUR_COLOURS = {1: "tab:red", 2: "tab:blue", 3: "tab:green"}
@@ -167,6 +167,26 @@ def draw_environment(ax: Axes, scenario: dict[str, Any], stage: int | None = Non
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
+
+
+def environment_legend(ax: Axes, scenario: dict[str, Any]) -> None:
+    """A legend for `draw_environment`'s marks: start region, jammer zone on and off, jammer,
+    node, and walls at the lightest and heaviest attenuation of the scenario. Outside the axes,
+    below them, so it never hides the arena."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles = [Line2D([], [], ls=":", color="0.2", label="swarm start"),
+               Line2D([], [], marker="o", ls="", color="k", mec="w", ms=7, label="network node")]
+    if scenario.get("jammers"):
+        handles += [Line2D([], [], marker="X", ls="", color="k", mec="w", ms=8, label="jammer"),
+                    Patch(fc=_ZONE_COLOUR, alpha=0.22, ec=_ZONE_COLOUR, label="jamming zone (on)"),
+                    Patch(fc="none", ec=_ZONE_COLOUR, ls="--", label="jamming zone (off)")]
+    att = sorted({float(w.get("attenuation_db", 0.0)) for w in scenario.get("walls") or []})
+    for a in ([att[0], att[-1]] if len(att) > 1 else att):
+        handles.append(Line2D([], [], color="k", lw=_wall_width(a), label=f"wall {a:g} dB"))
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=3,
+              fontsize=7, frameon=False)
 
 
 def run_selections(agents: pa.Table) -> pd.DataFrame:

@@ -9,7 +9,12 @@ from __future__ import annotations
 
 from typing import Any
 
+import logging
+
 from .errors import DesimError
+
+# Library logging is silent unless the application configures it (`desim -v` does).
+logging.getLogger("desim").addHandler(logging.NullHandler())
 
 __all__ = ["DesimError", "RunResult", "Simulation", "load_scenario", "read_run", "run", "sweep",
            "version", "write_run"]

@@ -18,6 +18,20 @@ _AddArgs = Callable[[argparse.ArgumentParser], None]
 _Handler = Callable[[argparse.Namespace], int]
 
 
+def _add_progress(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--progress", action="store_true", default=None,
+                   help="show a progress bar (the default when stderr is a terminal)")
+    g.add_argument("--no-progress", dest="progress", action="store_false",
+                   help="no progress bar (the default when stderr is not a terminal)")
+
+
+def _show_progress(args: argparse.Namespace) -> bool:
+    """--progress / --no-progress as given; else on exactly when stderr is a terminal."""
+    flag = getattr(args, "progress", None)
+    return sys.stderr.isatty() if flag is None else bool(flag)
+
+
 # ---------------------------------------------------------------------------------- validate
 
 
@@ -67,7 +81,7 @@ def _add_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     p.add_argument("--steps", type=int, help="time limit T in steps (default: the scenario's)")
     p.add_argument("--out", default="results", help="directory for the run's files (default results/)")
-    p.add_argument("--progress", action="store_true", help="show a progress bar")
+    _add_progress(p)
     p.add_argument("--debug", action="store_true", help="check packet conservation every step")
     p.add_argument("--record-patterns", action="store_true",
                    help="store every agent's 49-component pattern every step (patterns.npz)")
@@ -135,7 +149,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise DesimError(f"{args.file}: {exc}") from None
     bar = None
     progress = None
-    if args.progress:
+    if _show_progress(args):
         from tqdm import tqdm
 
         bar = tqdm(unit="step", desc="steps", dynamic_ncols=True)
@@ -153,6 +167,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
                      trace_hops=args.trace_hops)
     finally:
         if bar is not None:
+            if bar.total:   # a run that ended early (everything home) ends its bar at 100%
+                bar.n = bar.total
+                bar.refresh()
             bar.close()
     path = write_run(result, args.out)
     s = result.summary
@@ -179,7 +196,7 @@ def _add_sweep(p: argparse.ArgumentParser) -> None:
                    help="local worker processes (default: the usable cores)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask cluster instead, e.g. tcp://10.0.0.5:8786 (needs desim[dask])")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_progress(p)
     p.add_argument("--trace-every", type=int, default=1, metavar="N",
                    help="record agent traces every N steps (selections always; default 1)")
     p.add_argument("--record-patterns", action="store_true",
@@ -299,7 +316,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     interrupted = terminated = False
     _on_sigterm()
     try:
-        report = run_specs(specs, out, workers=args.workers, client=client, progress=not args.no_progress,
+        report = run_specs(specs, out, workers=args.workers, client=client, progress=_show_progress(args),
                            options=options, desc=study.study, study=study.study, add=args.add,
                            stale=args.stale)
     except SweepInterrupted as exc:
@@ -354,8 +371,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
 
 def _add_render(p: argparse.ArgumentParser) -> None:
-    p.add_argument("file", metavar="FILE", help="scenario YAML file")
-    p.add_argument("--out", required=True, metavar="PNG", help="picture to write")
+    p.add_argument("file", metavar="FILE", help="scenario YAML file, or a shipped one's name")
+    p.add_argument("--out", required=True, metavar="PNG", help="picture to write (.png)")
     p.add_argument("--stage", type=int, help="shade the jammers active in this stage (default: any)")
 
 
@@ -369,11 +386,14 @@ def _cmd_render(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
 
     from analysis import draw_environment
+    from analysis.maps import environment_legend
     from desim.results import check_out_file, write_atomic_bytes
     from desim.scenario import load_scenario, scenario_to_dict
 
     from desim.shipped import resolve
 
+    if not args.out.lower().endswith(".png"):
+        raise DesimError(f"--out: {args.out}: render writes PNG pictures; give a name ending in .png")
     check_out_file(args.out)
     sc = load_scenario(resolve(args.file, ("designed", "generated")))
     if args.stage is not None and not 0 <= args.stage < len(sc.stages):
@@ -383,8 +403,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
     # 6 inches wide at 110 dpi; the height follows the arena's aspect, capped at 4:1 either
     # way so that a 100 m x 100 km arena gives a 660 x 2,680 px picture, not 660 x 660,000.
     aspect = min(4.0, max(0.25, sc.arena.height / sc.arena.width))
-    fig, ax = plt.subplots(figsize=(6, 6 * aspect + 0.4))
+    fig, ax = plt.subplots(figsize=(6, 6 * aspect + 1.0))
     draw_environment(ax, data, stage=args.stage)
+    environment_legend(ax, data)
     ax.set_title(f"{sc.name}" + (f" (label {sc.label})" if sc.label else ""), fontsize=10)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -414,7 +435,7 @@ def _add_calibrate(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="results/calibration", metavar="DIR",
                    help="experiment directory; re-running resumes (default results/calibration)")
     p.add_argument("--report", metavar="MD", help="also write the table as Markdown here")
-    p.add_argument("--progress", action="store_true", help="show a progress bar")
+    _add_progress(p)
     _add_directory_options(p)
 
 
@@ -435,7 +456,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         check_out_file(args.report, "--report")
     _on_sigterm()
     table, best, checks, report = run_calibration(args.seeds, args.workers, args.scenarios,
-                                                  args.out, client=client, progress=args.progress,
+                                                  args.out, client=client, progress=_show_progress(args),
                                                   add=args.add, stale=args.stale)
     cmd = "python -m desim " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
         if sys.argv[1:2] == ["calibrate"] else f"python -m desim calibrate --seeds {args.seeds}"
@@ -461,7 +482,8 @@ def _add_train(p: argparse.ArgumentParser) -> None:
                    help="use every N-th step's patterns of every agent (default 10)")
     p.add_argument("--workers", type=int, help="worker processes (default: the usable cores)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster instead")
-    p.add_argument("--scenarios", default="scenarios/designed", metavar="DIR")
+    p.add_argument("--scenarios", default="scenarios/designed", metavar="DIR",
+                   help="directory of the designed environments (default scenarios/designed)")
     p.add_argument("--work", default="results/training", metavar="DIR",
                    help="experiment directory of the pattern-recording runs (resumable)")
     p.add_argument("--mode", choices=["exact", "nearest", "fallback"], default="exact",
@@ -485,7 +507,7 @@ def _add_train(p: argparse.ArgumentParser) -> None:
                         "rhgn.model in a scenario)")
     p.add_argument("--replace-shipped", action="store_true",
                    help="allow --model to be the model that ships with desim (refused otherwise)")
-    p.add_argument("--progress", action="store_true")
+    _add_progress(p)
     p.add_argument("--stale", choices=["refuse", "keep", "rerun"], default="refuse",
                    help="pattern-recording runs made by another desim version: refuse (the "
                         "default), keep them, or run them again")
@@ -510,7 +532,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     client = _client(args.scheduler) if args.scheduler else None
     _on_sigterm()
     rep = train(args.seeds, args.scenarios, args.model, args.work, workers=args.workers, stale=args.stale,
-                every=args.every, mode=args.mode, client=client, progress=args.progress,
+                every=args.every, mode=args.mode, client=client, progress=_show_progress(args),
                 counting=args.counting, cap=args.cap, balance=not args.no_balance,
                 compose=args.compose, map_rule=args.map_rule)
     print(f"{args.model}: trained on {rep['patterns']} patterns from {rep['runs']} runs; "
@@ -598,15 +620,34 @@ def _version() -> str:
         return "unknown"
 
 
+#: One example per subcommand, the last line of its --help.
+_EXAMPLES = {
+    "validate": "python -m desim validate scenarios/designed/*.yaml scenarios/studies/jammer-power.yaml",
+    "run": "python -m desim run env-2.3 --controller rhgn --seed 4 --out results",
+    "sweep": "python -m desim sweep jammer-power --seeds 2 --steps 5000 --out results/jp-quick",
+    "calibrate": "python -m desim calibrate --seeds 20 --out results/calibration --report calibration.md",
+    "train": "python -m desim train --seeds 3 --model models/rhgn-designed.npz",
+    "generate": "python -m desim generate --count 50 --seed 0 --out scenarios/generated",
+    "render": "python -m desim render env-1.3 --out env-1.3.png",
+    "report": "python -m desim report results/jammer-power --out reports/jammer-power --paper",
+    "list": "python -m desim list --paths",
+}
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered subcommand."""
     parser = argparse.ArgumentParser(
         prog="desim", description="Discrete-event co-simulation of relaying robot swarms."
     )
     parser.add_argument("--version", action="version", version=f"desim {_version()}")
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="log what desim does (skipped runs, worker restarts, timings) on stderr")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (help_text, add_args, handler) in _COMMANDS.items():
-        p = sub.add_parser(name, help=help_text, description=help_text)
+        example = _EXAMPLES.get(name)
+        p = sub.add_parser(name, help=help_text, description=help_text,
+                           epilog=f"example:\n  {example}" if example else None,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
         add_args(p)
         p.set_defaults(handler=handler)
     return parser
@@ -619,6 +660,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.verbose:
+        import logging
+
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
+        logging.getLogger("desim").addHandler(handler)
+        logging.getLogger("desim").setLevel(logging.INFO)
     if getattr(args, "handler", None) is None:
         parser.print_help(sys.stderr)
         return 2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import logging
 import os
 import time
 from typing import Any, Callable
@@ -136,6 +137,8 @@ def run(
         sim.traffic.hop_log = []
     sim.run()
     wall = time.perf_counter() - t0
+    logging.getLogger("desim.runner").info("%s %s seed %d: %d steps in %.2f s", scenario.name,
+                                           controller, seed, sim.end_step or sim.T, wall)
     tr = sim.traffic
     completed = sim.completed_step is not None
     t_s = sim.completed_step if completed else sim.T

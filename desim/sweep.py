@@ -12,6 +12,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import dataclasses
 import json
+import logging
 import multiprocessing
 import os
 import shutil
@@ -50,6 +51,8 @@ __all__ = [
     "summary_table",
     "sweep",
 ]
+
+_log = logging.getLogger("desim.sweep")
 
 RunId = str
 Status = Literal["done", "failed", "skipped", "lost"]
@@ -347,6 +350,7 @@ class _PoolBackend:
 
     def restart(self) -> None:
         """Replace a broken pool (a worker died; the executor has terminated the others)."""
+        _log.info("a worker process died; restarting the pool of %d", self.workers)
         self._pool.shutdown(wait=True, cancel_futures=True)
         self._pool = self._start()
 
@@ -501,6 +505,8 @@ def run_specs(
             record_study(out, study, digest, len(tasks))
         skipped = [t.run_id for t in tasks if t.run_id in complete]
         todo = [t for t in tasks if t.run_id not in complete]
+        _log.info("%s: %d runs asked for, %d complete (skipped), %d to run", out, len(tasks),
+                  len(skipped), len(todo))
         state = _State(skipped=list(skipped))
         callback = progress if callable(progress) else None
         bar = _bar(progress is True, len(todo), desc, len(skipped))

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
-import networkx as nx
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from radio.propagation import Dbm
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 __all__ = ["link_graph", "link_metrics"]
 
@@ -20,6 +24,8 @@ def link_graph(rx_dbm, sensitivity_dbm: Dbm) -> nx.Graph:
     ``Channel.mean_rx_dbm``; -inf where no link); the diagonal is ignored. Nodes are 0..n−1, and
     every edge carries ``rx_dbm`` = the weaker direction. O(n²) numpy plus O(edges) networkx.
     """
+    import networkx as nx   # imported here: `import radio` (the kernel's path) does not need it
+
     rx = np.asarray(rx_dbm, dtype=float)
     if rx.ndim != 2 or rx.shape[0] != rx.shape[1]:
         raise ValueError(f"rx_dbm: shape {rx.shape} must be square (n, n)")
@@ -42,6 +48,8 @@ def link_metrics(graph: nx.Graph, a, b) -> dict:
     a == b, -1 when not connected), ``components`` (number of connected components) and
     ``largest`` (node count of the largest component, 0 for an empty graph). O(n + edges).
     """
+    import networkx as nx
+
     for name, v in (("a", a), ("b", b)):
         if v not in graph:
             raise ValueError(f"{name}: {v!r} must be a node of the graph "

@@ -67,3 +67,36 @@ def test_train_never_overwrites_the_shipped_model_unless_asked(capsys: pytest.Ca
     err = capsys.readouterr().err.strip()
     assert err.endswith("is the model that ships with desim; give --replace-shipped to overwrite it, or another path")
     assert Path(default_model_path()).read_bytes() == before
+
+
+@pytest.mark.parametrize("command", ["validate", "run", "sweep", "calibrate", "train", "generate",
+                                     "render", "report", "list"])
+def test_every_option_has_help_and_the_help_ends_with_an_example(command: str) -> None:
+    from desim.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command").choices[command]
+    for action in sub._actions:
+        if action.dest != "help":
+            assert action.help, f"{command} {action.option_strings or action.dest} has no help"
+    text = sub.format_help().rstrip()
+    assert text.splitlines()[-2].strip() == "example:"
+    assert text.splitlines()[-1].strip().startswith(f"python -m desim {command}")
+
+
+def test_render_refuses_an_extension_it_does_not_write(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["render", "env-1.1", "--out", str(tmp_path / "x.jpg")]) == 2
+    assert capsys.readouterr().err.strip().endswith("render writes PNG pictures; give a name ending in .png")
+    assert not (tmp_path / "x.jpg").exists()
+
+
+def test_progress_defaults_follow_the_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
+    from desim.cli import _show_progress, build_parser
+
+    args = build_parser().parse_args(["run", "env-1.1"])
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False)
+    assert _show_progress(args) is False
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    assert _show_progress(args) is True
+    assert _show_progress(build_parser().parse_args(["run", "env-1.1", "--no-progress"])) is False
+    assert _show_progress(build_parser().parse_args(["sweep", "s", "--progress"])) is True
