@@ -18,6 +18,17 @@ _AddArgs = Callable[[argparse.ArgumentParser], None]
 _Handler = Callable[[argparse.Namespace], int]
 
 
+def _designed_dir(given: str | None) -> str:
+    """--scenarios, or the shipped designed environments (so calibrate and train work from any
+    directory of an installed desim)."""
+    if given:
+        return given
+    from desim.shipped import shipped_root
+
+    root = shipped_root()
+    return str(root / "designed") if root is not None else "scenarios/designed"
+
+
 def _add_progress(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--progress", action="store_true", default=None,
@@ -430,8 +441,9 @@ def _add_calibrate(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=20, help="seeds per environment and MB (default 20)")
     p.add_argument("--workers", type=int, help="worker processes (default: the usable cores)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster instead")
-    p.add_argument("--scenarios", default="scenarios/designed", metavar="DIR",
-                   help="directory of env-1.1.yaml ... env-3.2.yaml (default scenarios/designed)")
+    p.add_argument("--scenarios", default=None, metavar="DIR",
+                   help="directory of env-1.1.yaml ... env-3.2.yaml (default: the shipped "
+                        "designed environments)")
     p.add_argument("--out", default="results/calibration", metavar="DIR",
                    help="experiment directory; re-running resumes (default results/calibration)")
     p.add_argument("--report", metavar="MD", help="also write the table as Markdown here")
@@ -455,7 +467,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
         check_out_file(args.report, "--report")
     _on_sigterm()
-    table, best, checks, report = run_calibration(args.seeds, args.workers, args.scenarios,
+    table, best, checks, report = run_calibration(args.seeds, args.workers, _designed_dir(args.scenarios),
                                                   args.out, client=client, progress=_show_progress(args),
                                                   add=args.add, stale=args.stale)
     cmd = "python -m desim " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
@@ -482,8 +494,8 @@ def _add_train(p: argparse.ArgumentParser) -> None:
                    help="use every N-th step's patterns of every agent (default 10)")
     p.add_argument("--workers", type=int, help="worker processes (default: the usable cores)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster instead")
-    p.add_argument("--scenarios", default="scenarios/designed", metavar="DIR",
-                   help="directory of the designed environments (default scenarios/designed)")
+    p.add_argument("--scenarios", default=None, metavar="DIR",
+                   help="directory of the designed environments (default: the shipped ones)")
     p.add_argument("--work", default="results/training", metavar="DIR",
                    help="experiment directory of the pattern-recording runs (resumable)")
     p.add_argument("--mode", choices=["exact", "nearest", "fallback"], default="exact",
@@ -531,7 +543,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     check_out_file(args.model, "--model")
     client = _client(args.scheduler) if args.scheduler else None
     _on_sigterm()
-    rep = train(args.seeds, args.scenarios, args.model, args.work, workers=args.workers, stale=args.stale,
+    rep = train(args.seeds, _designed_dir(args.scenarios), args.model, args.work, workers=args.workers, stale=args.stale,
                 every=args.every, mode=args.mode, client=client, progress=_show_progress(args),
                 counting=args.counting, cap=args.cap, balance=not args.no_balance,
                 compose=args.compose, map_rule=args.map_rule)

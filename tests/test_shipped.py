@@ -100,3 +100,15 @@ def test_progress_defaults_follow_the_terminal(monkeypatch: pytest.MonkeyPatch) 
     assert _show_progress(args) is True
     assert _show_progress(build_parser().parse_args(["run", "env-1.1", "--no-progress"])) is False
     assert _show_progress(build_parser().parse_args(["sweep", "s", "--progress"])) is True
+
+
+def test_calibrate_and_train_default_to_the_shipped_environments(tmp_path: Path,
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    from desim.calibration import calibration_specs
+    from desim.cli import _designed_dir
+
+    monkeypatch.chdir(tmp_path)            # no scenarios/ here
+    designed = _designed_dir(None)
+    assert (Path(designed) / "env-1.1.yaml").is_file() and _designed_dir("mine") == "mine"
+    specs = calibration_specs(1, designed)
+    assert len(specs) == 24 and {s.controller for s in specs} == {"mb1", "mb2", "mb3"}
