@@ -36,6 +36,7 @@ from shapely.geometry.base import BaseGeometry
 from desim.seeds import SEED_MAX
 from desim.scenario_errors import (
     ScenarioError,
+    _did_you_mean,
     _from_validation_error,
     _ids,
     _key_piece,
@@ -235,7 +236,7 @@ def _known_mac(v: str) -> str:
 
     known = registry.names("desim.mac")
     if v not in known:
-        guess = _did_you_mean_word(v, known)
+        guess = _did_you_mean(v, known)
         hint = f" (did you mean {guess!r}?)" if guess else ""
         raise PydanticCustomError("controller", "{rule}",
                                   {"rule": f"{v!r} is not a MAC{hint}; known: {', '.join(known)}"})
@@ -248,18 +249,11 @@ def _known_model(v: str) -> str:
 
     known = registry.names("desim.propagation")
     if v not in known:
-        guess = _did_you_mean_word(v, known)
+        guess = _did_you_mean(v, known)
         hint = f" (did you mean {guess!r}?)" if guess else ""
         raise PydanticCustomError("controller", "{rule}",
                                   {"rule": f"{v!r} is not a path-loss model{hint}; known: {', '.join(known)}"})
     return v
-
-
-def _did_you_mean_word(word: str, choices: list[str]) -> str | None:
-    import difflib
-
-    close = difflib.get_close_matches(word, choices, n=1)
-    return close[0] if close else None
 
 
 #: Radio keys that are left out of the canonical form at these values (see Radio).
@@ -576,13 +570,13 @@ def _behaviours_problem(sc: Scenario) -> tuple[str, str] | None:
     for name, values in sc.behaviours.items():
         where = f"behaviours{_key_piece(name)}"
         if name not in names:
-            guess = _did_you_mean_word(name, names)
+            guess = _did_you_mean(name, names)
             hint = f" (did you mean {guess!r}?)" if guess else ""
             return where, f"{name!r} is not a behaviour{hint}; known: {', '.join(names)}"
         params = behaviour_parameters(name)
         for key, value in values.items():
             if key not in params:
-                guess = _did_you_mean_word(key, list(params))
+                guess = _did_you_mean(key, list(params))
                 hint = f"did you mean {guess!r}?" if guess else f"allowed: {', '.join(params)}"
                 return f"{where}{_key_piece(key)}", f"unknown parameter of {name} ({hint})"
             kind = params[key][0]
