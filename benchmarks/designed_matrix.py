@@ -1,0 +1,72 @@
+"""Every designed environment × every controller: wall time, ratio to a bare SimPy loop, and
+peak memory of each run, each in a fresh process (the worst case users pay, not the cheapest).
+
+    python benchmarks/designed_matrix.py                  # 50,000 steps, early stop off
+    python benchmarks/designed_matrix.py --steps 10000    # a quicker look
+
+The baseline is measured in the same child process as its run: 8 SimPy processes × the same
+steps of unit timeouts. Peak RSS is the child's own (`resource.getrusage`), so it includes the
+interpreter and libraries (~300 MB). R-HGN's overhead is against the mean of the three MBs in the
+same environment. Asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+ENVS = ["env-1.1", "env-1.2", "env-1.3", "env-2.1", "env-2.2", "env-2.3", "env-3.1", "env-3.2"]
+CONTROLLERS = ["mb1", "mb2", "mb3", "rand", "rhgn"]
+
+_CHILD = """
+import json, resource, sys, time
+sys.path.insert(0, {bench!r})
+from run_speed import bare_simpy
+from desim.scenario import load_scenario
+from desim.simulation import Simulation
+sc = load_scenario({path!r})
+Simulation(sc, {ctl!r}, 0, steps=50, early_stop=False).run()      # compiled kernels loaded
+base = bare_simpy(8, {steps})
+sim = Simulation(sc, {ctl!r}, 0, steps={steps}, early_stop=False)
+t0 = time.perf_counter(); sim.run(); t = time.perf_counter() - t0
+print(json.dumps({{"seconds": t, "baseline": base,
+                   "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}}))
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=50_000)
+    ap.add_argument("--envs", nargs="+", default=ENVS)
+    ap.add_argument("--controllers", nargs="+", default=CONTROLLERS)
+    args = ap.parse_args()
+    rows = {}
+    print(f"{'env':8} {'ctl':5} {'seconds':>8} {'ratio':>6} {'peak MB':>8}")
+    for env in args.envs:
+        for ctl in args.controllers:
+            code = _CHILD.format(bench=str(ROOT / "benchmarks"),
+                                 path=str(ROOT / "scenarios" / "designed" / f"{env}.yaml"),
+                                 ctl=ctl, steps=args.steps)
+            out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                 check=True, cwd=ROOT).stdout.strip().splitlines()[-1]
+            r = json.loads(out)
+            rows[(env, ctl)] = r
+            print(f"{env:8} {ctl:5} {r['seconds']:8.2f} {r['seconds'] / r['baseline']:6.1f} "
+                  f"{r['rss_mb']:8.0f}", flush=True)
+    if "rhgn" in args.controllers:
+        print("\nR-HGN against the mean of MB-1..MB-3 in the same environment:")
+        for env in args.envs:
+            mbs = [rows[(env, c)]["seconds"] for c in ("mb1", "mb2", "mb3") if (env, c) in rows]
+            if mbs and (env, "rhgn") in rows:
+                print(f"  {env}: x{rows[(env, 'rhgn')]['seconds'] / (sum(mbs) / len(mbs)):.2f}")
+    worst = max(rows.items(), key=lambda kv: kv[1]["seconds"])
+    print(f"\nworst: {worst[0][0]} {worst[0][1]} {worst[1]['seconds']:.2f} s "
+          f"(ratio {worst[1]['seconds'] / worst[1]['baseline']:.1f}), steps {args.steps}")
+
+
+if __name__ == "__main__":
+    main()
