@@ -101,48 +101,51 @@ def undelivered_table(runs: pd.DataFrame, scans: list[RunPackets | None]) -> pd.
               "failures", "held_by"]]
 
 
-def plot_delay_cdf(runs: pd.DataFrame, scans: list[RunPackets | None], env: str) -> Figure:
-    """Empirical CDF of data packets' end-to-end delay in one environment, one line per controller."""
+def _figure(xlabel: str, ylabel: str, title: str):
+    """A report-sized figure and its axes, labelled (`_legend` adds the legend)."""
     fig = Figure(figsize=(6, 4), layout="constrained")
     ax = fig.add_subplot()
-    for e, ctl, parts in _groups(runs, scans):
-        if e != env:
-            continue
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    return fig, ax
+
+
+def _in_env(runs: pd.DataFrame, scans: list[RunPackets | None], env: str):
+    return [(ctl, parts) for e, ctl, parts in _groups(runs, scans) if e == env]
+
+
+def plot_delay_cdf(runs: pd.DataFrame, scans: list[RunPackets | None], env: str) -> Figure:
+    """Empirical CDF of data packets' end-to-end delay in one environment, one line per controller."""
+    fig, ax = _figure("end-to-end delay (steps)", "share of delivered data packets",
+                      f"Env {env}: delay CDF")
+    for ctl, parts in _in_env(runs, scans, env):
         d = np.sort(np.concatenate([p.delays for p in parts]))
         if len(d):
             ax.step(d, np.arange(1, len(d) + 1) / len(d), where="post", label=ctl)
-    ax.set_xlabel("end-to-end delay (steps)")
-    ax.set_ylabel("share of delivered data packets")
-    ax.set_title(f"Env {env}: delay CDF")
     _legend(ax)
     return fig
 
 
 def plot_hops(runs: pd.DataFrame, scans: list[RunPackets | None], env: str) -> Figure:
     """Hop-count histogram of delivered data packets in one environment, per controller."""
-    fig = Figure(figsize=(6, 4), layout="constrained")
-    ax = fig.add_subplot()
-    groups = [(ctl, np.concatenate([p.hops for p in parts])) for e, ctl, parts in _groups(runs, scans)
-              if e == env]
+    fig, ax = _figure("hand-overs (hops)", "share of delivered data packets",
+                      f"Env {env}: hop counts")
+    groups = [(ctl, np.concatenate([p.hops for p in parts])) for ctl, parts in _in_env(runs, scans, env)]
     top = max((int(h.max()) for _, h in groups if len(h)), default=1)
     bins = np.arange(0.5, top + 1.5)
     for ctl, h in groups:
         if len(h):
             ax.hist(h, bins=bins, histtype="step", label=ctl, density=True)
-    ax.set_xlabel("hand-overs (hops)")
-    ax.set_ylabel("share of delivered data packets")
-    ax.set_title(f"Env {env}: hop counts")
     _legend(ax)
     return fig
 
 
 def plot_delivery_rate(runs: pd.DataFrame, scans: list[RunPackets | None], env: str) -> Figure:
     """Data packets delivered per 1,000 steps over time, mean over runs, per controller."""
-    fig = Figure(figsize=(6, 4), layout="constrained")
-    ax = fig.add_subplot()
-    for e, ctl, parts in _groups(runs, scans):
-        if e != env:
-            continue
+    fig, ax = _figure("step", f"data packets delivered per {RATE_BIN:,} steps",
+                      f"Env {env}: delivery over time")
+    for ctl, parts in _in_env(runs, scans, env):
         width = max(len(p.rate) for p in parts)
         if not width:
             continue
@@ -150,9 +153,6 @@ def plot_delivery_rate(runs: pd.DataFrame, scans: list[RunPackets | None], env: 
         for k, p in enumerate(parts):
             mat[k, :len(p.rate)] = p.rate
         ax.plot((np.arange(width) + 0.5) * RATE_BIN, mat.mean(axis=0), label=ctl)
-    ax.set_xlabel("step")
-    ax.set_ylabel(f"data packets delivered per {RATE_BIN:,} steps")
-    ax.set_title(f"Env {env}: delivery over time")
     _legend(ax)
     return fig
 

@@ -25,7 +25,7 @@ class LinkStats:
         self._version = -2
         self.rows: list[tuple] = []
         # The usable links' changes (edges.parquet): (step, i, j, added, rx_dbm at the change).
-        self._edges: set[tuple[int, int]] = set()
+        self._adj: np.ndarray | None = None   # upper triangle of the links last recorded
         self.edge_rows: list[tuple[int, int, int, bool, float]] = []
 
     def record(self, step: int, stage: int, rx_dbm, pair: tuple[int, int],
@@ -44,17 +44,22 @@ class LinkStats:
 
     def _edge_changes(self, step: int, m: np.ndarray) -> None:
         """Record the links (usable both ways, `radio.link_graph`'s rule) made and broken since
-        the last recomputation. O(n²) numpy, O(changes) Python."""
+        the last recomputation: the upper triangle compared with the previous one, O(n²) numpy
+        and O(changes) Python (no per-step set of every link)."""
         weaker = np.minimum(m, m.T)
-        i, j = np.nonzero(np.triu(weaker >= self.sensitivity, 1))
-        now = set(zip(i.tolist(), j.tolist()))
-        if now == self._edges:
-            return
-        for a, b in sorted(now - self._edges):
-            self.edge_rows.append((step, a, b, True, float(weaker[a, b])))
-        for a, b in sorted(self._edges - now):
-            self.edge_rows.append((step, a, b, False, float("nan")))
-        self._edges = now
+        now = np.triu(weaker >= self.sensitivity, 1)
+        prev = self._adj
+        if prev is None or prev.shape != now.shape:
+            prev = np.zeros_like(now)
+        changed = now ^ prev
+        if changed.any():
+            i, j = np.nonzero(changed & now)       # row-major: sorted by (i, j)
+            for a, b, v in zip(i.tolist(), j.tolist(), weaker[i, j].tolist()):
+                self.edge_rows.append((step, a, b, True, v))
+            i, j = np.nonzero(changed & prev)
+            for a, b in zip(i.tolist(), j.tolist()):
+                self.edge_rows.append((step, a, b, False, float("nan")))
+        self._adj = now
 
     def edge_frame(self) -> pd.DataFrame:
         """edges.parquet: one row per link made (``added``, with its ``rx_dbm`` then, the weaker

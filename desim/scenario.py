@@ -230,30 +230,25 @@ class Arena(_Frozen):
         return 0.0 <= p[0] <= self.width and 0.0 <= p[1] <= self.height
 
 
-def _known_mac(v: str) -> str:
-    """After-validator: a registered MAC (built in, or from an installed plug-in)."""
-    from desim import registry
+def _registered(group: str, what: str):
+    """An after-validator: the value names a component of registry ``group`` (built in, or
+    from an installed plug-in); the rule reads ``'x' is not a <what> (did you mean ...)``."""
+    def check(v: str) -> str:
+        from desim import registry
 
-    known = registry.names("desim.mac")
-    if v not in known:
-        guess = _did_you_mean(v, known)
-        hint = f" (did you mean {guess!r}?)" if guess else ""
-        raise PydanticCustomError("controller", "{rule}",
-                                  {"rule": f"{v!r} is not a MAC{hint}; known: {', '.join(known)}"})
-    return v
+        known = registry.names(group)
+        if v not in known:
+            guess = _did_you_mean(v, known)
+            hint = f" (did you mean {guess!r}?)" if guess else ""
+            raise PydanticCustomError("controller", "{rule}",
+                                      {"rule": f"{v!r} is not a {what}{hint}; known: {', '.join(known)}"})
+        return v
+
+    return check
 
 
-def _known_model(v: str) -> str:
-    """After-validator: a registered path-loss model (built in, or from an installed plug-in)."""
-    from desim import registry
-
-    known = registry.names("desim.propagation")
-    if v not in known:
-        guess = _did_you_mean(v, known)
-        hint = f" (did you mean {guess!r}?)" if guess else ""
-        raise PydanticCustomError("controller", "{rule}",
-                                  {"rule": f"{v!r} is not a path-loss model{hint}; known: {', '.join(known)}"})
-    return v
+_known_mac = _registered("desim.mac", "MAC")
+_known_model = _registered("desim.propagation", "path-loss model")
 
 
 #: Radio keys that are left out of the canonical form at these values (see Radio).
