@@ -1,6 +1,6 @@
 """The paper's rules for generated environments, checked on the scenario files themselves.
 
-The generator (desim.generator) is built to follow the rules of the paper's experiment two; this
+The generator (desim.experiments.generator) is built to follow the rules of the paper's experiment two; this
 module checks its output independently, from the written files and the DESIGN formulas, without
 the generator's code: a wrong generator cannot vouch for itself.
 

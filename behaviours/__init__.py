@@ -1,11 +1,11 @@
 """The hand-designed behaviours MB-1..MB-3 and the controllers that choose among them.
 
-Importing this package registers them by name with `desim.behaviour`.
+Importing this package registers them by name with `desim.core.behaviour`.
 """
 
 from __future__ import annotations
 
-from desim.behaviour import register_behaviour, register_controller
+from desim.core.behaviour import register_behaviour, register_controller
 
 from .controllers import BEHAVIOUR_NAMES, FixedController, RandomController
 from .mb1 import MB1

@@ -1,5 +1,5 @@
 """Compiled per-agent rules of MB-2 (orbit around walls) and MB-3 (detection, memory and
-avoidance). Same rules as desim._kernels: IEEE arithmetic only, never fast-math, so the
+avoidance). Also MB-1's spacing targets. Same rules as desim's kernels: IEEE arithmetic only, never fast-math, so the
 velocities are the ones the array formulation gives."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ['mb2_steer', 'mb3_avoid', 'mb3_step']
+__all__ = ['mb2_steer', 'mb3_avoid', 'mb3_step', 'spacing_targets']
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -135,3 +135,65 @@ def mb3_step(v, agents, undecoded, streak, jam_dir, loud_dir, last_detect, avoid
         a = agents[i]
         last_detect[a] = last[i]
         avoid_dir[a, 0], avoid_dir[a, 1] = avoid[i, 0], avoid[i, 1]
+
+
+@_jit
+def _ward(P, nbr_a, nd_a, a, ax, ay, anchor_dev, A, all_sink, all_source):
+    """Agent a's closest neighbour closer than a to the anchor (ax, ay), or -1: swarm
+    neighbours that serve a's node pair (either orientation: the same chain) and the anchor
+    device itself (spacing_velocity)."""
+    n = P.shape[0]
+    mine = math.hypot(P[a, 0] - ax, P[a, 1] - ay)
+    best = -1
+    bv = np.inf
+    for j in range(n):
+        if nbr_a[j] and (j < A or j == anchor_dev) and nd_a[j] < bv:
+            if j < A and not (
+                    (all_sink[j] == all_sink[a] and all_source[j] == all_source[a])
+                    or (all_sink[j] == all_source[a] and all_source[j] == all_sink[a])):
+                continue
+            if math.hypot(P[j, 0] - ax, P[j, 1] - ay) < mine:
+                best = j
+                bv = nd_a[j]
+    return best
+
+
+@_jit
+def spacing_targets(P, nbr, nbr_dist, agents, sink_pos, src_pos, all_sink, all_source, A,
+                    max_speed, dt, separation):
+    """MB-1's chain rule for `agents`: velocity (k, 2) toward the midpoint of the source-ward and
+    sink-ward neighbours (else the sink, else the source) at up to max_speed without overshoot,
+    the wards taken among the agents serving the same pair (``all_sink``, ``all_source``: the
+    served pair of every agent, by agent index; ``sink_pos``, ``src_pos``: its ends' assumed
+    positions, by row of ``agents``), (k,) "linked both ways", and whether any agent is within ``separation`` of a swarm
+    neighbour (the separation push is then the caller's, behaviours.spacing)."""
+    k = agents.shape[0]
+    v = np.zeros((k, 2))
+    both = np.zeros(k, np.bool_)
+    close = False
+    for i in range(k):
+        a = agents[i]
+        for j in range(A):
+            if nbr_dist[a, j] < separation:
+                close = True
+        sw = _ward(P, nbr[a], nbr_dist[a], a, sink_pos[i, 0], sink_pos[i, 1], all_sink[a], A,
+                   all_sink, all_source)
+        rw = _ward(P, nbr[a], nbr_dist[a], a, src_pos[i, 0], src_pos[i, 1], all_source[a], A,
+                   all_sink, all_source)
+        if sw >= 0 and rw >= 0:
+            both[i] = True
+            tx = 0.5 * (P[sw, 0] + P[rw, 0])
+            ty = 0.5 * (P[sw, 1] + P[rw, 1])
+        elif rw >= 0:                             # lacks sink-ward → go to the sink
+            tx, ty = sink_pos[i, 0], sink_pos[i, 1]
+        else:
+            tx, ty = src_pos[i, 0], src_pos[i, 1]
+        x = tx - P[a, 0]
+        y = ty - P[a, 1]
+        d = math.hypot(x, y)
+        if d > 1e-9:
+            m = max(d, 1e-12)
+            speed = min(max_speed, d / dt)
+            v[i, 0] = x / m * speed
+            v[i, 1] = y / m * speed
+    return v, both, close

@@ -6,12 +6,12 @@ from typing import Any
 
 import numpy as np
 
-from desim.behaviour import ControllerContext, Decision, behaviour_numbers, make_behaviour
-from desim.sensing import Observation
+from desim.core.behaviour import ControllerContext, Decision, behaviour_numbers, make_behaviour
+from desim.sensing.observation import Observation
 
 __all__ = ["FixedController", "RandomController", "BEHAVIOUR_NAMES"]
 
-#: Behaviour number → name of the built-in behaviours (`desim.behaviour.behaviour_numbers`
+#: Behaviour number → name of the built-in behaviours (`desim.core.behaviour.behaviour_numbers`
 #: gives every registered one, plug-ins included).
 BEHAVIOUR_NAMES = {1: "mb1", 2: "mb2", 3: "mb3"}
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from desim.behaviour import Decision, parameter_objects
-from desim.sensing import Observation
+from desim.core.behaviour import Decision, parameter_objects
+from desim.sensing.observation import Observation
 
 from .spacing import SpacingParams, spacing_velocity, wall_repulsion
 

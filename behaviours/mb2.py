@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._kernels import mb2_steer
-from desim.behaviour import Decision, parameter_objects
-from desim.sensing import Observation
+from desim.core.behaviour import Decision, parameter_objects
+from desim.sensing.observation import Observation
 
 from .spacing import SpacingParams, spacing_velocity
 

@@ -8,10 +8,10 @@ from typing import Any
 
 import numpy as np
 
-from desim.behaviour import ControllerContext, Decision, behaviour_numbers, make_behaviour
+from desim.core.behaviour import ControllerContext, Decision, behaviour_numbers, make_behaviour
 from desim.errors import DesimError
-from desim.patterns import PatternBuilder
-from desim.sensing import Observation
+from desim.sensing.patterns import PatternBuilder
+from desim.sensing.observation import Observation
 
 from .controllers import BEHAVIOUR_NAMES
 
@@ -32,7 +32,7 @@ def read_behaviour_map(model_path: str) -> dict[str, int]:
     """The environment → behaviour map beside a model (``<model>.map.json``), else the paper's.
 
     The file must hold ``{"map": {label: n}}`` with each n a behaviour number of
-    a registered behaviour (`desim.behaviour.behaviour_numbers`); anything else is a one-line DesimError naming the file and the key.
+    a registered behaviour (`desim.core.behaviour.behaviour_numbers`); anything else is a one-line DesimError naming the file and the key.
     """
     side = os.path.splitext(model_path)[0] + ".map.json"
     if not os.path.exists(side):

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from desim._kernels import spacing_targets
-from desim.sensing import Observation
+from behaviours._kernels import spacing_targets
+from desim.sensing.observation import Observation
 
 __all__ = ["SpacingParams", "spacing_velocity", "wall_repulsion", "toward"]
 
@@ -49,7 +49,7 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
 
     ``linked``: a list that, when given, receives the (k,) bool "has both a source-ward and a
     sink-ward neighbour" (MB-2 needs it; passing it back saves a second neighbour search).
-    The chain rule runs compiled (`desim._kernels.spacing_targets`).
+    The chain rule runs compiled (`behaviours._kernels.spacing_targets`).
     """
     agents = np.ascontiguousarray(agents, np.int64)
     pos = obs.positions

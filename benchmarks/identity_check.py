@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 
 import desim
-from desim.fitness import fitness
-from desim.simulation import Simulation
+from desim.record.fitness import fitness
+from desim.core.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -84,7 +84,7 @@ def one_run(env: str, controller: str, seed: int, steps: int, patterns: bool) ->
 
     observers.append(record)
     if patterns:
-        from desim.patterns import PatternBuilder
+        from desim.sensing.patterns import PatternBuilder
 
         builder = PatternBuilder(sc.swarm.size)
         observers.append(lambda sim, obs: pat_h.update(builder.update(obs).tobytes()))

@@ -16,9 +16,9 @@ import io
 import time
 
 import desim
-from desim.scenario import load_scenario
-from desim.simulation import Simulation
-from desim.traffic import Traffic
+from desim.scenario.schema import load_scenario
+from desim.core.simulation import Simulation
+from desim.net.traffic import Traffic
 
 
 def timed_run(sc, controller: str, seed: int) -> tuple[float, Simulation]:

@@ -18,7 +18,7 @@ from pathlib import Path
 import simpy
 
 import desim
-from desim.simulation import Simulation
+from desim.core.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -41,7 +41,7 @@ def bare_simpy(processes: int, steps: int) -> float:
 def timed_run(scenario, controller: str, steps: int, patterns: bool) -> tuple[float, Simulation]:
     observers = []
     if patterns:
-        from desim.patterns import PatternBuilder
+        from desim.sensing.patterns import PatternBuilder
 
         builder = PatternBuilder(scenario.swarm.size)
         observers.append(lambda sim, obs: builder.update(obs))

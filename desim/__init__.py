@@ -11,7 +11,7 @@ from typing import Any
 
 import logging
 
-from .errors import DesimError
+from desim.errors import DesimError
 
 # Library logging is silent unless the application configures it (`desim -v` does).
 logging.getLogger("desim").addHandler(logging.NullHandler())
@@ -22,8 +22,9 @@ __all__ = ["DesimError", "RunResult", "Simulation", "load_scenario", "read_run",
 # Public names resolved on first use: `python -m desim validate` need not import pandas,
 # scipy and networkx, which the runner and results modules pull in.
 _LAZY = {
-    "RunResult": "results", "read_run": "results", "write_run": "results",
-    "run": "runner", "version": "runner", "Simulation": "simulation", "load_scenario": "scenario", "sweep": "sweep",
+    "RunResult": "record.results", "read_run": "record.results", "write_run": "record.results",
+    "run": "core.runner", "version": "core.runner", "Simulation": "core.simulation",
+    "load_scenario": "scenario.schema", "sweep": "experiments.sweep",
 }
 
 

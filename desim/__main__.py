@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from desim.cli import main
+from desim.cli.main import main
 
 __all__: list[str] = []
 

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from analysis.generated import RULES, check_file, check_files
-from desim.generator import generate_scenario
+from desim.experiments.generator import generate_scenario
 
 
 def _write(tmp_path: Path, data: dict[str, Any], name: str = "g.yaml") -> Path:

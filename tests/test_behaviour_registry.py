@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 import desim
-from desim import behaviour as registry_api
-from desim import registry
-from desim.scenario import ScenarioError, load_scenario, parse_scenario, scenario_hash, scenario_to_dict
-from desim.study import StudyError, parse_study
+from desim.core import behaviour as registry_api
+from desim.core import registry
+from desim.scenario.schema import ScenarioError, load_scenario, parse_scenario, scenario_hash, scenario_to_dict
+from desim.scenario.study import StudyError, parse_study
 
 
 def _env(name: str = "env-1.2") -> dict[str, Any]:
@@ -93,7 +93,7 @@ class _MB4:
         self.n = n_agents
 
     def decide(self, obs, agents):
-        from desim.behaviour import NO_TX, Decision
+        from desim.core.behaviour import NO_TX, Decision
 
         k = len(agents)
         return Decision(np.zeros((k, 2)), np.full(k, NO_TX), np.full(k, -1))

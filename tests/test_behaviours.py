@@ -11,8 +11,8 @@ from shapely.geometry import LineString
 
 import desim
 from behaviours._kernels import mb2_steer, mb3_step
-from desim.scenario import parse_scenario
-from desim.simulation import Simulation, _served_pairs
+from desim.scenario.schema import parse_scenario
+from desim.core.simulation import Simulation, _served_pairs
 
 ROOT = Path(__file__).resolve().parents[1]
 MAX_STEP_M = 0.022                              # 0.22 m/s × 0.1 s
@@ -73,7 +73,7 @@ def test_idle_agents_serve_their_home_pair_and_held_home_packets_keep_it():
     as well, it serves its home pair again; agent 1 (home A→C), empty, serves A→C."""
     from collections import deque
 
-    from desim.sensing import Sensing
+    from desim.sensing.observation import Sensing
 
     A, nodes = 2, np.array([[0.0, 0], [60, 0], [0, 60]])
     s = Sensing(A, nodes, [(0, 1), (0, 2)])

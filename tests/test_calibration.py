@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from desim.calibration import ENVIRONMENTS, MBS, evaluate, render, summarise
+from desim.experiments.calibration import ENVIRONMENTS, MBS, evaluate, render, summarise
 
 
 def _summary(medians: dict[tuple[str, str], float], completed: float = 0.0) -> pd.DataFrame:

@@ -2,7 +2,7 @@
 
 import pytest
 
-from desim.fitness import fitness
+from desim.record.fitness import fitness
 
 
 def test_completed_run_is_positive():

@@ -68,7 +68,7 @@ def around_a_wall():
     blocks every link across it; the chain around the wall's end is 0 – 1 – 2 – 3 – source.
     No neighbour of agent 0 is nearer the source than agent 0 is: greedy forwarding has no hop
     (the livelock of a full relay at the wall). Node 5 is the sink."""
-    from desim import _kernels
+    from desim.net import kernels as net_kernels
 
     pos = [(41, 10), (45, 35), (35, 35), (20, 20), (10, 10), (70, 10)]
     pairs = [(0, 1), (1, 2), (2, 3), (3, 4)]
@@ -77,7 +77,7 @@ def around_a_wall():
     adj = np.zeros((6, 6), bool)                 # [s, r]: r decodes s
     for a, b in pairs:
         adj[a, b] = adj[b, a] = True
-    hops = _kernels.hop_counts(adj, 4, 2)
+    hops = net_kernels.hop_counts(adj, 4, 2)
     obs.extra.update(hops=lambda: hops, queues=[deque() for _ in range(6)],
                      room_for=lambda a, d: np.ones(len(a), bool))
     obs.packet_dest = np.array([4], np.int64)
@@ -124,13 +124,13 @@ def test_pure_greedy_would_bounce_the_packet_back_to_the_wall():
 
 def test_no_route_means_no_recovery():
     """Without the chain around the wall (agent 1 deaf to agent 2) the packet stays put."""
-    from desim import _kernels
+    from desim.net import kernels as net_kernels
 
     obs, _ = around_a_wall()
     adj = np.zeros((6, 6), bool)
     for a, b in [(0, 1), (2, 3), (3, 4)]:
         adj[a, b] = adj[b, a] = True
-    hops = _kernels.hop_counts(adj, 4, 2)
+    hops = net_kernels.hop_counts(adj, 4, 2)
     obs.extra["hops"] = lambda: hops
     obs.head = np.array([0, -1, -1, -1])
     obs.extra["queues"][0] = deque([0])

@@ -1,4 +1,4 @@
-"""Tests of desim/generator.py and ``python -m desim generate``: the rules of experiment two's environments."""
+"""Tests of desim/experiments/generator.py and ``python -m desim generate``: the rules of experiment two's environments."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Point
 
-from desim.cli import main
-from desim.generator import generate
-from desim.scenario import Scenario, load_scenario
-from desim.study import load_study
+from desim.cli.main import main
+from desim.experiments.generator import generate
+from desim.scenario.schema import Scenario, load_scenario
+from desim.scenario.study import load_study
 
 # The rules as docs/experiments.md states them, checked here with shapely and the propagation
 # formula of DESIGN §4.1 rather than with the generator's own code.

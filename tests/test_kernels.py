@@ -1,13 +1,16 @@
-"""Compiled kernels of desim/_kernels.py against straightforward array formulations."""
+"""desim's compiled kernels (desim/core, net and sensing kernels.py) against straightforward array
+formulations."""
 
 import numpy as np
 import pytest
 
-from desim import _kernels
+from desim.core import kernels as core_kernels
+
+from desim.sensing import kernels as sensing_kernels
 
 
 def _hearing_reference(rx_mw, senders, captured, base_mw, floor_mw, P, A):
-    """desim._kernels.hearing in numpy: column sums with each sender's own row zeroed."""
+    """desim.core.kernels.hearing in numpy: column sums with each sender's own row zeroed."""
     m = rx_mw.shape[0]
     heard = rx_mw[:, :A].copy()
     for k, s in enumerate(senders):
@@ -49,7 +52,7 @@ def test_hearing_equals_the_array_formulation(seed):
         base_mw = floor_mw + np.where(rng.random(A) < 0.3, 0.0, rng.uniform(0, 1e-9, A))
         P = rng.uniform(0.0, 50.0, (n, 2))
         P[senders[:1]] = P[:1]                    # a sender on top of agent 0: no direction
-        levels, loud, positive = _kernels.hearing(rx_mw, senders, captured, base_mw, floor_mw, P, A)
+        levels, loud, positive = core_kernels.hearing(rx_mw, senders, captured, base_mw, floor_mw, P, A)
         ref_levels, ref_loud, ref_positive = _hearing_reference(
             rx_mw, senders, captured, base_mw, floor_mw, P, A)
         assert np.array_equal(levels, ref_levels)
@@ -68,7 +71,7 @@ def test_move_agents_reports_whether_any_position_changed():
         v = rng.uniform(-1.0, 1.0, (A, 2)) * (rng.random((A, 1)) < 0.5) * 10.0 ** -rng.uniform(
             0, 5, (A, 1))
         v[rng.random(A) < 0.3] = [-1.0, -1.0]         # pushing into that corner
-        new, vel, step, moved = _kernels.move_agents(v, P, 1.0, 0.1, 0.5, 10.0, 10.0)
+        new, vel, step, moved = core_kernels.move_agents(v, P, 1.0, 0.1, 0.5, 10.0, 10.0)
         assert moved == bool((new != P).any())
 
 
@@ -81,7 +84,7 @@ def test_assumed_positions_of_both_ends():
         known = rng.uniform(0, 50, (A, N, 2))
         P = rng.uniform(0, 50, (A + N, 2))
         sinks, sources = (rng.integers(0, A + N, A) for _ in range(2))
-        sink_pos, source_pos = _kernels.assumed_positions(known, P, sinks, sources)
+        sink_pos, source_pos = sensing_kernels.assumed_positions(known, P, sinks, sources)
         for got, devs in ((sink_pos, sinks), (source_pos, sources)):
             ref = np.array([known[a, d - A] if d >= A else P[d] for a, d in enumerate(devs)])
             assert np.array_equal(got, ref.reshape(A, 2))

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from desim.scenario import load_scenario
-from desim.simulation import Simulation
-from desim.traffic import Traffic
+from desim.scenario.schema import load_scenario
+from desim.core.simulation import Simulation
+from desim.net.traffic import Traffic
 
 ROOT = Path(__file__).resolve().parents[1]
 

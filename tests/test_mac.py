@@ -11,8 +11,8 @@ import pytest
 
 import desim
 import radio.channel
-from desim import registry
-from desim.scenario import ScenarioError, load_scenario, parse_scenario, scenario_hash, scenario_to_dict
+from desim.core import registry
+from desim.scenario.schema import ScenarioError, load_scenario, parse_scenario, scenario_hash, scenario_to_dict
 from radio.mac import Csma, SlottedAloha, Tdma
 
 DESIGNED = ["env-1.1", "env-1.2", "env-1.3", "env-2.1", "env-2.2", "env-2.3", "env-3.1", "env-3.2"]

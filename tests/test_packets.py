@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 
 import desim
-from desim.cli import main
-from desim.results import write_run
+from desim.cli.main import main
+from desim.record.results import write_run
 
 
 @pytest.fixture(scope="module")

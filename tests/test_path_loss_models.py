@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import desim
-from desim import registry
+from desim.core import registry
 from desim.errors import DesimError
-from desim.scenario import ScenarioError, load_scenario, parse_scenario, scenario_hash, scenario_to_dict
+from desim.scenario.schema import ScenarioError, load_scenario, parse_scenario, scenario_hash, scenario_to_dict
 from radio import Channel, FreeSpace, Jammers, LogDistance, Shadowing, TwoRayGround, Walls
 
 C = 299_792_458.0

@@ -1,13 +1,13 @@
-"""The 49-component observation pattern and its recording (desim/patterns.py)."""
+"""The 49-component observation pattern and its recording (desim/sensing/patterns.py)."""
 
 import numpy as np
 import pytest
 
 from desim.errors import DesimError
-from desim.patterns import (
+from desim.sensing.patterns import (
     PARTS, PATTERN_COMPONENTS, SENTINEL, WINDOWS, PatternBuilder, PatternRecorder, load_patterns,
 )
-from desim.sensing import Observation
+from desim.sensing.observation import Observation
 
 COL = {name: i for i, (name, _) in enumerate(PATTERN_COMPONENTS)}
 

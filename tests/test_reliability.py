@@ -23,15 +23,15 @@ import pytest
 import yaml
 
 import desim
-from desim import runner
-from desim.cli import main
+from desim.core import runner
+from desim.cli.main import main
 from desim.errors import DesimError
-from desim.results import remove_orphans, run_id, write_run
-from desim.scenario import ScenarioError, load_scenario, parse_scenario, read_mapping
-from desim.scenario_errors import _show
-from desim.study import StudyError, load_study
-from desim.sweep import run_specs
-from desim.sweep_dir import rebuild_summary, study_digest, summary_table
+from desim.record.results import remove_orphans, run_id, write_run
+from desim.scenario.schema import ScenarioError, load_scenario, parse_scenario, read_mapping
+from desim.scenario.errors import _show
+from desim.scenario.study import StudyError, load_study
+from desim.experiments.sweep import run_specs
+from desim.experiments.directory import rebuild_summary, study_digest, summary_table
 
 BASE: dict[str, Any] = {
     "name": "t",
@@ -116,7 +116,7 @@ def test_recursive_alias_and_alias_count_are_refused(tmp_path: Path) -> None:
 
 
 def test_file_above_the_size_limit_is_refused_unread(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import desim.scenario as scen
+    import desim.scenario.schema as scen
 
     monkeypatch.setattr(scen, "MAX_YAML_BYTES", 100)
     with pytest.raises(ScenarioError, match="file is larger than"):
@@ -362,10 +362,10 @@ def test_a_directory_of_unrecorded_runs_counts_as_another_study(tmp_path: Path) 
 
 
 def test_study_identity_ignores_the_seeds() -> None:
-    from desim.sweep import RunOptions, _tasks
+    from desim.experiments.sweep import RunOptions, _tasks
 
     base = parse_scenario(BASE, "t.yaml")
-    from desim.study import RunSpec
+    from desim.scenario.study import RunSpec
 
     def tasks(ctls: list[str], seeds: int) -> Any:
         return _tasks([RunSpec(base, "t.yaml", c, s) for c in ctls for s in range(seeds)],
@@ -391,7 +391,7 @@ def test_a_misspelt_controller_is_refused_at_validation(tmp_path: Path, capsys: 
 
 
 def test_a_registered_controller_is_known() -> None:
-    from desim.behaviour import _CONTROLLERS, check_controller, register_controller
+    from desim.core.behaviour import _CONTROLLERS, check_controller, register_controller
 
     assert check_controller("mine") is not None
     register_controller("mine", lambda ctx: None)  # type: ignore[arg-type,return-value]
@@ -469,7 +469,7 @@ def test_packets_walls_and_grids_above_the_limits_are_refused(tmp_path: Path) ->
 
 def test_a_run_that_cannot_fit_in_memory_is_refused_before_it_starts(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
-    import desim.simulation as simulation
+    import desim.core.simulation as simulation
 
     sc = parse_scenario({**BASE, "swarm": {"size": 5000, "start": {"center": [50, 50], "radius": 30}}}, "t.yaml")
     need = simulation.memory_estimate(sc, sc.steps)
@@ -615,7 +615,7 @@ def test_sigterm_and_repeated_ctrl_c_keep_runs_and_rebuild_the_summary(tmp_path:
 
 
 def test_temporaries_of_a_killed_writer_are_removed_by_the_next_write(tmp_path: Path) -> None:
-    from desim.results import _host_tag
+    from desim.record.results import _host_tag
 
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
@@ -634,7 +634,7 @@ def test_run_killed_mid_write_leaves_a_temporary_the_next_run_removes(tmp_path: 
     the same --out."""
     scen = _write(tmp_path / "t.yaml", {**BASE, "steps": 50})
     out = tmp_path / "out"
-    code = ("import os, desim.results as r\n"
+    code = ("import os, desim.record.results as r\n"
             "orig = r.RunResult\n"
             "import pandas as pd\n"
             "real = pd.DataFrame.to_parquet\n"
@@ -642,7 +642,7 @@ def test_run_killed_mid_write_leaves_a_temporary_the_next_run_removes(tmp_path: 
             "    real(self, *a, **k)\n"
             "    os.kill(os.getpid(), 9)\n"
             "pd.DataFrame.to_parquet = slow\n"
-            f"from desim.cli import main; main(['run', {str(scen)!r}, '--out', {str(out)!r}])\n")
+            f"from desim.cli.main import main; main(['run', {str(scen)!r}, '--out', {str(out)!r}])\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == -9
     left = [p for p in out.iterdir() if p.name.startswith(".")]
@@ -692,8 +692,8 @@ def test_a_wall_entirely_outside_the_arena_is_refused() -> None:
 def test_a_write_failing_part_way_leaves_no_partial_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """An OSError on the second file of a run: no run directory, no temporary, a one-line error
     in error.json, and a sweep's other runs are unaffected."""
-    from desim.scenario import scenario_hash, scenario_to_dict
-    from desim.sweep import RunOptions, _execute, _Task
+    from desim.scenario.schema import scenario_hash, scenario_to_dict
+    from desim.experiments.sweep import RunOptions, _execute, _Task
 
     real = pd.DataFrame.to_parquet
     calls = {"n": 0}

@@ -1,4 +1,4 @@
-"""Tests of desim/scenario.py and desim/scenario_errors.py: schema, defaults, one-line errors,
+"""Tests of desim/scenario/schema.py and desim/scenario/errors.py: schema, defaults, one-line errors,
 canonical form and hash."""
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from desim.cli import main
+from desim.cli.main import main
 from desim.errors import DesimError
-from desim.scenario import (
+from desim.scenario.schema import (
     Scenario,
     ScenarioError,
     NodeTraffic,
@@ -150,7 +150,7 @@ def test_bad_file_gives_one_line_error(tmp_path: Path, case: str, text: str | No
 
 # The categories checked through a real `python -m desim validate` subprocess. Interpreter start-up
 # (importing desim) dominates, so every category goes through one batch call, a few through a call
-# of their own, and every case also through desim.cli.main in-process.
+# of their own, and every case also through desim.cli.main.main in-process.
 CLI_CASES = [
     "unknown-key", "wrong-type", "negative-size", "traffic-sum", "traffic-not-a-node",
     "waypoint-unknown-node", "jammers-active-unknown", "node-outside-arena", "start-outside-arena",
@@ -195,7 +195,7 @@ def test_every_category_on_the_command_line(tmp_path: Path) -> None:
 def test_bad_file_through_cli_main(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str, text: str | None, expected: str
 ) -> None:
-    """desim.cli.main(['validate', FILE]) returns 2 with one stderr line for every bad case."""
+    """desim.cli.main.main(['validate', FILE]) returns 2 with one stderr line for every bad case."""
     path = _write(tmp_path, case, text)
     assert main(["validate", str(path)]) == 2
     out, err = capsys.readouterr()

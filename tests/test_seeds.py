@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from desim.seeds import STREAMS, Streams
+from desim.core.seeds import STREAMS, Streams
 
 
 def test_same_seeds_same_streams():

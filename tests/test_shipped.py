@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from desim.cli import main
-from desim.shipped import resolve, shipped
+from desim.cli.main import main
+from desim.scenario.shipped import resolve, shipped
 
 
 def test_every_designed_environment_and_study_ships() -> None:
@@ -72,7 +72,7 @@ def test_train_never_overwrites_the_shipped_model_unless_asked(capsys: pytest.Ca
 @pytest.mark.parametrize("command", ["validate", "run", "sweep", "calibrate", "train", "generate",
                                      "render", "report", "list"])
 def test_every_option_has_help_and_the_help_ends_with_an_example(command: str) -> None:
-    from desim.cli import build_parser
+    from desim.cli.main import build_parser
 
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command").choices[command]
@@ -91,7 +91,7 @@ def test_render_refuses_an_extension_it_does_not_write(tmp_path: Path, capsys: p
 
 
 def test_progress_defaults_follow_the_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
-    from desim.cli import _show_progress, build_parser
+    from desim.cli.main import _show_progress, build_parser
 
     args = build_parser().parse_args(["run", "env-1.1"])
     monkeypatch.setattr(sys.stderr, "isatty", lambda: False)
@@ -104,8 +104,8 @@ def test_progress_defaults_follow_the_terminal(monkeypatch: pytest.MonkeyPatch) 
 
 def test_calibrate_and_train_default_to_the_shipped_environments(tmp_path: Path,
                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
-    from desim.calibration import calibration_specs
-    from desim.cli import _designed_dir
+    from desim.experiments.calibration import calibration_specs
+    from desim.cli.main import _designed_dir
 
     monkeypatch.chdir(tmp_path)            # no scenarios/ here
     designed = _designed_dir(None)

@@ -7,8 +7,8 @@ import pandas as pd
 import pytest
 
 import desim
-from desim.scenario import parse_scenario
-from desim.simulation import Simulation
+from desim.scenario.schema import parse_scenario
+from desim.core.simulation import Simulation
 
 
 def test_small_relay_completes_with_positive_fitness(small):

@@ -1,4 +1,4 @@
-"""Tests of desim/study.py: study files, dotted-key overrides and run expansion."""
+"""Tests of desim/scenario/study.py: study files, dotted-key overrides and run expansion."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ from typing import Any
 import pytest
 import yaml
 
-from desim.cli import main
+from desim.cli.main import main
 from desim.errors import DesimError
-from desim.scenario import ScenarioError, parse_scenario, scenario_hash
-from desim.study import RunSpec, StudyError, apply_overrides, load_study, parse_study
+from desim.scenario.schema import ScenarioError, parse_scenario, scenario_hash
+from desim.scenario.study import RunSpec, StudyError, apply_overrides, load_study, parse_study
 
 BASE: dict[str, Any] = {
     "name": "tri",

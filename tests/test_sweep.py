@@ -1,4 +1,4 @@
-"""Tests of desim/sweep.py, desim/sweep_dask.py and ``python -m desim sweep``: studies in worker
+"""Tests of desim/experiments/sweep.py, desim/experiments/dask_backend.py and ``python -m desim sweep``: studies in worker
 processes or on Dask."""
 
 from __future__ import annotations
@@ -20,12 +20,12 @@ import pytest
 import yaml
 
 import desim
-from desim.cli import main
+from desim.cli.main import main
 from desim.errors import DesimError
-from desim.scenario import parse_scenario
-from desim.simulation import Simulation
-from desim.study import load_study
-from desim.sweep import RunOutcome, run_specs
+from desim.scenario.schema import parse_scenario
+from desim.core.simulation import Simulation
+from desim.scenario.study import load_study
+from desim.experiments.sweep import RunOutcome, run_specs
 
 # Two agents between nodes 40 m apart, a jammer between them: each run takes a fraction of a second.
 TINY: dict[str, Any] = {

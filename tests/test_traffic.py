@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from desim.traffic import ACK, DATA, Traffic, draw_pairs
+from desim.net.traffic import ACK, DATA, Traffic, draw_pairs
 
 
 def test_origins_follow_out_percentages():

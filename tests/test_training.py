@@ -8,8 +8,8 @@ import numpy as np
 import yaml
 
 import desim
-from desim.scenario import parse_scenario
-from desim.training import TRAINING_ENVIRONMENTS, train
+from desim.scenario.schema import parse_scenario
+from desim.experiments.training import TRAINING_ENVIRONMENTS, train
 
 
 def _tiny_envs(tmp_path, small_dict):
@@ -55,7 +55,7 @@ def test_behaviour_map_best_and_robust():
     takes, of the MBs within 5 % of the top, the one with the best mean over environments."""
     import pandas as pd
 
-    from desim.training import derive_map
+    from desim.experiments.training import derive_map
 
     med = {"1.1": (0.652, 0.356, 0.651), "1.2": (-1.0, 0.711, -1.0), "1.3": (0.485, -1.0, 0.488),
            "2.1": (0.797, 0.770, 0.797), "2.2": (0.776, 0.746, 0.776),

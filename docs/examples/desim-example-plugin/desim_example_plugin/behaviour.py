@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from behaviours.spacing import SpacingParams, spacing_velocity
-from desim.behaviour import Decision, parameter_objects
+from desim.core.behaviour import Decision, parameter_objects
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import DesimError
+from desim.errors import DesimError
 
 __all__ = ["TRAINING_ENVIRONMENTS", "derive_map", "train", "training_patterns"]
 
@@ -18,7 +18,7 @@ TRAINING_ENVIRONMENTS = ("1.1", "1.2", "1.3", "2.1", "2.2", "2.3")
 
 
 def _patterns(run_dir: Path, every: int) -> tuple[np.ndarray, str]:
-    from .patterns import PatternRecorder
+    from desim.sensing.patterns import PatternRecorder
 
     rec = PatternRecorder.load(run_dir / "patterns.npz")
     keep = rec.steps % every == 0
@@ -98,10 +98,10 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
         raise DesimError(f"--counting: {counting!r} must be 'frequency' or 'presence'")
     import rhgn
 
-    from .calibration import MBS, summarise
-    from .scenario import load_scenario
-    from .study import RunSpec
-    from .sweep import RunOptions, run_specs
+    from desim.experiments.calibration import MBS, summarise
+    from desim.scenario.schema import load_scenario
+    from desim.scenario.study import RunSpec
+    from desim.experiments.sweep import RunOptions, run_specs
 
     specs = []
     for env in TRAINING_ENVIRONMENTS:
@@ -125,7 +125,7 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     table = summarise(report.summary)
     bmap = derive_map(table, rule=map_rule)
     side = os.path.splitext(model_path)[0] + ".map.json"
-    from .results import write_atomic_text
+    from desim.record.results import write_atomic_text
 
     write_atomic_text(Path(side), json.dumps(
         {"map": bmap, "seeds": seeds, "every": every, "counting": counting, "cap": cap,

@@ -1,8 +1,8 @@
-"""The Dask back end of sweeps: the runs of `desim.sweep.run_specs` as tasks on a Dask cluster.
+"""The Dask back end of sweeps: the runs of `desim.experiments.sweep.run_specs` as tasks on a Dask cluster.
 
 `run_specs` imports this module only when it is given a ``distributed.Client``, so a sweep in
 local worker processes never imports Dask (``pip install 'desim[dask]'``). Each run is one task
-that calls `desim.sweep._execute` on a cluster worker and writes its run directory there, exactly
+that calls `desim.experiments.sweep._execute` on a cluster worker and writes its run directory there, exactly
 as a local pool worker does: the summary table is the same bit for bit. The workers must import
 desim and see the experiment directory at the same path (a shared filesystem).
 """
@@ -15,7 +15,7 @@ from typing import Any
 
 from distributed import KilledWorker, wait
 
-from desim.sweep import RunOutcome, _execute, _Task
+from desim.experiments.sweep import RunOutcome, _execute, _Task
 
 __all__ = ["DaskBackend"]
 

@@ -7,7 +7,9 @@ from itertools import islice
 
 import numpy as np
 
-from . import _kernels
+from desim.net import kernels as net_kernels
+
+from desim.sensing import kernels as sensing_kernels
 
 __all__ = ["Observation", "Sensing"]
 
@@ -78,7 +80,7 @@ class Observation:
         return arr
 
     def _hop_args(self, rule: str) -> tuple:
-        """Arrays of this step for `desim._kernels.next_hops` (built once per observation)."""
+        """Arrays of this step for `desim.net.kernels.next_hops` (built once per observation)."""
         key = "_hop_args_" + rule
         args = self.extra.get(key)
         if args is None:
@@ -107,12 +109,12 @@ class Observation:
         destination), which finds a way around a wall where distance alone does not. Either way
         the hop must have room; network nodes are hops only for packets addressed to them.
         Ties go to the lower device index. Entries with packet -1 get -1. Cost O(k·n), compiled
-        (`desim._kernels.next_hops`).
+        (`desim.net.kernels.next_hops`).
         """
         packets = np.asarray(packets, np.int64)
         dests = np.where(packets >= 0, self.packet_dest[np.maximum(packets, 0)], -1) \
             if packets.size and self.packet_dest.size else np.full(packets.shape, -1, np.int64)
-        return _kernels.next_hops(np.ascontiguousarray(agents, np.int64),
+        return net_kernels.next_hops(np.ascontiguousarray(agents, np.int64),
                                   np.ascontiguousarray(dests, np.int64), *self._hop_args(rule))
 
     def greedy_forward(self, agents: np.ndarray, depth: int = 10,
@@ -138,7 +140,7 @@ class Observation:
         alternative could wait forever on two full neighbours with a movable third class in
         its own buffer. The next hop depends only on the destination, so at most one next-hop
         search is made per destination whatever the buffer holds (compiled,
-        `desim._kernels.greedy_forward`)."""
+        `desim.net.kernels.greedy_forward`)."""
         table = self.extra.get("queued")          # the kernel's Traffic.queued
         queued = (table(depth) if table is not None
                   else _queued_table(self.extra["queues"], self.n_agents, depth))
@@ -150,19 +152,19 @@ class Observation:
                 np.ascontiguousarray(self.head, np.int64), queued,
                 np.ascontiguousarray(self.packet_dest, np.int64))
         if rule == "gradient":
-            return _kernels.greedy_forward(*call, *self._hop_args(rule), recover, True, last)
+            return net_kernels.greedy_forward(*call, *self._hop_args(rule), recover, True, last)
         # Greedy first without the hop table; only when some packet has no greedy hop (or is
         # in recovery) is the table built (cached while nothing moves) and the search redone.
-        target, packet = _kernels.greedy_forward(*call, *self._hop_args(rule), recover, False,
+        target, packet = net_kernels.greedy_forward(*call, *self._hop_args(rule), recover, False,
                                                  last)
         if (target == -2).any():
-            target, packet = _kernels.greedy_forward(*call, *self._hop_args("recovery"),
+            target, packet = net_kernels.greedy_forward(*call, *self._hop_args("recovery"),
                                                      recover, True, last)
         return target, packet
 
     def recovery(self) -> np.ndarray:
         """(P,) float64, per packet: inf while it is routed greedily; in recovery, the distance
-        to its destination of the holder where recovery began (`desim._kernels.greedy_forward`).
+        to its destination of the holder where recovery began (`desim.net.kernels.greedy_forward`).
         The kernel's `Traffic.recover` (written in place by forwarding); for observations built
         without a Traffic, an array kept on the observation."""
         rec = self.extra.get("recover")
@@ -251,14 +253,14 @@ class Sensing:
         # Nodes heard refresh the memory. The pair an agent serves is its home pair while it
         # holds any packet of that pair (or nothing), else the destination it holds most
         # packets for, so an agent carrying mixed traffic does not swing between chains with
-        # every new head, and each chain keeps its agents (`desim._kernels.observe_pairs`).
+        # every new head, and each chain keeps its agents (`desim.sensing.kernels.observe_pairs`).
         held = queued(buffer) if queued is not None else _queued_table(queues, A, buffer)
-        serve_sink, serve_source = _kernels.observe_pairs(
+        serve_sink, serve_source = sensing_kernels.observe_pairs(
             np.ascontiguousarray(nbr, bool), np.ascontiguousarray(positions, float),
             self.known_pos, np.ascontiguousarray(packet_dest, np.int64),
             np.ascontiguousarray(packet_origin, np.int64),
             np.ascontiguousarray(by_dest, np.int64), held, self.home_sink, self.home_source)
-        sink_pos, source_pos = _kernels.assumed_positions(
+        sink_pos, source_pos = sensing_kernels.assumed_positions(
             self.known_pos, np.ascontiguousarray(positions, float), serve_sink, serve_source)
         obs = Observation(
             step=step, n_agents=A, buffer=buffer, max_speed=max_speed, lidar_range=lidar_range,

@@ -12,13 +12,13 @@ import numpy as np
 from radio import noise_state
 from radio.noise import _TOP_EDGE_DBM, NOISE_STATE_EDGES_DBM
 
-from ._pattern_kernels import (noise_states, pattern_selections, pattern_step, push_windows,
+from desim.sensing.pattern_kernels import (noise_states, pattern_selections, pattern_step, push_windows,
                               round_columns)
-from .errors import DesimError
-from .sensing import Observation
+from desim.errors import DesimError
+from desim.sensing.observation import Observation
 
 if TYPE_CHECKING:  # the simulation is only passed through to observers; no import cycle at runtime
-    from .simulation import Simulation
+    from desim.core.simulation import Simulation
 
 __all__ = [
     "N_COMPONENTS", "PARTS", "PATTERN_COMPONENTS", "SENTINEL", "WINDOWS",
@@ -149,7 +149,7 @@ class PatternBuilder:
             raise ValueError(f"obs.n_agents: {obs.n_agents} must equal the builder's {A}")
         out = np.empty((A, N_COMPONENTS), np.float64)
         noise = np.ascontiguousarray(obs.noise_dbm, float)
-        # The three parts in one compiled call (`desim._pattern_kernels.pattern_step`); the
+        # The three parts in one compiled call (`desim.sensing.pattern_kernels.pattern_step`); the
         # parts write raw metres / dBm (±inf for no referent) and one pass rounds them all.
         status = pattern_step(
             out, _NET_COLS, _WINDOW_COLS, _NBR_COLS, _MORE_COLS, _ROUND_COLS, SENTINEL,
@@ -176,7 +176,7 @@ class PatternBuilder:
     # -- network part -------------------------------------------------------------------------
 
     def _network(self, obs: Observation, out: np.ndarray) -> None:
-        """The network part on arrays (the compiled `desim._pattern_kernels.pattern_network` does the
+        """The network part on arrays (the compiled `desim.sensing.pattern_kernels.pattern_network` does the
         same; this form runs, with `_neighbours`, when the window counts must first grow to a new
         node index)."""
         A = self.n_agents
@@ -198,7 +198,7 @@ class PatternBuilder:
 
     def _push(self, ids: np.ndarray) -> np.ndarray:
         """Add one step's (2A,) node indices to the ring and the window counts, O(A) (compiled,
-        `desim._pattern_kernels.push_windows`); returns the (A, 16) window columns."""
+        `desim.sensing.pattern_kernels.push_windows`); returns the (A, 16) window columns."""
         if ids.size and ids.min() < 0:
             bad = int(ids.min()) + self.n_agents
             raise ValueError(f"sink/source device {bad} must be a network node (index >= "
@@ -219,7 +219,7 @@ class PatternBuilder:
     def _neighbours(self, obs: Observation, out: np.ndarray) -> None:
         """The packets and distance parts: for each agent, the closest neighbour of each of the
         seven selections (ties: the lower device index) and its packets, distance and signal,
-        compiled (`desim._pattern_kernels.pattern_selections`): squared distances as x·x sums, the ±45°
+        compiled (`desim.sensing.pattern_kernels.pattern_selections`): squared distances as x·x sums, the ±45°
         test as dot products (exact on the edge, no arccos)."""
         A = self.n_agents
         sink = np.ascontiguousarray(obs.sink_pos, float)
@@ -347,7 +347,7 @@ class PatternRecorder:
 def _read(path: PathLike) -> dict[str, Any]:
     """Validated arrays of one pattern file."""
     p = os.fspath(path)
-    if os.path.isdir(p):              # a run directory written by desim.results.write_run
+    if os.path.isdir(p):              # a run directory written by desim.record.results.write_run
         p = os.path.join(p, "patterns.npz")
     try:
         with np.load(p, allow_pickle=False) as z:

@@ -15,8 +15,8 @@ from pydantic_core import PydanticCustomError
 
 # The schema walk and the error wording are shared with the scenario layer on purpose: an override
 # key is checked against the same schema and reads the same way as a key in a scenario file.
-from desim.seeds import SEED_MAX
-from desim.scenario import (
+from desim.core.seeds import SEED_MAX
+from desim.scenario.schema import (
     Scenario,
     _form_error,
     _Frozen,
@@ -26,7 +26,7 @@ from desim.scenario import (
     read_mapping,
     scenario_to_dict,
 )
-from desim.scenario_errors import (
+from desim.scenario.errors import (
     ScenarioError,
     _did_you_mean,
     _first_error,
@@ -248,7 +248,7 @@ _Str = Annotated[str, Field(min_length=1)]
 
 
 def _known_controller(v: str) -> str:
-    from desim.behaviour import check_controller
+    from desim.core.behaviour import check_controller
 
     problem = check_controller(v)
     if problem is not None:

@@ -91,7 +91,7 @@ def check_study(out: Path, name: str, digest: str, add: bool) -> None:
 
 def record_study(out: Path, name: str, digest: str, runs: int) -> None:
     """Add (or update) the record of study ``name`` in ``<out>/study.json``, atomically."""
-    from desim.results import write_atomic_text
+    from desim.record.results import write_atomic_text
 
     recorded = [r for r in studies(out) if not (r.get("name") == name and r.get("digest") == digest)]
     recorded.append({"name": name, "digest": digest, "runs": runs})
@@ -235,12 +235,12 @@ def summary_table(out: str | os.PathLike[str]) -> pd.DataFrame:
 def rebuild_summary(out: str | os.PathLike[str]) -> pd.DataFrame:
     """Rebuild ``<out>/summary.parquet`` and ``<out>/summary.csv`` from the run directories,
     each written atomically; return the table (see `summary_table`)."""
-    from desim.results import write_atomic_text
+    from desim.record.results import write_atomic_text
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     table = summary_table(out)
-    from desim.results import public
+    from desim.record.results import public
 
     fd, tmp = tempfile.mkstemp(dir=out, prefix=".summary.parquet.", suffix=".tmp")
     os.close(fd)

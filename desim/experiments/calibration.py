@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .errors import DesimError
+from desim.errors import DesimError
 
 __all__ = ["ENVIRONMENTS", "MBS", "Check", "calibration_specs", "evaluate", "render"]
 
@@ -44,8 +44,8 @@ class Check:
 
 def calibration_specs(seeds: int, scenario_dir: str) -> list:
     """The built-in study: every designed environment × MB-1..MB-3 × seeds 0..N−1."""
-    from .scenario import load_scenario
-    from .study import RunSpec
+    from desim.scenario.schema import load_scenario
+    from desim.scenario.study import RunSpec
 
     specs = []
     for env in ENVIRONMENTS:
@@ -153,7 +153,7 @@ def run_calibration(seeds: int, workers: int | None, scenario_dir: str, out: str
                     stale: str = "refuse"):
     """Run the built-in study through the experiment runner (resumable, like any sweep) and
     evaluate it: (table, best MB per environment, checks, the sweep's report)."""
-    from .sweep import run_specs
+    from desim.experiments.sweep import run_specs
 
     specs = calibration_specs(seeds, scenario_dir)
     wanted = {(s.scenario.label, s.controller, s.seed) for s in specs}

@@ -251,7 +251,7 @@ def _jammer_power(rng: np.random.Generator, jammer: tuple[float, float], walls: 
     walls, DESIGN §4.2, widened by JAMMER_MARGIN_DB) touches no node path; None if below the
     minimum."""
     import radio
-    from desim.scenario import Radio
+    from desim.scenario.schema import Radio
 
     defaults = Radio()
     loss = radio.LogDistance(exponent=defaults.path_loss_exponent,
@@ -285,7 +285,7 @@ def generate_scenario(seed: int, index: int) -> dict[str, Any]:
     jammer at the nodes' starting centroid whose zone leaves every node path outside, on or off
     per stage. The data is validated by ``parse_scenario`` before it is returned.
     """
-    from desim.scenario import parse_scenario
+    from desim.scenario.schema import parse_scenario
 
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise DesimError(f"--seed: {seed!r} must be an integer >= 0")
@@ -409,7 +409,7 @@ def _write(path: Path, header: str, data: dict[str, Any]) -> None:
     """YAML with a comment header, block style with flow-style leaves, atomically."""
     text = header + yaml.dump(_styled(data), Dumper=_Dumper, sort_keys=False, default_flow_style=None,
                               width=120, allow_unicode=True)
-    from desim.results import write_atomic_text
+    from desim.record.results import write_atomic_text
 
     write_atomic_text(path, text)
 

@@ -23,7 +23,7 @@ def _designed_dir(given: str | None) -> str:
     directory of an installed desim)."""
     if given:
         return given
-    from desim.shipped import shipped_root
+    from desim.scenario.shipped import shipped_root
 
     root = shipped_root()
     return str(root / "designed") if root is not None else "scenarios/designed"
@@ -52,13 +52,13 @@ def _add_validate(p: argparse.ArgumentParser) -> None:
 
 def _validate_file(path: str) -> None:
     """Validate one file; a top-level ``study`` key makes it a study (expanded in full)."""
-    from desim.scenario import parse_scenario, read_mapping
+    from desim.scenario.schema import parse_scenario, read_mapping
 
     data = read_mapping(path)
     if "study" in data:
         import os
 
-        from desim.study import parse_study
+        from desim.scenario.study import parse_study
 
         parse_study(data, source=path, base_dir=os.path.dirname(path) or ".").expand()
     else:
@@ -67,7 +67,7 @@ def _validate_file(path: str) -> None:
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     """Print ``FILE: ok`` for each good file and the one-line error for each bad one; 2 if any bad."""
-    from desim.shipped import resolve
+    from desim.scenario.shipped import resolve
 
     bad = 0
     for path in args.files:
@@ -112,7 +112,7 @@ def _add_record(p: argparse.ArgumentParser) -> None:
 
 
 def _check_record(names: list[str]) -> tuple[str, ...]:
-    from desim import registry
+    from desim.core import registry
 
     known = registry.names("desim.recorders")
     for n in names:
@@ -125,10 +125,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     """Run one scenario, print its summary line and write its result files atomically."""
     import os
 
-    from desim.results import check_out_dir
-    from desim.scenario import MAX_STEPS
-    from desim.seeds import check_seed
-    from desim.shipped import resolve
+    from desim.record.results import check_out_dir
+    from desim.scenario.schema import MAX_STEPS
+    from desim.core.seeds import check_seed
+    from desim.scenario.shipped import resolve
 
     args.file = resolve(args.file, ("designed", "generated"))
 
@@ -143,16 +143,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # Everything that can be checked before simulating is: the output, the scenario, the
     # controller. A run is never simulated only to be lost for want of a place to write it.
     check_out_dir(args.out)
-    from desim.behaviour import check_controller
-    from desim.scenario import load_scenario
+    from desim.core.behaviour import check_controller
+    from desim.scenario.schema import load_scenario
 
     scenario = load_scenario(args.file)
     problem = check_controller(args.controller or scenario.controller)
     if problem is not None:
         raise DesimError(f"--controller: {problem}")
-    from desim.results import write_run
-    from desim.runner import run
-    from desim.simulation import check_memory
+    from desim.record.results import write_run
+    from desim.core.runner import run
+    from desim.core.simulation import check_memory
 
     try:
         check_memory(scenario, args.steps or scenario.steps, args.trace_every)
@@ -251,7 +251,7 @@ def _on_sigterm() -> None:
 
 def _directory_line(out: object, table: object) -> str:
     """What an experiment directory holds, for the last line of a sweep."""
-    from desim.sweep_dir import studies
+    from desim.experiments.directory import studies
 
     names = [str(r.get("name")) for r in studies(out)]
     held = f" of {len(names)} studies ({', '.join(names)})" if len(names) > 1 else \
@@ -264,7 +264,7 @@ def _with_steps(specs: list, steps: int) -> list:
     run id) changes, and the grid records ``steps`` so summaries and the report show it."""
     import dataclasses
 
-    from desim.scenario import MAX_STEPS, parse_scenario, scenario_to_dict
+    from desim.scenario.schema import MAX_STEPS, parse_scenario, scenario_to_dict
 
     if not 1 <= steps <= MAX_STEPS:
         raise DesimError(f"--steps: {steps} must be 1..{MAX_STEPS:,}")
@@ -300,8 +300,8 @@ def _client(address: str):
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """Run a study's runs (skipping complete ones); 0 if all complete, 1 if any failed or was
     lost, 2 for bad input, 130 if interrupted. Progress on stderr, the final line on stdout."""
-    from desim.study import load_study
-    from desim.sweep import RunOptions, SweepInterrupted, default_out, run_specs
+    from desim.scenario.study import load_study
+    from desim.experiments.sweep import RunOptions, SweepInterrupted, default_out, run_specs
 
     if args.workers is not None and args.scheduler:
         raise DesimError("--workers: the local pool is not used with --scheduler; give one of them")
@@ -309,7 +309,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise DesimError(f"--workers: {args.workers} must be >= 1")
     if args.trace_every < 1:
         raise DesimError(f"--trace-every: {args.trace_every} must be >= 1")
-    from desim.shipped import resolve
+    from desim.scenario.shipped import resolve
 
     study = load_study(resolve(args.study, ("studies",)))
     specs = study.expand()
@@ -364,10 +364,10 @@ def _add_generate(p: argparse.ArgumentParser) -> None:
 
 def _cmd_generate(args: argparse.Namespace) -> int:
     """Write N generated scenario files and a study over them (experiment two)."""
-    from desim.generator import generate
+    from desim.experiments.generator import generate
 
-    from desim.results import check_out_dir
-    from desim.seeds import check_seed
+    from desim.record.results import check_out_dir
+    from desim.core.seeds import check_seed
 
     check_seed(args.seed, "--seed")
     if 1 <= args.count <= 1000:   # else generate() words the rule
@@ -398,10 +398,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     from analysis import draw_environment
     from analysis.maps import environment_legend
-    from desim.results import check_out_file, write_atomic_bytes
-    from desim.scenario import load_scenario, scenario_to_dict
+    from desim.record.results import check_out_file, write_atomic_bytes
+    from desim.scenario.schema import load_scenario, scenario_to_dict
 
-    from desim.shipped import resolve
+    from desim.scenario.shipped import resolve
 
     if not args.out.lower().endswith(".png"):
         raise DesimError(f"--out: {args.out}: render writes PNG pictures; give a name ending in .png")
@@ -457,13 +457,13 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     import datetime
     import shlex
 
-    from desim.calibration import render, run_calibration
+    from desim.experiments.calibration import render, run_calibration
 
     if args.seeds < 1:
         raise DesimError(f"--seeds: {args.seeds} must be >= 1")
     client = _client(args.scheduler) if args.scheduler else None
     if args.report:
-        from desim.results import check_out_file
+        from desim.record.results import check_out_file
 
         check_out_file(args.report, "--report")
     _on_sigterm()
@@ -478,7 +478,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     if args.report:
         from pathlib import Path
 
-        from desim.results import write_atomic_text
+        from desim.record.results import write_atomic_text
 
         Path(args.report).parent.mkdir(parents=True, exist_ok=True)
         write_atomic_text(Path(args.report), text)
@@ -527,13 +527,13 @@ def _add_train(p: argparse.ArgumentParser) -> None:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     """Record the MBs' patterns in Env 1.1-2.3 and train an R-HGN model on them."""
-    from desim.training import train
+    from desim.experiments.training import train
 
     if args.seeds < 1 or args.every < 1 or args.cap < 1:
         raise DesimError("--seeds, --every and --cap must be >= 1")
     import os
 
-    from desim.results import check_out_file
+    from desim.record.results import check_out_file
 
     from behaviours.rhgn_controller import default_model_path
 
@@ -589,7 +589,7 @@ def _add_list(p: argparse.ArgumentParser) -> None:
 
 def _cmd_list(args: argparse.Namespace) -> int:
     """Print the shipped scenarios and studies, by section; each name works as FILE or STUDY."""
-    from desim.shipped import shipped, shipped_root
+    from desim.scenario.shipped import shipped, shipped_root
 
     root = shipped_root()
     if root is None:

@@ -1,4 +1,4 @@
-"""Compiled parts of the 49-component observation (desim.patterns): neighbour selections,
+"""Compiled parts of the 49-component observation (desim.sensing.patterns): neighbour selections,
 sliding-window counts, noise states and the 0.1 rounding. Same rules as desim._kernels:
 IEEE arithmetic only, never fast-math, ties to the lower index, so every pattern value is
 the one the array formulation gives."""
@@ -24,7 +24,7 @@ def pattern_selections(res, cols, more, P, nbr, nbr_dist, nbr_rx, fill, buffer, 
     closest / sink-ward / source-ward, swarm roughly sink-ward) as has-packet (6), full (6),
     distance (7) and rx (6) columns; -1 flags and inf values where a selection is empty; and
     into ``res[:, more]`` packets held, source–sink distance and wall distance
-    (desim.patterns)."""
+    (desim.sensing.patterns)."""
     n = P.shape[0]
     out = np.empty((A, 25))
     best = np.empty(7, np.int64)
@@ -88,7 +88,7 @@ def pattern_selections(res, cols, more, P, nbr, nbr_dist, nbr_rx, fill, buffer, 
 
 @_jit
 def push_windows(ids, t, ring_id, ring_chg, last, counts, unique, changes, windows):
-    """One step of desim.patterns.PatternBuilder's window statistics, in place: add this step's
+    """One step of desim.sensing.patterns.PatternBuilder's window statistics, in place: add this step's
     (2A,) node indices (first the sinks then the sources of the A agents) to every window's
     counts, distinct-index and change tallies, remove the step leaving each full window, and
     store the step in the ring. Returns the (A, 4·W) block of the pattern's window columns:
@@ -164,7 +164,7 @@ def round_columns(out, cols, sentinel):
 @_jit
 def pattern_network(out, cols, wcols, nbr, sink, source, jam, noise, edges, top, t, ring_id,
                     ring_chg, last, counts, unique, changes, windows):
-    """The network part of desim.patterns.PatternBuilder.update written into ``out`` (A, 49):
+    """The network part of desim.sensing.patterns.PatternBuilder.update written into ``out`` (A, 49):
     neighbourhood size (an agent never counts itself), sink and source node ids, the window
     statistics (`push_windows`), jamming strength and noise state; ``cols`` = the columns of
     the first five in that order, ``wcols`` those of the windows. Returns 0, or 1 without

@@ -6,7 +6,7 @@ path reads as the file spells it (aliases, ``[i]`` indices, quoted odd keys) and
 worded from the field's type and constraints (``must be an integer >= 1, got -5``), with
 "did you mean" hints for misspelt keys and literals. Offending values are shown as a user wrote
 them in YAML (120, not 120.0). Nothing here knows a particular schema: the root model is passed
-in, so scenario files (desim.scenario) and study files (desim.study) read alike.
+in, so scenario files (desim.scenario.schema) and study files (desim.scenario.study) read alike.
 """
 
 from __future__ import annotations

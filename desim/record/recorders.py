@@ -16,8 +16,8 @@ import numpy as np
 import pandas as pd
 
 if TYPE_CHECKING:
-    from desim.sensing import Observation
-    from desim.simulation import Simulation
+    from desim.sensing.observation import Observation
+    from desim.core.simulation import Simulation
 
 __all__ = ["DegreeRecorder", "Recorder", "make_recorders"]
 
@@ -64,7 +64,7 @@ def degree_recorder() -> DegreeRecorder:
 
 
 def make_recorders(names: Any) -> list[Any]:
-    """Registered recorders by name (desim.registry group desim.recorders), fresh instances."""
-    from desim import registry
+    """Registered recorders by name (desim.core.registry group desim.recorders), fresh instances."""
+    from desim.core import registry
 
     return [registry.load("desim.recorders", n)() for n in names]

@@ -37,7 +37,7 @@ BUILTIN: dict[str, dict[str, str]] = {
         "rhgn": "behaviours:rhgn_controller",
     },
     "desim.recorders": {
-        "degree": "desim.recorders:degree_recorder",
+        "degree": "desim.record.recorders:degree_recorder",
     },
     "desim.mac": {
         "csma": "radio.mac:csma_from",

@@ -6,8 +6,8 @@ from collections import deque
 
 import numpy as np
 
-from . import _kernels
-from .errors import DesimError
+from desim.net import kernels as net_kernels
+from desim.errors import DesimError
 
 __all__ = ["ACK", "DATA", "Traffic", "draw_pairs"]
 
@@ -67,7 +67,7 @@ class Traffic:
         self._kind = np.zeros(64, np.int8)
         self._origin = np.zeros(64, np.int64)
         self._dest = np.zeros(64, np.int64)
-        # Forwarding's recovery state (inf: greedy; `desim.sensing.Observation.recovery`) and
+        # Forwarding's recovery state (inf: greedy; `desim.sensing.observation.Observation.recovery`) and
         # the step each packet last moved (created or handed over), for the stall check.
         self._recover = np.full(64, np.inf)
         self._moved = np.zeros(64, np.int64)
@@ -218,7 +218,7 @@ class Traffic:
         (`room_for` of every agent and node at once, compiled); kept until a queue changes.
         Read-only."""
         if self._room is None:
-            self._room = _kernels.room_table(self.fill, self.by_dest, self.n_agents, self.buffer)
+            self._room = net_kernels.room_table(self.fill, self.by_dest, self.n_agents, self.buffer)
             self._room.setflags(write=False)
         return self._room
 

@@ -8,9 +8,9 @@ import os
 import time
 from typing import Any, Callable
 
-from .fitness import fitness
-from .results import RunResult
-from .simulation import Simulation
+from desim.record.fitness import fitness
+from desim.record.results import RunResult
+from desim.core.simulation import Simulation
 
 __all__ = ["run", "version"]
 
@@ -80,14 +80,14 @@ def run(
     every step in ``result.patterns``. ``scenario_dir`` resolves a relative ``rhgn.model``
     (default: the scenario file's directory when ``scenario`` is a path). ``grid``: dotted-key
     overrides (``{"radio.model": "free_space"}``), applied to the scenario and recorded in the
-    summary. ``recorders``: objects of desim.recorders.Recorder (or names of registered ones)
+    summary. ``recorders``: objects of desim.record.recorders.Recorder (or names of registered ones)
     whose frames join ``result.traces`` (``<name>.parquet`` when written). ``trace_hops``:
     also record every hand-over (``result.traces["hops"]``, hops.parquet).
     """
-    from .behaviour import check_controller
-    from .errors import DesimError
-    from .scenario import MAX_STEPS, load_scenario, parse_scenario, scenario_hash, scenario_to_dict
-    from .seeds import check_seed
+    from desim.core.behaviour import check_controller
+    from desim.errors import DesimError
+    from desim.scenario.schema import MAX_STEPS, load_scenario, parse_scenario, scenario_hash, scenario_to_dict
+    from desim.core.seeds import check_seed
 
     seed = check_seed(seed)
     source = "<scenario>"
@@ -96,7 +96,7 @@ def run(
         scenario_dir = os.path.dirname(os.path.abspath(scenario))
         scenario = load_scenario(scenario)
     if grid:
-        from .study import apply_overrides
+        from desim.scenario.study import apply_overrides
 
         data = apply_overrides(scenario_to_dict(scenario), dict(grid), source)
         scenario = parse_scenario(data, source=source)
@@ -115,7 +115,7 @@ def run(
     observers = []
     recorder = None
     if any(isinstance(r, str) for r in recorders):
-        from .recorders import make_recorders
+        from desim.record.recorders import make_recorders
 
         recorders = [*(r for r in recorders if not isinstance(r, str)),
                      *make_recorders([r for r in recorders if isinstance(r, str)])]
@@ -125,7 +125,7 @@ def run(
             raise DesimError(f"recorders: {r.name!r} is the name of a file desim writes itself")
         observers.append(r.on_step)
     if record_patterns:
-        from .patterns import PatternRecorder
+        from desim.sensing.patterns import PatternRecorder
 
         recorder = PatternRecorder(scenario.label)
         observers.append(recorder)
@@ -137,7 +137,7 @@ def run(
         sim.traffic.hop_log = []
     sim.run()
     wall = time.perf_counter() - t0
-    logging.getLogger("desim.runner").info("%s %s seed %d: %d steps in %.2f s", scenario.name,
+    logging.getLogger("desim.core.runner").info("%s %s seed %d: %d steps in %.2f s", scenario.name,
                                            controller, seed, sim.end_step or sim.T, wall)
     tr = sim.traffic
     completed = sim.completed_step is not None

@@ -3,7 +3,7 @@
 `run_specs` keeps a bounded window of runs in flight on a back end; each run writes its own
 directory under ``<out>/runs/`` atomically, so calling it again resumes an interrupted sweep;
 then the summary table is rebuilt from those directories. The back end is a local pool of
-spawned worker processes (here) or a Dask client (desim.sweep_dask, imported only when a
+spawned worker processes (here) or a Dask client (desim.experiments.dask_backend, imported only when a
 client is given).
 """
 
@@ -22,7 +22,6 @@ import tempfile
 import threading
 import time
 import traceback
-import types
 import uuid
 from collections import Counter, deque
 from collections.abc import Callable, Mapping, Sequence
@@ -32,12 +31,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 from desim.errors import DesimError
-from desim.sweep_dir import locked, read_json, remove_stale, rebuild_summary, summary_table
+from desim.experiments.directory import locked, read_json, remove_stale, rebuild_summary, summary_table
 
 if TYPE_CHECKING:
     import pandas as pd
 
-    from desim.study import RunSpec, Study
+    from desim.scenario.study import RunSpec, Study
 
 __all__ = [
     "RunOptions",
@@ -52,7 +51,7 @@ __all__ = [
     "sweep",
 ]
 
-_log = logging.getLogger("desim.sweep")
+_log = logging.getLogger("desim.experiments.sweep")
 
 RunId = str
 Status = Literal["done", "failed", "skipped", "lost"]
@@ -185,9 +184,9 @@ def _execute(task: _Task) -> RunOutcome:
         # Another sweep (or an orphan of a killed one) finished it meanwhile.
         return RunOutcome(task.run_id, "skipped", read_json(final / "summary.json"))
     try:
-        from desim.results import write_run
-        from desim.runner import run
-        from desim.scenario import parse_scenario
+        from desim.record.results import write_run
+        from desim.core.runner import run
+        from desim.scenario.schema import parse_scenario
 
         scenario = parse_scenario(task.scenario, source=task.run_id)
         result = run(scenario, task.controller, task.seed, grid=task.grid, debug=task.options.debug,
@@ -206,7 +205,7 @@ def _execute(task: _Task) -> RunOutcome:
 def _write_error(task: _Task, message: str, trace: str) -> None:
     """Write ``<run_id>/error.json`` (the summary keys known before the run, plus the error)
     through a temporary directory renamed into place, like a run directory."""
-    from desim.runner import version
+    from desim.core.runner import version
 
     sc = task.scenario
     record = {
@@ -219,7 +218,7 @@ def _write_error(task: _Task, message: str, trace: str) -> None:
     runs = Path(task.runs_dir)
     runs.mkdir(parents=True, exist_ok=True)
     final = runs / task.run_id
-    from desim.results import public
+    from desim.record.results import public
 
     tmp = Path(tempfile.mkdtemp(dir=runs, prefix=f".{task.run_id}.tmp-"))
     try:
@@ -263,7 +262,7 @@ def _worker_init(parent_pid: int) -> None:
 
 
 class _Backend(Protocol):
-    """What `_drive` asks of a back end: `_PoolBackend` below, or `desim.sweep_dask.DaskBackend`.
+    """What `_drive` asks of a back end: `_PoolBackend` below, or `desim.experiments.dask_backend.DaskBackend`.
 
     Futures are the back end's own; ``outcome`` gives a finished one's RunOutcome or the exception
     that ended its task, and ``is_lost`` tells whether that exception means the worker died.
@@ -392,8 +391,8 @@ def default_workers() -> int:
 
 def _tasks(specs: Sequence[RunSpec], runs_dir: Path, options: RunOptions) -> list[_Task]:
     """One task per distinct run id, in spec order (a duplicate spec is the same run)."""
-    from desim.results import run_id
-    from desim.scenario import scenario_hash, scenario_to_dict
+    from desim.record.results import run_id
+    from desim.scenario.schema import scenario_hash, scenario_to_dict
 
     # Specs of one grid point share one Scenario object: hash and dump it once, not per run.
     cache: dict[int, tuple[str, dict[str, Any]]] = {}
@@ -453,11 +452,11 @@ def run_specs(
     options: how runs are recorded (RunOptions); it does not enter run ids.
     desc: label of the progress bar.
     study: the study's name. The directory records the studies swept into it
-        (``<out>/study.json``, desim.sweep_dir); another study (another name, or other scenarios
+        (``<out>/study.json``, desim.experiments.directory); another study (another name, or other scenarios
         or controllers; more or fewer seeds are the same study) is refused unless ``add``.
         None: no record and no check (a library call with specs of its own making).
     stale: what to do with complete runs that another desim version made (their summary's
-        ``version`` is not `desim.runner.version()`): ``refuse`` (DesimError naming how many),
+        ``version`` is not `desim.core.runner.version()`): ``refuse`` (DesimError naming how many),
         ``keep`` them as they are, or ``rerun`` them.
 
     Raises DesimError for bad arguments, a directory another sweep holds, another study or stale
@@ -465,9 +464,9 @@ def run_specs(
     workers and rebuilding the summary (further signals are ignored until it is rebuilt).
     Cost in the parent: O(runs) small records; traces never leave the workers.
     """
-    from desim.results import check_out_dir
-    from desim.runner import version
-    from desim.sweep_dir import check_study, record_study, study_digest
+    from desim.record.results import check_out_dir
+    from desim.core.runner import version
+    from desim.experiments.directory import check_study, record_study, study_digest
 
     if client is None:
         workers = default_workers() if workers is None else workers
@@ -520,7 +519,7 @@ def run_specs(
         try:
             if todo:
                 if client is not None:
-                    from desim.sweep_dask import DaskBackend
+                    from desim.experiments.dask_backend import DaskBackend
 
                     backend = DaskBackend(client)
                 else:
@@ -665,7 +664,7 @@ def sweep(
     run, sorted by run id, grid values as columns, ``error`` non-null for failed runs. Counts
     are in ``table.attrs["sweep"]`` (done, failed, skipped, lost).
     """
-    from desim.study import Study, load_study
+    from desim.scenario.study import Study, load_study
 
     if not isinstance(study, Study):
         study = load_study(study)
@@ -675,15 +674,3 @@ def sweep(
     table.attrs["sweep"] = {"done": len(report.done), "failed": len(report.failed),
                             "skipped": len(report.skipped), "lost": len(report.lost)}
     return table
-
-
-class _CallableModule(types.ModuleType):
-    """``desim.sweep`` names both this module and its function: importing the module (as the
-    command line does) rebinds the package attribute to the module, so the module forwards calls
-    to `sweep` and ``desim.sweep(study)`` works whichever was touched first."""
-
-    def __call__(self, *args: Any, **kwargs: Any) -> pd.DataFrame:
-        return sweep(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

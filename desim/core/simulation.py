@@ -11,14 +11,18 @@ import simpy
 
 import radio
 
-from . import _kernels
-from .behaviour import NO_TX, ControllerContext, make_controller
-from .errors import DesimError
-from .linkstats import LinkStats
-from .seeds import Streams
-from .sensing import Observation, Sensing
-from .traffic import Traffic
-from .trace import Trace
+from desim.core import kernels as core_kernels
+
+from desim.net import kernels as net_kernels
+
+from desim.sensing import kernels as sensing_kernels
+from desim.core.behaviour import NO_TX, ControllerContext, make_controller
+from desim.errors import DesimError
+from desim.record.linkstats import LinkStats
+from desim.core.seeds import Streams
+from desim.sensing.observation import Observation, Sensing
+from desim.net.traffic import Traffic
+from desim.record.trace import Trace
 
 __all__ = ["Simulation"]
 
@@ -73,8 +77,8 @@ _BYTES_PER_TRACE_CELL = 12 * 3
 
 def make_path_loss(settings: Any) -> "radio.PathLoss":
     """The path-loss model a scenario's ``radio`` settings name (``model``, default
-    log_distance), built by its registered factory (desim.registry, group desim.propagation)."""
-    from . import registry
+    log_distance), built by its registered factory (desim.core.registry, group desim.propagation)."""
+    from desim.core import registry
 
     data = {**_RADIO_MODEL_DEFAULTS, **dict(settings)}   # fields, defaults included
     try:
@@ -90,8 +94,8 @@ _RADIO_MODEL_DEFAULTS = {"model": "log_distance", "frequency_hz": 2.4e9, "antenn
 
 def make_mac(sc: Any, rng: np.random.Generator, n_devices: int) -> Any:
     """The medium-access rule a scenario's ``mac.kind`` names (default csma), built by its
-    registered factory (desim.registry, group desim.mac) with the run's mac stream."""
-    from . import registry
+    registered factory (desim.core.registry, group desim.mac) with the run's mac stream."""
+    from desim.core import registry
 
     mac = dict(sc.mac)   # the fields themselves: the canonical form leaves defaults out
     try:
@@ -164,7 +168,7 @@ class Simulation:
 
     Parameters
     ----------
-    scenario: a validated `desim.scenario.Scenario`.
+    scenario: a validated `desim.scenario.schema.Scenario`.
     controller: controller name (``mb1``, ``mb2``, ``mb3``, ``rand``, ``rhgn``).
     seed: run seed, combined with the scenario's own seed into the run's root SeedSequence.
     steps: override of the scenario's T.
@@ -441,7 +445,7 @@ class Simulation:
         if self.has_walls:
             wd, wdir = self.walls._nearest(pos)     # positions validated by the channel
             self._wall_d, self._wall_dir = wd, wdir     # unclipped, for the move phase
-            wd, wdir = _kernels.lidar_view(wd, wdir, self.lidar_range)
+            wd, wdir = sensing_kernels.lidar_view(wd, wdir, self.lidar_range)
         else:
             wd, wdir = self._no_walls                 # inf and (0, 0), never written
         if self._jamming:
@@ -451,7 +455,7 @@ class Simulation:
                 pw[:, self._jam_off] = -np.inf
             # Some jammer is active and its power finite: the sum is positive, its log finite.
             jdbm = 10.0 * np.log10(np.power(10.0, pw / 10.0).sum(axis=1))
-            jdir = _kernels.strongest_direction(pw, self.jammers.positions, pos)
+            jdir = sensing_kernels.strongest_direction(pw, self.jammers.positions, pos)
         else:
             jdbm, jdir = self._no_jamming
         self._geom = (nb, (wd, wdir), (jdbm, jdir))
@@ -461,7 +465,7 @@ class Simulation:
     def _hop_matrix(self) -> np.ndarray:
         """(n, N) hops from every device to every node over the beacon graph; cached with the
         geometry (recomputed only after something moved). Breadth-first from each node over
-        the reversed links (`desim._kernels.hop_counts`); hop counts are small integers, exact
+        the reversed links (`desim.net.kernels.hop_counts`); hop counts are small integers, exact
         as float64, inf where no route."""
         if self._hops is None:
             if self.channel.dense:
@@ -472,7 +476,7 @@ class Simulation:
                 src, dst, _ = self._links
                 links = np.zeros((self.n, self.n), bool)
                 links[src, dst] = True
-            self._hops = _kernels.hop_counts(links, self.A, self.N)
+            self._hops = net_kernels.hop_counts(links, self.A, self.N)
         return self._hops
 
     def _sense(self, step: int) -> Observation:
@@ -519,12 +523,12 @@ class Simulation:
     def _node_intents(self, obs: Observation) -> list[tuple[int, int, int]]:
         """Each node with waiting packets hands its head packet to the agent in range with room
         that is closest to the packet's destination (or straight to the destination node);
-        compiled (`desim._kernels.handover`)."""
+        compiled (`desim.net.kernels.handover`)."""
         A = self.A
         heads = [q[0] if q else -1 for q in self.traffic.queues[A:]]     # Traffic.head
         if max(heads) < 0:
             return []
-        targets = _kernels.handover(np.array(heads, np.int64), self.traffic.dests,
+        targets = net_kernels.handover(np.array(heads, np.int64), self.traffic.dests,
                                     self.channel.mean_rx_dbm,
                                     np.ascontiguousarray(obs.nbr, bool), obs.room_array(),
                                     np.ascontiguousarray(self.positions), self.sensitivity)
@@ -566,7 +570,7 @@ class Simulation:
         decode (jammers, collisions, overheard weaker packets) with the direction of the
         strongest undecoded transmission — MB-3's jamming detector and its false positives.
 
-        Per agent compiled (`desim._kernels.hearing`): sums run in transmission order as
+        Per agent compiled (`desim.core.kernels.hearing`): sums run in transmission order as
         numpy's column sum does; the dB conversions stay numpy ufuncs. ``rec`` None: nothing
         was transmitted (the noise is the floor and the jammers')."""
         A = self.A
@@ -578,7 +582,7 @@ class Simulation:
             self._base_key = key
         if rec is None:
             rec = self._silence
-        levels, self.loud_dir, positive = _kernels.hearing(
+        levels, self.loud_dir, positive = core_kernels.hearing(
             rec.rx_mw, np.asarray(rec.senders, np.int64), np.asarray(rec.captured, np.int64),
             self._base_mw, self._floor_mw, np.ascontiguousarray(self.positions), A)
         if positive:
@@ -590,7 +594,7 @@ class Simulation:
 
     def _move(self) -> None:
         """Clip each commanded velocity to max speed, step, stay in the arena and stop at walls
-        (`desim._kernels.move_agents`); the rare agents near a wall take the exact swept-disc
+        (`desim.core.kernels.move_agents`); the rare agents near a wall take the exact swept-disc
         test on arrays."""
         A = self.A
         w, h = self.arena
@@ -598,7 +602,7 @@ class Simulation:
         pos = self.positions[:A]
         # Dead band (in the kernel): a commanded move under 0.1 mm is no move, so agents at
         # equilibrium keep every position-dependent computation cached.
-        new, v, step_len, moved = _kernels.move_agents(
+        new, v, step_len, moved = core_kernels.move_agents(
             np.ascontiguousarray(self.velocity, float), np.ascontiguousarray(pos),
             self.max_speed, self.dt, r, w, h)
         self.velocity = v                  # as commanded after the speed limit and dead band

@@ -8,10 +8,10 @@ from typing import TYPE_CHECKING, Any, Callable, Protocol
 
 import numpy as np
 
-from .errors import DesimError
+from desim.errors import DesimError
 
 if TYPE_CHECKING:
-    from .sensing import Observation
+    from desim.sensing.observation import Observation
 
 __all__ = [
     "NO_TX", "Behaviour", "Controller", "ControllerContext", "Decision",
@@ -121,7 +121,7 @@ def _load_builtin() -> None:
     _LOADED.append(True)
     import behaviours  # noqa: F401 - registers mb1..mb3, rand and rhgn
 
-    from desim import registry
+    from desim.core import registry
 
     for name in registry.names("desim.behaviours"):
         if name not in _BEHAVIOURS:
@@ -149,7 +149,7 @@ def behaviour_class(name: str) -> Callable[..., Behaviour]:
 def behaviour_names() -> list[str]:
     """Registered behaviour names (built-ins and plug-ins), from package metadata: nothing is
     imported. Each is also a controller that runs it for the whole run."""
-    from desim import registry
+    from desim.core import registry
 
     return sorted(set(registry.names("desim.behaviours")) | set(_BEHAVIOURS))
 
@@ -207,7 +207,7 @@ def known_controllers() -> list[str]:
     """Every controller name: the registered behaviours (each a fixed controller), the
     registered controllers (entry points desim.behaviours and desim.controllers, read from
     package metadata without importing them) and any registered with `register_controller`."""
-    from desim import registry
+    from desim.core import registry
 
     return sorted(set(registry.names("desim.behaviours")) | set(registry.names("desim.controllers"))
                   | set(_CONTROLLERS))

@@ -2,7 +2,7 @@
 
 The models mirror the file format (docs/scenario-reference.md); cross-reference and geometric
 rules run once the schema holds. Every problem becomes one `ScenarioError` line
-``FILE: key.path: rule``, worded by desim.scenario_errors (re-exported here).
+``FILE: key.path: rule``, worded by desim.scenario.errors (re-exported here).
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ from shapely.geometry import LineString, Polygon
 from shapely.geometry import Point as _ShapelyPoint
 from shapely.geometry.base import BaseGeometry
 
-from desim.seeds import SEED_MAX
-from desim.scenario_errors import (
+from desim.core.seeds import SEED_MAX
+from desim.scenario.errors import (
     ScenarioError,
     _did_you_mean,
     _from_validation_error,
@@ -84,7 +84,7 @@ Point = tuple[float, float]
 #: Size limits (docs/scenario-reference.md, "Limits"), checked at validation so that a run
 #: never starts what it cannot finish. They are far above the paper's scale (8 agents, 50,000
 #: steps, 1,000 packets, a handful of walls); memory for a large swarm is estimated again when
-#: a run starts (desim.simulation), against the memory this machine has free.
+#: a run starts (desim.core.simulation), against the memory this machine has free.
 MAX_STEPS = 10_000_000
 MAX_AGENTS = 10_000
 MAX_BUFFER = 100_000
@@ -196,7 +196,7 @@ _Percent = Annotated[_Num, Field(ge=0, le=100)]
 
 def _known_controller(v: str) -> str:
     """After-validator: a controller desim knows (built in, or registered by the user)."""
-    from desim.behaviour import check_controller
+    from desim.core.behaviour import check_controller
 
     problem = check_controller(v)
     if problem is not None:
@@ -234,7 +234,7 @@ def _registered(group: str, what: str):
     """An after-validator: the value names a component of registry ``group`` (built in, or
     from an installed plug-in); the rule reads ``'x' is not a <what> (did you mean ...)``."""
     def check(v: str) -> str:
-        from desim import registry
+        from desim.core import registry
 
         known = registry.names(group)
         if v not in known:
@@ -269,7 +269,7 @@ class Radio(_Frozen):
     snir_threshold_db: _Num = 10.0
     carrier_sense_dbm: _Num = -68.0
     backoff_slots: Annotated[_Int, Field(ge=1)] = 16
-    # The path-loss model (desim.registry group desim.propagation) and the parameters the
+    # The path-loss model (desim.core.registry group desim.propagation) and the parameters the
     # non-default models use. Written out (and so hashed) only when not at their defaults, so
     # every scenario of the default model keeps its content hash and its run ids.
     model: Annotated[str, Field(min_length=1), AfterValidator(_known_model)] = "log_distance"
@@ -475,7 +475,7 @@ class Scenario(_Frozen):
     rhgn: RhgnSettings = RhgnSettings()
     mac: MacSettings = MacSettings()
     # {behaviour name: {parameter: number}}: the behaviours' calibrated constants, checked
-    # against each behaviour's parameter dataclasses (desim.behaviour.behaviour_parameters)
+    # against each behaviour's parameter dataclasses (desim.core.behaviour.behaviour_parameters)
     behaviours: dict[str, dict[str, _Num]] = {}
 
     @model_serializer(mode="wrap")
@@ -559,7 +559,7 @@ def _behaviours_problem(sc: Scenario) -> tuple[str, str] | None:
     did-you-mean), or a fractional value for an integer parameter."""
     if not sc.behaviours:
         return None
-    from desim.behaviour import behaviour_names, behaviour_parameters
+    from desim.core.behaviour import behaviour_names, behaviour_parameters
 
     names = behaviour_names()
     for name, values in sc.behaviours.items():
@@ -854,6 +854,6 @@ def scenario_hash(sc: Scenario) -> str:
 def dump_scenario(sc: Scenario, path: str | os.PathLike[str]) -> None:
     """Write the scenario, defaults filled, as YAML; atomically (temporary file, then rename)."""
     text = yaml.safe_dump(scenario_to_dict(sc), sort_keys=False, default_flow_style=None, allow_unicode=True)
-    from desim.results import write_atomic_text
+    from desim.record.results import write_atomic_text
 
     write_atomic_text(Path(path), text)

@@ -1,0 +1,6 @@
+"""Scenario and study files: the validated schema, YAML loading with its limits, one-line errors,
+studies and the shipped scenarios."""
+
+from desim.scenario.schema import Scenario, dump_scenario, load_scenario, parse_scenario
+
+__all__ = ["Scenario", "dump_scenario", "load_scenario", "parse_scenario"]
