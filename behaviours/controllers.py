@@ -6,7 +6,13 @@ from typing import Any
 
 import numpy as np
 
-from desim.core.behaviour import ControllerContext, Decision, behaviour_numbers, make_behaviour
+from desim.core.behaviour import (
+    Activity,
+    ControllerContext,
+    Decision,
+    behaviour_numbers,
+    make_behaviour,
+)
 from desim.sensing.observation import Observation
 
 __all__ = ["FixedController", "RandomController", "BEHAVIOUR_NAMES"]
@@ -42,8 +48,8 @@ class FixedController:
     def receive_belief(self, agent: int, payload: Any) -> None:
         pass
 
-    def end_step(self, obs: Observation) -> None:
-        pass
+    def activities(self) -> list[Activity]:
+        return []   # nothing periodic: no SimPy process beyond the kernel's own
 
     def prediction(self) -> np.ndarray:
         return self._none

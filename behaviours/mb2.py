@@ -6,10 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._kernels import mb2_steer
 from desim.core.behaviour import Decision, parameter_objects
 from desim.sensing.observation import Observation
 
+from ._kernels import mb2_steer
 from .spacing import SpacingParams, spacing_velocity
 
 __all__ = ["MB2", "MB2Params"]

@@ -6,10 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._kernels import mb3_step
 from desim.core.behaviour import Decision, parameter_objects
 from desim.sensing.observation import Observation
 
+from ._kernels import mb3_step
 from .spacing import SpacingParams, spacing_velocity, wall_repulsion
 
 __all__ = ["MB3", "MB3Params"]

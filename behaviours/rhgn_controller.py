@@ -8,10 +8,16 @@ from typing import Any
 
 import numpy as np
 
-from desim.core.behaviour import ControllerContext, Decision, behaviour_numbers, make_behaviour
+from desim.core.behaviour import (
+    Activity,
+    ControllerContext,
+    Decision,
+    behaviour_numbers,
+    make_behaviour,
+)
 from desim.errors import DesimError
-from desim.sensing.patterns import PatternBuilder
 from desim.sensing.observation import Observation
+from desim.sensing.patterns import PatternBuilder
 
 from .controllers import BEHAVIOUR_NAMES
 
@@ -103,7 +109,10 @@ class RHGNController:
         self.select_every = int(opts.get("select_every") or 500)
         first = _NUMBER[opts.get("initial_behaviour") or "mb1"]
         self.active = np.full(n, first, np.int8)
-        self.selected = np.zeros(n, bool)
+        self._selected = np.zeros(n, bool)       # the agents that selected at _selected_at
+        self._no_selection = np.zeros(n, bool)
+        self._no_selection.setflags(write=False)
+        self._selected_at = -1
         self.behaviours = {num: make_behaviour(name, ctx)
                            for num, name in sorted(behaviour_numbers().items())}
         self.builder = PatternBuilder(n)
@@ -141,9 +150,9 @@ class RHGNController:
             return np.zeros(self.n, bool)
         return self._sharing(step)
 
-    def _share_on_beacons(self, obs: Observation) -> None:
+    def _share_on_beacons(self, step: int, obs: Observation) -> None:
         """``share: beacon``: each sharer's mean reaches the agents that decoded its beacon."""
-        sharing = self._sharing(obs.step)
+        sharing = self._sharing(step)
         if not sharing.any():
             return
         senders = np.flatnonzero(sharing)
@@ -162,17 +171,31 @@ class RHGNController:
         self.sum[agent] += payload
         self.count[agent] += 1
 
-    def end_step(self, obs: Observation) -> None:
-        self.selected[:] = False
+    @property
+    def selected(self) -> np.ndarray:
+        """(A,) bool: the agents that reselected at the current step (none on other steps)."""
+        return self._selected if self._selected_at == self._step else self._no_selection
+
+    def activities(self) -> list[Activity]:
+        """Belief sharing on the beacons (one process per stagger group: agent a shares at steps
+        with (step + a) % share_every == 0), then reselection every ``select_every`` steps."""
+        acts = []
         if self.share == "beacon":
-            self._share_on_beacons(obs)
-        if (obs.step + 1) % self.select_every:
-            return
+            for group in sorted({(-a) % self.share_every for a in range(self.n)}):
+                acts.append(Activity("share", group, self.share_every, self._share_on_beacons))
+        acts.append(Activity("reselect", self.select_every - 1, self.select_every, self._reselect))
+        return acts
+
+    def _reselect(self, step: int, obs: Observation) -> None:
+        """Each agent with a collection takes its most probable environment, switches to that
+        environment's behaviour and clears the collection."""
+        self._selected[:] = False
+        self._selected_at = step
         have = self.count > 0
         if have.any():
             choice = np.argmax(self.sum[have], axis=1)
             self.active[have] = self.map[choice]
-            self.selected[have] = True
+            self._selected[have] = True
             self._choice[have] = choice
         self.sum[:] = 0.0
         self.count[:] = 0

@@ -26,7 +26,7 @@ _CHILD = """
 import json, resource, sys, time
 sys.path.insert(0, {bench!r})
 from run_speed import bare_simpy
-from desim.scenario.schema import load_scenario
+from desim.scenario.loading import load_scenario
 from desim.core.simulation import Simulation
 sc = load_scenario({path!r})
 Simulation(sc, {ctl!r}, 0, steps=50, early_stop=False).run()      # compiled kernels loaded

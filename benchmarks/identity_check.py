@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 
 import desim
-from desim.record.fitness import fitness
 from desim.core.simulation import Simulation
+from desim.record.fitness import fitness
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -15,10 +15,9 @@ import argparse
 import io
 import time
 
-import desim
-from desim.scenario.schema import load_scenario
 from desim.core.simulation import Simulation
 from desim.net.traffic import Traffic
+from desim.scenario.loading import load_scenario
 
 
 def timed_run(sc, controller: str, seed: int) -> tuple[float, Simulation]:

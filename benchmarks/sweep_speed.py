@@ -20,9 +20,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from desim.scenario.schema import load_scenario, parse_scenario, scenario_to_dict
-from desim.scenario.study import RunSpec
 from desim.experiments.sweep import default_workers, run_specs
+from desim.scenario.loading import load_scenario, parse_scenario, scenario_to_dict
+from desim.scenario.study import RunSpec
 
 ENV = Path(__file__).resolve().parents[1] / "scenarios" / "designed" / "env-1.1.yaml"
 

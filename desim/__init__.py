@@ -7,9 +7,8 @@ fitness and traces.
 
 from __future__ import annotations
 
-from typing import Any
-
 import logging
+from typing import Any
 
 from desim.errors import DesimError
 
@@ -24,7 +23,7 @@ __all__ = ["DesimError", "RunResult", "Simulation", "load_scenario", "read_run",
 _LAZY = {
     "RunResult": "record.results", "read_run": "record.results", "write_run": "record.results",
     "run": "core.runner", "version": "core.runner", "Simulation": "core.simulation",
-    "load_scenario": "scenario.schema", "sweep": "experiments.sweep",
+    "load_scenario": "scenario.loading", "sweep": "experiments.sweep",
 }
 
 

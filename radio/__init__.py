@@ -3,13 +3,27 @@
 A pure library (arrays in, arrays out): it imports no SimPy, no scenario and nothing from desim.
 """
 
-from radio.backoff import BackoffSlots
 from radio.channel import BROADCAST, Channel, Reception, StepChannel
 from radio.jammers import Jammers
 from radio.linkgraph import link_graph, link_metrics
-from radio.noise import NOISE_STATE_EDGES_DBM, dbm_to_mw, mw_to_dbm, noise_dbm, noise_state
+from radio.mac import BackoffSlots
+from radio.noise import (
+    NOISE_STATE_EDGES_DBM,
+    dbm_to_mw,
+    mw_to_dbm,
+    noise_dbm,
+    noise_state,
+)
 from radio.propagation import (
-    Db, Dbm, FreeSpace, LogDistance, Metres, Mw, PathLoss, Shadowing, TwoRayGround,
+    Db,
+    Dbm,
+    FreeSpace,
+    LogDistance,
+    Metres,
+    Mw,
+    PathLoss,
+    Shadowing,
+    TwoRayGround,
 )
 from radio.walls import Walls
 

@@ -8,10 +8,16 @@ import operator
 import numpy as np
 from scipy.spatial import cKDTree
 
-from radio._kernels import (beacon_rows, budget_rows, capture, moved_rows, row_distances,
-                            within_reach)
+from radio._kernels import (
+    beacon_rows,
+    budget_rows,
+    capture,
+    moved_rows,
+    row_distances,
+    within_reach,
+)
 from radio.jammers import Jammers
-from radio.propagation import Db, Dbm, LogDistance, Metres, PathLoss, Shadowing, _finite
+from radio.propagation import Db, Dbm, LogDistance, Metres, PathLoss, Shadowing, finite
 from radio.walls import Walls
 
 __all__ = ["BROADCAST", "Channel", "StepChannel", "Reception"]
@@ -53,12 +59,12 @@ class Channel:
         self.walls = walls if walls is not None and len(walls) else None
         self.jammers = jammers if jammers is not None else Jammers(np.zeros((0, 2)), [], path_loss)
         self.shadowing = shadowing
-        self.tx_power_dbm = _finite("tx_power_dbm", tx_power_dbm)
-        self.noise_floor_dbm = _finite("noise_floor_dbm", noise_floor_dbm)
-        self.sensitivity_dbm = _finite("sensitivity_dbm", sensitivity_dbm)
-        self.snir_threshold_db = _finite("snir_threshold_db", snir_threshold_db)
-        self.carrier_sense_dbm = _finite("carrier_sense_dbm", carrier_sense_dbm)
-        self.cutoff_margin_db = _finite("cutoff_margin_db", cutoff_margin_db)
+        self.tx_power_dbm = finite("tx_power_dbm", tx_power_dbm)
+        self.noise_floor_dbm = finite("noise_floor_dbm", noise_floor_dbm)
+        self.sensitivity_dbm = finite("sensitivity_dbm", sensitivity_dbm)
+        self.snir_threshold_db = finite("snir_threshold_db", snir_threshold_db)
+        self.carrier_sense_dbm = finite("carrier_sense_dbm", carrier_sense_dbm)
+        self.cutoff_margin_db = finite("cutoff_margin_db", cutoff_margin_db)
         if self.cutoff_margin_db < 0:
             raise ValueError(f"cutoff_margin_db: {cutoff_margin_db} must be >= 0 dB")
         if int(dense_max_n) < 0:
@@ -295,6 +301,11 @@ class Channel:
         if self._dense and self._jam_dbm.shape[0]:
             return self._jam_dbm[:k].copy()
         return self.jammers._mean_dbm(self._pos[:k])
+
+    @property
+    def generation(self) -> int:
+        """Bumped whenever positions change: what depends on positions can key its cache on it."""
+        return self._gen
 
     def noise_dbm(self, active_jammers) -> np.ndarray:
         """(n,) thermal floor + active jammers at each device in dBm (no transmissions)."""

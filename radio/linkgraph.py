@@ -6,12 +6,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from radio._kernels import two_way_metrics
 from radio.propagation import Dbm
 
 if TYPE_CHECKING:
     import networkx as nx
 
-__all__ = ["link_graph", "link_metrics"]
+#: compiled per-step metrics of a link matrix (re-exported: desim records them every step)
+__all__ = ["link_graph", "link_metrics", "two_way_metrics"]
 
 
 def link_graph(rx_dbm, sensitivity_dbm: Dbm) -> nx.Graph:
@@ -24,7 +26,7 @@ def link_graph(rx_dbm, sensitivity_dbm: Dbm) -> nx.Graph:
     ``Channel.mean_rx_dbm``; -inf where no link); the diagonal is ignored. Nodes are 0..n−1, and
     every edge carries ``rx_dbm`` = the weaker direction. O(n²) numpy plus O(edges) networkx.
     """
-    import networkx as nx   # imported here: `import radio` (the kernel's path) does not need it
+    import networkx as nx  # imported here: `import radio` (the kernel's path) does not need it
 
     rx = np.asarray(rx_dbm, dtype=float)
     if rx.ndim != 2 or rx.shape[0] != rx.shape[1]:

@@ -6,12 +6,12 @@ import numpy as np
 
 from radio.propagation import Dbm
 
-__all__ = ["NOISE_STATE_EDGES_DBM", "dbm_to_mw", "mw_to_dbm", "noise_dbm", "noise_state"]
+__all__ = ["NOISE_STATE_EDGES_DBM", "TOP_EDGE_DBM", "dbm_to_mw", "mw_to_dbm", "noise_dbm", "noise_state"]
 
 # Lower edges of noise states 1..5 (dBm); an edge value belongs to the state above it. State 6 is
 # "above 0 dBm" (strictly), so exactly 0 dBm is still state 5. See noise_state.
 NOISE_STATE_EDGES_DBM = (-95.0, -85.5, -71.25, -47.5, -23.75)
-_TOP_EDGE_DBM = 0.0
+TOP_EDGE_DBM = 0.0
 
 
 def dbm_to_mw(dbm):
@@ -62,5 +62,5 @@ def noise_state(sensed_dbm):
     x = np.asarray(sensed_dbm, dtype=float)
     if np.isnan(x).any():
         raise ValueError(f"sensed_dbm: {sensed_dbm!r} must not be NaN")
-    out = np.searchsorted(NOISE_STATE_EDGES_DBM, x, side="right") + (x > _TOP_EDGE_DBM)
+    out = np.searchsorted(NOISE_STATE_EDGES_DBM, x, side="right") + (x > TOP_EDGE_DBM)
     return int(out) if out.ndim == 0 else out.astype(np.int64)

@@ -299,9 +299,9 @@ class Walls:
         n = p.shape[0]
         if len(self) == 0:
             return np.full(n, np.inf), np.zeros((n, 2))
-        return self._nearest(p)
+        return self.nearest_unchecked(p)
 
-    def _nearest(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def nearest_unchecked(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`distance_to_nearest` of validated points, k >= 1 walls: per point, compiled
         (radio._kernels.nearest_wall_points), the projection onto each wall clipped to the
         segment, the closest (ties: lower wall index)."""

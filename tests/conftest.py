@@ -6,7 +6,7 @@ import copy
 
 import pytest
 
-from desim.scenario.schema import parse_scenario
+from desim.scenario.loading import parse_scenario
 
 SMALL = {
     "name": "small",

@@ -12,7 +12,8 @@ import pytest
 import desim
 from desim.core import behaviour as registry_api
 from desim.core import registry
-from desim.scenario.schema import ScenarioError, load_scenario, parse_scenario, scenario_hash, scenario_to_dict
+from desim.scenario.schema import ScenarioError
+from desim.scenario.loading import load_scenario, parse_scenario, scenario_hash, scenario_to_dict
 from desim.scenario.study import StudyError, parse_study
 
 

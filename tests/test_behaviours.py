@@ -11,8 +11,9 @@ from shapely.geometry import LineString
 
 import desim
 from behaviours._kernels import mb2_steer, mb3_step
-from desim.scenario.schema import parse_scenario
-from desim.core.simulation import Simulation, _served_pairs
+from desim.scenario.loading import parse_scenario
+from desim.core.simulation import Simulation
+from desim.core.compose import served_pairs
 
 ROOT = Path(__file__).resolve().parents[1]
 MAX_STEP_M = 0.022                              # 0.22 m/s × 0.1 s
@@ -61,11 +62,11 @@ def test_mb1_keeps_one_chain_per_node_pair():
 
 def test_served_pairs_heaviest_first_one_orientation_per_pair():
     """Env 2.1's traffic gives A→B, A→C; all-to-all gives the three edges of the triangle."""
-    assert _served_pairs(np.array([100.0, 0, 0]), np.array([0, 50.0, 50])) == [(0, 1), (0, 2)]
+    assert served_pairs(np.array([100.0, 0, 0]), np.array([0, 50.0, 50])) == [(0, 1), (0, 2)]
     third = np.full(3, 33.0)
-    assert _served_pairs(third, third) == [(0, 1), (0, 2), (1, 2)]
+    assert served_pairs(third, third) == [(0, 1), (0, 2), (1, 2)]
     # A heavier second origin comes first.
-    assert _served_pairs(np.array([20.0, 80, 0]), np.array([50.0, 0, 50]))[0] == (1, 0)
+    assert served_pairs(np.array([20.0, 80, 0]), np.array([50.0, 0, 50]))[0] == (1, 0)
 
 
 def test_idle_agents_serve_their_home_pair_and_held_home_packets_keep_it():

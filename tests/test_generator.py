@@ -12,7 +12,8 @@ from shapely.geometry import LineString, Point
 
 from desim.cli.main import main
 from desim.experiments.generator import generate
-from desim.scenario.schema import Scenario, load_scenario
+from desim.scenario.schema import Scenario
+from desim.scenario.loading import load_scenario
 from desim.scenario.study import load_study
 
 # The rules as docs/experiments.md states them, checked here with shapely and the propagation

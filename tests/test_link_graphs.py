@@ -12,7 +12,7 @@ import pytest
 
 import desim
 from analysis.network import run_graph_metrics
-from desim.scenario.schema import load_scenario
+from desim.scenario.loading import load_scenario
 from radio import link_graph
 
 

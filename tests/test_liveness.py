@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from desim.scenario.schema import load_scenario
+from desim.scenario.loading import load_scenario
 from desim.core.simulation import Simulation
 from desim.net.traffic import Traffic
 

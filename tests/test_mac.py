@@ -12,8 +12,9 @@ import pytest
 import desim
 import radio.channel
 from desim.core import registry
-from desim.scenario.schema import ScenarioError, load_scenario, parse_scenario, scenario_hash, scenario_to_dict
-from radio.mac import Csma, SlottedAloha, Tdma
+from desim.scenario.schema import ScenarioError
+from desim.scenario.loading import load_scenario, parse_scenario, scenario_hash, scenario_to_dict
+from radio.mac import Csma, SlottedAloha, Tdma, contend_now
 
 DESIGNED = ["env-1.1", "env-1.2", "env-1.3", "env-2.1", "env-2.2", "env-2.3", "env-3.1", "env-3.2"]
 
@@ -41,10 +42,10 @@ def test_tdma_lets_only_the_owner_of_the_step_transmit() -> None:
     mac = Tdma(n_devices=10)
     for step in range(25):
         ch = _FakeChannel()
-        started = mac.contend(ch, _intents(list(range(10))), step)
+        started = contend_now(mac, ch, _intents(list(range(10))), step)
         assert started == _intents([step % 10]) and ch.sensed == 0
     short = Tdma(n_devices=10, frame=4)
-    assert [i[0] for i in short.contend(_FakeChannel(), _intents(list(range(10))), 6)] == [2, 6]
+    assert [i[0] for i in contend_now(short, _FakeChannel(), _intents(list(range(10))), 6)] == [2, 6]
 
 
 def test_aloha_sends_with_probability_p_and_never_senses() -> None:
@@ -54,12 +55,12 @@ def test_aloha_sends_with_probability_p_and_never_senses() -> None:
     trials = 4000
     for step in range(trials // 10):
         ch = _FakeChannel()
-        sent += len(mac.contend(ch, _intents(list(range(10))), step))
+        sent += len(contend_now(mac, ch, _intents(list(range(10))), step))
         assert ch.sensed == 0
     # Binomial(4000, 0.3): mean 1200, sd 29; 4.5 sd bounds.
     assert abs(sent - 1200) < 4.5 * np.sqrt(trials * 0.3 * 0.7)
     everyone = SlottedAloha(rng, p=1.0)
-    assert len(everyone.contend(_FakeChannel(), _intents(list(range(10))), 0)) == 10
+    assert len(contend_now(everyone, _FakeChannel(), _intents(list(range(10))), 0)) == 10
     with pytest.raises(ValueError, match="transmit_probability"):
         SlottedAloha(rng, p=0.0)
 
@@ -67,7 +68,7 @@ def test_aloha_sends_with_probability_p_and_never_senses() -> None:
 def test_csma_senses_and_backs_off() -> None:
     mac = Csma(np.random.default_rng(3), n_devices=10, backoff_slots=16)
     ch = _FakeChannel()
-    started = mac.contend(ch, _intents(list(range(10))), 0)
+    started = contend_now(mac, ch, _intents(list(range(10))), 0)
     # The first slot's senders find the channel clear; later slots find it busy and defer.
     assert 1 <= len(started) < 10 and ch.sensed == 10
     deferred = [s for s in range(10) if (s, (s + 1) % 10) not in ch.started]

@@ -14,7 +14,7 @@ import desim
 from desim.cli.main import main
 from desim.errors import DesimError
 from desim.record.results import write_run
-from desim.scenario.schema import load_scenario, parse_scenario
+from desim.scenario.loading import load_scenario, parse_scenario
 
 
 def test_a_run_stepped_in_parts_equals_one_run() -> None:
@@ -64,7 +64,7 @@ class _Speeds:
 
 
 def test_recorders_add_their_frames_to_the_run(tmp_path: Path) -> None:
-    from desim.scenario.schema import scenario_to_dict
+    from desim.scenario.loading import scenario_to_dict
 
     sc = parse_scenario({**scenario_to_dict(load_scenario("scenarios/designed/env-1.1.yaml")),
                          "steps": 300}, "e.yaml")

@@ -12,7 +12,8 @@ import pytest
 import desim
 from desim.core import registry
 from desim.errors import DesimError
-from desim.scenario.schema import ScenarioError, load_scenario, parse_scenario, scenario_hash, scenario_to_dict
+from desim.scenario.schema import ScenarioError
+from desim.scenario.loading import load_scenario, parse_scenario, scenario_hash, scenario_to_dict
 from radio import Channel, FreeSpace, Jammers, LogDistance, Shadowing, TwoRayGround, Walls
 
 C = 299_792_458.0

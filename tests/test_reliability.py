@@ -27,7 +27,8 @@ from desim.core import runner
 from desim.cli.main import main
 from desim.errors import DesimError
 from desim.record.results import remove_orphans, run_id, write_run
-from desim.scenario.schema import ScenarioError, load_scenario, parse_scenario, read_mapping
+from desim.scenario.schema import ScenarioError
+from desim.scenario.loading import load_scenario, parse_scenario, read_mapping
 from desim.scenario.errors import _show
 from desim.scenario.study import StudyError, load_study
 from desim.experiments.sweep import run_specs
@@ -116,7 +117,7 @@ def test_recursive_alias_and_alias_count_are_refused(tmp_path: Path) -> None:
 
 
 def test_file_above_the_size_limit_is_refused_unread(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import desim.scenario.schema as scen
+    import desim.scenario.loading as scen
 
     monkeypatch.setattr(scen, "MAX_YAML_BYTES", 100)
     with pytest.raises(ScenarioError, match="file is larger than"):
@@ -469,20 +470,21 @@ def test_packets_walls_and_grids_above_the_limits_are_refused(tmp_path: Path) ->
 
 def test_a_run_that_cannot_fit_in_memory_is_refused_before_it_starts(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    import desim.core.compose as compose
     import desim.core.simulation as simulation
 
     sc = parse_scenario({**BASE, "swarm": {"size": 5000, "start": {"center": [50, 50], "radius": 30}}}, "t.yaml")
-    need = simulation.memory_estimate(sc, sc.steps)
+    need = compose.memory_estimate(sc, sc.steps)
     # Pairwise matrices dominate: 5,002**2 pairs at 100 bytes each, plus the traces.
     assert need >= 100 * 5002**2
-    monkeypatch.setattr(simulation, "_available_bytes", lambda: need - 1)
+    monkeypatch.setattr(compose, "available_bytes", lambda: need - 1)
     with pytest.raises(DesimError, match="needs about .* GiB and this machine has"):
         simulation.Simulation(sc, "mb1", 0)
     scen = _write(tmp_path / "big.yaml", {**BASE, "swarm": {"size": 5000, "start": {"center": [50, 50], "radius": 30}}})
     err = _one_line_exit_2(["run", str(scen), "--out", str(tmp_path / "o")], capsys)
     assert err.startswith(f"{scen}: swarm.size: a run of 5,000 agents")
-    monkeypatch.setattr(simulation, "_available_bytes", lambda: need + 1)
-    simulation.check_memory(sc, sc.steps)  # fits: no error
+    monkeypatch.setattr(compose, "available_bytes", lambda: need + 1)
+    compose.check_memory(sc, sc.steps)  # fits: no error
 
 
 # -------------------------------------------------------------------------- 12: zip bomb
@@ -692,7 +694,7 @@ def test_a_wall_entirely_outside_the_arena_is_refused() -> None:
 def test_a_write_failing_part_way_leaves_no_partial_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """An OSError on the second file of a run: no run directory, no temporary, a one-line error
     in error.json, and a sweep's other runs are unaffected."""
-    from desim.scenario.schema import scenario_hash, scenario_to_dict
+    from desim.scenario.loading import scenario_hash, scenario_to_dict
     from desim.experiments.sweep import RunOptions, _execute, _Task
 
     real = pd.DataFrame.to_parquet

@@ -19,16 +19,8 @@ from hypothesis import strategies as st
 
 from desim.cli.main import main
 from desim.errors import DesimError
-from desim.scenario.schema import (
-    Scenario,
-    ScenarioError,
-    NodeTraffic,
-    dump_scenario,
-    load_scenario,
-    parse_scenario,
-    scenario_hash,
-    scenario_to_dict,
-)
+from desim.scenario.schema import Scenario, ScenarioError, NodeTraffic
+from desim.scenario.loading import dump_scenario, load_scenario, parse_scenario, scenario_hash, scenario_to_dict
 
 VALID: dict[str, Any] = {
     "name": "tiny",

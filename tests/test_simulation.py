@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 import desim
-from desim.scenario.schema import parse_scenario
+from desim.scenario.loading import parse_scenario
 from desim.core.simulation import Simulation
 
 
@@ -46,23 +46,25 @@ def test_conservation_holds_every_step(small_dict):
     assert int(tr.fill.sum()) == 0
 
 
-def test_one_transmission_or_reception_per_device_per_step(small):
+def test_one_transmission_or_reception_per_device_per_step(small, monkeypatch):
     """No device starts two transmissions in one step, and no device takes two packets."""
+    import desim.core.simulation as kernel
+
     sim = Simulation(small, "mb1", 2)
     seen = []
-    orig = sim._receive
+    orig = kernel.receive
 
-    def spy(intents):
-        senders = [s for s, _, _ in sim._started]
+    def spy(sim, started):
+        senders = [s for s, _, _ in started]
         assert len(senders) == len(set(senders))
         rec = sim._step_channel.resolve()
         taken = rec.taken[rec.taken >= 0]
         receivers = np.flatnonzero(rec.taken >= 0)
         assert not set(receivers) & set(senders)          # half duplex
         seen.append(len(taken))
-        orig(intents)
+        orig(sim, started)
 
-    sim._receive = spy
+    monkeypatch.setattr(kernel, "receive", spy)
     sim.run()
     assert sum(seen) > 0
 

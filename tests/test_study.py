@@ -12,7 +12,8 @@ import yaml
 
 from desim.cli.main import main
 from desim.errors import DesimError
-from desim.scenario.schema import ScenarioError, parse_scenario, scenario_hash
+from desim.scenario.schema import ScenarioError
+from desim.scenario.loading import parse_scenario, scenario_hash
 from desim.scenario.study import RunSpec, StudyError, apply_overrides, load_study, parse_study
 
 BASE: dict[str, Any] = {

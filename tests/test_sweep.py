@@ -22,7 +22,7 @@ import yaml
 import desim
 from desim.cli.main import main
 from desim.errors import DesimError
-from desim.scenario.schema import parse_scenario
+from desim.scenario.loading import parse_scenario
 from desim.core.simulation import Simulation
 from desim.scenario.study import load_study
 from desim.experiments.sweep import RunOutcome, run_specs

@@ -8,7 +8,7 @@ import numpy as np
 import yaml
 
 import desim
-from desim.scenario.schema import parse_scenario
+from desim.scenario.loading import parse_scenario
 from desim.experiments.training import TRAINING_ENVIRONMENTS, train
 
 

@@ -52,7 +52,7 @@ def _add_validate(p: argparse.ArgumentParser) -> None:
 
 def _validate_file(path: str) -> None:
     """Validate one file; a top-level ``study`` key makes it a study (expanded in full)."""
-    from desim.scenario.schema import parse_scenario, read_mapping
+    from desim.scenario.loading import parse_scenario, read_mapping
 
     data = read_mapping(path)
     if "study" in data:
@@ -125,9 +125,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     """Run one scenario, print its summary line and write its result files atomically."""
     import os
 
-    from desim.record.results import check_out_dir
-    from desim.scenario.schema import MAX_STEPS
     from desim.core.seeds import check_seed
+    from desim.record.results import check_out_dir
+    from desim.scenario.fields import MAX_STEPS
     from desim.scenario.shipped import resolve
 
     args.file = resolve(args.file, ("designed", "generated"))
@@ -144,15 +144,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # controller. A run is never simulated only to be lost for want of a place to write it.
     check_out_dir(args.out)
     from desim.core.behaviour import check_controller
-    from desim.scenario.schema import load_scenario
+    from desim.scenario.loading import load_scenario
 
     scenario = load_scenario(args.file)
     problem = check_controller(args.controller or scenario.controller)
     if problem is not None:
         raise DesimError(f"--controller: {problem}")
-    from desim.record.results import write_run
+    from desim.core.compose import check_memory
     from desim.core.runner import run
-    from desim.core.simulation import check_memory
+    from desim.record.results import write_run
 
     try:
         check_memory(scenario, args.steps or scenario.steps, args.trace_every)
@@ -264,7 +264,8 @@ def _with_steps(specs: list, steps: int) -> list:
     run id) changes, and the grid records ``steps`` so summaries and the report show it."""
     import dataclasses
 
-    from desim.scenario.schema import MAX_STEPS, parse_scenario, scenario_to_dict
+    from desim.scenario.fields import MAX_STEPS
+    from desim.scenario.loading import parse_scenario, scenario_to_dict
 
     if not 1 <= steps <= MAX_STEPS:
         raise DesimError(f"--steps: {steps} must be 1..{MAX_STEPS:,}")
@@ -300,8 +301,13 @@ def _client(address: str):
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """Run a study's runs (skipping complete ones); 0 if all complete, 1 if any failed or was
     lost, 2 for bad input, 130 if interrupted. Progress on stderr, the final line on stdout."""
+    from desim.experiments.sweep import (
+        RunOptions,
+        SweepInterrupted,
+        default_out,
+        run_specs,
+    )
     from desim.scenario.study import load_study
-    from desim.experiments.sweep import RunOptions, SweepInterrupted, default_out, run_specs
 
     if args.workers is not None and args.scheduler:
         raise DesimError("--workers: the local pool is not used with --scheduler; give one of them")
@@ -364,10 +370,9 @@ def _add_generate(p: argparse.ArgumentParser) -> None:
 
 def _cmd_generate(args: argparse.Namespace) -> int:
     """Write N generated scenario files and a study over them (experiment two)."""
-    from desim.experiments.generator import generate
-
-    from desim.record.results import check_out_dir
     from desim.core.seeds import check_seed
+    from desim.experiments.generator import generate
+    from desim.record.results import check_out_dir
 
     check_seed(args.seed, "--seed")
     if 1 <= args.count <= 1000:   # else generate() words the rule
@@ -399,8 +404,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from analysis import draw_environment
     from analysis.maps import environment_legend
     from desim.record.results import check_out_file, write_atomic_bytes
-    from desim.scenario.schema import load_scenario, scenario_to_dict
-
+    from desim.scenario.loading import load_scenario, scenario_to_dict
     from desim.scenario.shipped import resolve
 
     if not args.out.lower().endswith(".png"):
@@ -533,9 +537,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         raise DesimError("--seeds, --every and --cap must be >= 1")
     import os
 
-    from desim.record.results import check_out_file
-
     from behaviours.rhgn_controller import default_model_path
+    from desim.record.results import check_out_file
 
     if os.path.abspath(args.model) == os.path.abspath(default_model_path()) and not args.replace_shipped:
         raise DesimError(f"--model: {args.model} is the model that ships with desim; give "

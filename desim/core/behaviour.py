@@ -14,9 +14,9 @@ if TYPE_CHECKING:
     from desim.sensing.observation import Observation
 
 __all__ = [
-    "NO_TX", "Behaviour", "Controller", "ControllerContext", "Decision",
+    "NO_TX", "Activity", "Behaviour", "Controller", "ControllerContext", "Decision",
     "behaviour_class", "behaviour_names", "behaviour_numbers", "behaviour_parameters",
-    "check_controller", "controller_names", "known_controllers", "make_behaviour",
+    "check_controller", "controller_activities", "controller_names", "known_controllers", "make_behaviour",
     "make_controller", "parameter_objects", "register_behaviour", "register_controller",
 ]
 
@@ -70,6 +70,18 @@ class ControllerContext:
     behaviour_params: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class Activity:
+    """A controller's periodic work, a SimPy process of its own: ``run(step, obs)`` at the end of
+    steps ``first``, ``first + every``, ... (after the move, before recording), with that step's
+    observation. Activities of one step run in the order the controller lists them."""
+
+    name: str
+    first: int
+    every: int
+    run: Callable[[int, "Observation"], None]
+
+
 class Controller(Protocol):
     """Chooses each agent's active behaviour and turns observations into decisions."""
 
@@ -88,11 +100,25 @@ class Controller(Protocol):
 
     def receive_belief(self, agent: int, payload: Any) -> None: ...
 
-    def end_step(self, obs: "Observation") -> None: ...
+    def activities(self) -> list[Activity]:
+        """The controller's periodic work (belief sharing, reselection); none for a fixed MB."""
+        ...
 
     def prediction(self) -> np.ndarray:
         """(A,) int: label index each agent would select now, −1 for none."""
         ...
+
+
+def controller_activities(controller: Any) -> list[Activity]:
+    """A controller's `Activity` list; a controller with only a per-step ``end_step(obs)`` (the
+    older form) gets it as one activity every step."""
+    acts = getattr(controller, "activities", None)
+    if acts is not None:
+        return list(acts())
+    end_step = getattr(controller, "end_step", None)
+    if end_step is None:
+        return []
+    return [Activity("end_step", 0, 1, lambda step, obs: end_step(obs))]
 
 
 _BEHAVIOURS: dict[str, Callable[..., Behaviour]] = {}
@@ -120,7 +146,6 @@ def _load_builtin() -> None:
         return
     _LOADED.append(True)
     import behaviours  # noqa: F401 - registers mb1..mb3, rand and rhgn
-
     from desim.core import registry
 
     for name in registry.names("desim.behaviours"):

@@ -23,9 +23,9 @@ __all__ = ["BUILTIN", "GROUPS", "load", "names"]
 #: entry points, so an uninstalled tree behaves as an installed one).
 BUILTIN: dict[str, dict[str, str]] = {
     "desim.propagation": {
-        "log_distance": "radio.propagation:log_distance_from",
-        "free_space": "radio.propagation:free_space_from",
-        "two_ray_ground": "radio.propagation:two_ray_ground_from",
+        "log_distance": "radio.propagation.log_distance:log_distance_from",
+        "free_space": "radio.propagation.log_distance:free_space_from",
+        "two_ray_ground": "radio.propagation.two_ray:two_ray_ground_from",
     },
     "desim.behaviours": {
         "mb1": "behaviours.mb1:MB1",
@@ -40,9 +40,9 @@ BUILTIN: dict[str, dict[str, str]] = {
         "degree": "desim.record.recorders:degree_recorder",
     },
     "desim.mac": {
-        "csma": "radio.mac:csma_from",
-        "aloha": "radio.mac:aloha_from",
-        "tdma": "radio.mac:tdma_from",
+        "csma": "radio.mac.csma:csma_from",
+        "aloha": "radio.mac.aloha:aloha_from",
+        "tdma": "radio.mac.tdma:tdma_from",
     },
 }
 GROUPS = tuple(BUILTIN)

@@ -8,9 +8,9 @@ import os
 import time
 from typing import Any, Callable
 
+from desim.core.simulation import Simulation
 from desim.record.fitness import fitness
 from desim.record.results import RunResult
-from desim.core.simulation import Simulation
 
 __all__ = ["run", "version"]
 
@@ -48,7 +48,8 @@ def version() -> str:
     """desim's version as recorded in every run: ``<release>+src.<12 hex digits>``, the release
     from the installed metadata and the digest of the sources that decide results
     (`source_digest`). Two runs with one version were made by the same code and model."""
-    from importlib.metadata import PackageNotFoundError, version as _v
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as _v
 
     try:
         release = _v("desim")
@@ -85,9 +86,15 @@ def run(
     also record every hand-over (``result.traces["hops"]``, hops.parquet).
     """
     from desim.core.behaviour import check_controller
-    from desim.errors import DesimError
-    from desim.scenario.schema import MAX_STEPS, load_scenario, parse_scenario, scenario_hash, scenario_to_dict
     from desim.core.seeds import check_seed
+    from desim.errors import DesimError
+    from desim.scenario.fields import MAX_STEPS
+    from desim.scenario.loading import (
+        load_scenario,
+        parse_scenario,
+        scenario_hash,
+        scenario_to_dict,
+    )
 
     seed = check_seed(seed)
     source = "<scenario>"

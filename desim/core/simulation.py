@@ -2,162 +2,56 @@
 
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
 import simpy
 
 import radio
-
-from desim.core import kernels as core_kernels
-
-from desim.net import kernels as net_kernels
-
-from desim.sensing import kernels as sensing_kernels
-from desim.core.behaviour import NO_TX, ControllerContext, make_controller
-from desim.errors import DesimError
-from desim.record.linkstats import LinkStats
+from desim.core.behaviour import (
+    NO_TX,
+    ControllerContext,
+    controller_activities,
+    make_controller,
+)
+from desim.core.compose import (
+    check_memory,
+    make_mac,
+    make_path_loss,
+    place_agents,
+    primary_pair,
+    served_pairs,
+)
+from desim.core.medium import receive
+from desim.core.motion import move_agents, move_nodes
 from desim.core.seeds import Streams
-from desim.sensing.observation import Observation, Sensing
+from desim.core.state import SimState
+from desim.errors import DesimError
+from desim.net import kernels as net_kernels
+from desim.net.liveness import STALL_EVERY, check_stalls
 from desim.net.traffic import Traffic
+from desim.record.linkstats import LinkStats
 from desim.record.trace import Trace
+from desim.sensing import kernels as sensing_kernels
+from desim.sensing.observation import Observation, Sensing
 
 __all__ = ["Simulation"]
 
-# Phase offset inside a step (SimPy's clock counts steps), in DESIGN §3 order. Sensing,
-# decisions, contention (its mini-slots ordered within one call, see Simulation._contend),
-# reception, the agents' move and the mobile nodes' move run at the step's start in one
-# resumption of the step process (no other process acts in between); the periodic work at
-# _PERIODIC, where the stage process can react to a finished stage.
-_PERIODIC = 0.90
-#: Liveness (DESIGN §4.6): a packet that has not moved for _STALL_STEPS steps while its holder
-#: has a route to its destination is flagged; checked every _STALL_EVERY steps.
-_STALL_STEPS = 2000
-_STALL_EVERY = 100
-
-
-def _primary_pair(out_pct: np.ndarray, in_pct: np.ndarray) -> tuple[int, int]:
-    """The stage's main origin → destination (highest out %, highest in % among the others;
-    first in file order on ties). Traces report its connectivity."""
-    o = int(np.argmax(out_pct))
-    w = in_pct.astype(float).copy()
-    w[o] = -1.0
-    return o, int(np.argmax(w))
-
-
-def _served_pairs(out_pct: np.ndarray, in_pct: np.ndarray) -> list[tuple[int, int]]:
-    """The stage's traffic pairs, dealt out to the agents as home pairs (`Sensing`): every node
-    with ``out`` > 0 to every other node with ``in`` > 0, heaviest first (out % × in %, file
-    order on ties), one orientation per pair of nodes (A→B and B→A are the same chain). The
-    first is `_primary_pair`'s when the main origin's heaviest destination is unique."""
-    cand = []
-    for o in np.flatnonzero(out_pct > 0):
-        for d in np.flatnonzero(in_pct > 0):
-            if d != o:
-                cand.append((-float(out_pct[o] * in_pct[d]), int(o), int(d)))
-    cand.sort()
-    pairs: list[tuple[int, int]] = []
-    seen: set[frozenset] = set()
-    for _, o, d in cand:
-        if frozenset((o, d)) not in seen:
-            seen.add(frozenset((o, d)))
-            pairs.append((o, d))
-    return pairs or [_primary_pair(out_pct, in_pct)]
-
-
-#: Bytes a run holds per pair of devices (the dense received-power, link and neighbour
-#: matrices of a step, measured: 2,000 agents take about 330 MB above the interpreter's own).
-_BYTES_PER_PAIR = 100
-#: Bytes per agent per recorded trace step (behaviour, prediction, selected, x, y), times three
-#: for the growing arrays and the frame and file built from them at the end.
-_BYTES_PER_TRACE_CELL = 12 * 3
-
-
-def make_path_loss(settings: Any) -> "radio.PathLoss":
-    """The path-loss model a scenario's ``radio`` settings name (``model``, default
-    log_distance), built by its registered factory (desim.core.registry, group desim.propagation)."""
-    from desim.core import registry
-
-    data = {**_RADIO_MODEL_DEFAULTS, **dict(settings)}   # fields, defaults included
-    try:
-        return registry.load("desim.propagation", data["model"])(data)
-    except (ValueError, KeyError) as exc:
-        raise DesimError(f"radio.model: {data['model']}: {exc}") from None
-
-
-_RADIO_MODEL_DEFAULTS = {"model": "log_distance", "frequency_hz": 2.4e9, "antenna_height_m": 0.2,
-                         "path_loss_exponent": 2.5, "reference_distance_m": 1.0,
-                         "reference_loss_db": 40.05}
-
-
-def make_mac(sc: Any, rng: np.random.Generator, n_devices: int) -> Any:
-    """The medium-access rule a scenario's ``mac.kind`` names (default csma), built by its
-    registered factory (desim.core.registry, group desim.mac) with the run's mac stream."""
-    from desim.core import registry
-
-    mac = dict(sc.mac)   # the fields themselves: the canonical form leaves defaults out
-    try:
-        return registry.load("desim.mac", mac["kind"])(mac, dict(sc.radio), rng=rng,
-                                                       n_devices=n_devices)
-    except ValueError as exc:
-        raise DesimError(f"mac: {exc}") from None
-
-
-def memory_estimate(sc: Any, steps: int, trace_every: int = 1) -> int:
-    """Bytes a run of scenario ``sc`` for ``steps`` steps may hold at its peak, beyond the
-    interpreter and libraries (~300 MB): the pairwise matrices, the traces, the buffers and the
-    packet table. An upper estimate: early stop usually ends a run sooner."""
-    n = sc.swarm.size + len(sc.nodes)
-    pairs = _BYTES_PER_PAIR * n * n
-    traces = _BYTES_PER_TRACE_CELL * sc.swarm.size * (steps // max(1, trace_every) + 1)
-    buffers = 16 * n * sc.swarm.buffer
-    packets = 100 * sc.total_packets
-    return int(pairs + traces + buffers + packets)
-
-
-def _available_bytes() -> int | None:
-    """MemAvailable of /proc/meminfo (Linux), or None where it cannot be read."""
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        return None
-    return None
-
-
-def check_memory(sc: Any, steps: int, trace_every: int = 1) -> None:
-    """Refuse (DesimError, before anything is allocated) a run whose `memory_estimate` exceeds
-    the memory this machine has available, rather than fail part-way with a numpy traceback."""
-    need = memory_estimate(sc, steps, trace_every)
-    have = _available_bytes()
-    if have is not None and need > have:
-        raise DesimError(
-            f"swarm.size: a run of {sc.swarm.size:,} agents for {steps:,} steps needs about "
-            f"{need / 2**30:.1f} GiB and this machine has {have / 2**30:.1f} GiB available "
-            "(estimate; fewer agents or steps, or --trace-every N, use less; "
-            "docs/scenario-reference.md#limits)")
-
-
-@dataclass(frozen=True)
-class SimState:
-    """`Simulation.state`: where a run is. Positions in metres; ``behaviour`` the active
-    behaviour number of each agent; ``buffer_fill`` packets each agent holds."""
-
-    step: int
-    stage: int
-    positions: np.ndarray        # (A, 2) agents
-    node_positions: np.ndarray   # (N, 2) network nodes
-    behaviour: np.ndarray        # (A,) int8
-    buffer_fill: np.ndarray      # (A,) int
-    delivered: int
-    acknowledged: int
-    packets: int
-    finished: bool
-    completed_step: int | None
+# Phases inside a step (SimPy's clock counts steps), DESIGN §3 order. Each activity is a SimPy
+# process of its own that wakes at its phase of every step it has work in:
+#   0.0  the agents' tick: sense, decide (`_agents`)
+#   0.1  the medium: the MAC's occupied mini-slots in [0.1, 0.5) (`_medium`), then
+#   0.5  reception (SNIR) and what each agent heard
+#   0.6  the agents' movement tick (`_movement`)
+#   0.7  the mobile nodes, only while a stage has waypoints left (`_node_mobility`)
+#   0.8  the controller's periodic activities, each on its own period (belief sharing every
+#        share_every steps, reselection every select_every steps: `_activity`)
+#   0.9  recording, liveness and the stage's completion (`_recording`); the stage process
+#        (`_stages`) reacts to a finished stage at the same instant.
+_SENSE, _CONTEND, _CONTEND_SPAN, _RECEIVE, _MOVE, _NODES, _ACTIVITY, _RECORD = (
+    0.0, 0.1, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 
 
 class Simulation:
@@ -246,7 +140,7 @@ class Simulation:
         #: (step, node, x, y) at the start and whenever a node moved (nodes.parquet)
         self.node_track: list[tuple[int, int, float, float]] = [
             (0, i, float(x), float(y)) for i, (x, y) in enumerate(self.positions[A:].tolist())]
-        self.positions[:A] = self._place_agents(self.streams.placement)
+        self.positions[:A] = place_agents(sc, self.walls, self.streams.placement)
         self.active_jammers = np.zeros(len(self.jammer_ids), bool)
         self._jamming = False          # some jammer is active
         self._jam_key = self.active_jammers.tobytes()   # the active set, as cache keys
@@ -280,7 +174,7 @@ class Simulation:
             out = np.array([self._pct(st, nid, "out") for nid in self.node_ids], float)
             inn = np.array([self._pct(st, nid, "in") for nid in self.node_ids], float)
             self._stage_pcts.append((out, inn))
-        self.sensing = Sensing(A, self.positions[A:], _served_pairs(*self._stage_pcts[0]),
+        self.sensing = Sensing(A, self.positions[A:], served_pairs(*self._stage_pcts[0]),
                                noise_limit_dbm=float(r.sensitivity_dbm - r.snir_threshold_db))
         self._waypoints: dict[int, list[np.ndarray]] = {}
         self._node_step = float(sc.node_speed) * self.dt    # m a mobile node moves per step
@@ -307,11 +201,21 @@ class Simulation:
         self.last_obs: Observation | None = None
 
         # -- kernel -----------------------------------------------------------------------------
-        self.env = simpy.Environment()
-        self._finished = self.env.event()
-        self._stage_done = self.env.event()
-        self.env.process(self._stages())
-        self.env.process(self._steps())
+        self.env = env = simpy.Environment()
+        self._finished = env.event()
+        self._stage_done = env.event()
+        self._nodes_moving = env.event()   # triggered when a stage with waypoints starts
+        self._intents: list[tuple[int, int, int]] = []
+        env.process(self._stages())
+        env.process(self._agents())
+        env.process(self._medium())
+        env.process(self._movement())
+        env.process(self._node_mobility())
+        acts = controller_activities(self.controller)
+        for i, act in enumerate(acts):   # in list order within the activity phase
+            env.process(self._activity(act.first, act.every, (_RECORD - _ACTIVITY) * i / len(acts),
+                                       act.run))
+        env.process(self._recording())
 
     # ------------------------------------------------------------------------------------------
     @staticmethod
@@ -321,35 +225,6 @@ class Simulation:
             return 0.0
         return float(getattr(tr, "in_" if key == "in" else key))
 
-    def _place_agents(self, rng: np.random.Generator) -> np.ndarray:
-        """Uniform in the start region, clear of walls by the collision radius (rejection)."""
-        start = self.scenario.swarm.start
-        out = np.zeros((self.A, 2))
-        filled = 0
-        for _ in range(1000):
-            k = max(4 * (self.A - filled), 16)
-            if getattr(start, "rect", None) is not None:
-                (x0, y0), (x1, y1) = start.rect
-                pts = np.column_stack([rng.uniform(min(x0, x1), max(x0, x1), k),
-                                       rng.uniform(min(y0, y1), max(y0, y1), k)])
-            else:
-                c = np.asarray(start.center, float)
-                rad = float(start.radius) * np.sqrt(rng.random(k))
-                ang = rng.uniform(0, 2 * np.pi, k)
-                pts = c + np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
-            w, h = self.arena
-            inside = ((pts[:, 0] >= self.radius) & (pts[:, 0] <= w - self.radius)
-                      & (pts[:, 1] >= self.radius) & (pts[:, 1] <= h - self.radius))
-            dist, _ = self.walls.distance_to_nearest(pts)
-            good = pts[inside & (dist > self.radius)]
-            take = min(len(good), self.A - filled)
-            out[filled:filled + take] = good[:take]
-            filled += take
-            if filled == self.A:
-                return out
-        raise DesimError("swarm.start: no room for the agents clear of walls in the start region")
-
-    # -- periodic processes ---------------------------------------------------------------------
     def _begin_stage(self, index: int) -> None:
         sc = self.scenario
         st = sc.stages[index]
@@ -362,8 +237,8 @@ class Simulation:
         self._jam_key = self.active_jammers.tobytes()
         self._jam_off = np.flatnonzero(~self.active_jammers)   # inactive jammers
         self.shadowing.reset()
-        self.sensing.set_default_pairs(_served_pairs(out, inn))
-        self._pair = tuple(self.A + i for i in _primary_pair(out, inn))
+        self.sensing.set_default_pairs(served_pairs(out, inn))
+        self._pair = tuple(self.A + i for i in primary_pair(out, inn))
         self._waypoints = {}
         for nid, pts in (st.waypoints or {}).items():
             self._waypoints[self.A + self.node_ids.index(nid)] = [np.asarray(p, float) for p in pts]
@@ -373,44 +248,77 @@ class Simulation:
         and acknowledgements are all home; after the last, the run is finished."""
         for index in range(len(self.scenario.stages)):
             self._begin_stage(index)
+            if self._waypoints and not self._nodes_moving.triggered:
+                self._nodes_moving.succeed()
             yield self._stage_done
             self._stage_done = self.env.event()
         if self.early_stop and not self._finished.triggered:
             self._finished.succeed()
 
-    def _move_nodes(self) -> None:
-        """Mobile nodes follow their stage's waypoints in straight lines at node_speed."""
-        for dev, pts in self._waypoints.items():
-            budget = self._node_step
-            pos = self.positions[dev]
-            while pts and budget > 0:
-                vec = pts[0] - pos
-                d = float(np.hypot(*vec))
-                if d <= budget:
-                    pos = pts.pop(0).copy()
-                    budget -= d
-                else:
-                    pos = pos + vec * (budget / d)
-                    budget = 0.0
-            if np.any(self.positions[dev] != pos):
-                self.positions[dev] = pos
-                self._pos_version += 1
-                self.node_track.append((self.traffic.now, dev - self.A, float(pos[0]), float(pos[1])))
-
-    def _steps(self):
-        """The step loop: sense, decide, contend, receive, move the agents then the mobile nodes,
-        periodic work (DESIGN §3)."""
+    def _agents(self):
+        """The agents' tick, at each step's start: sense, then decide (velocities and intents)."""
         env = self.env
         for k in range(self.T):
+            yield env.timeout(k + _SENSE - env.now)
             self.traffic.now = k
-            obs = self._sense(k)
-            intents = self._decide(obs)
-            self._contend(intents)
-            self._receive(intents)
-            self._move()
-            self._move_nodes()
-            yield env.timeout(k + _PERIODIC - env.now)
-            if self._periodic(k, obs):
+            self.last_obs = obs = self._sense(k)
+            self._intents = self._decide(obs)
+
+    def _medium(self):
+        """The shared channel, each step: the MAC's transmissions as events at their mini-slots
+        (only occupied ones: a MAC yields a slot before it acts in it), then reception."""
+        env = self.env
+        width = _CONTEND_SPAN / max(1, int(getattr(self.mac, "slots", 1)))
+        for k in range(self.T):
+            yield env.timeout(k + _CONTEND - env.now)
+            self._step_channel = ch = self.channel.begin_step(self.streams.radio, self.active_jammers)
+            started: list[tuple[int, int, int]] = []
+            if self._intents:
+                contention = self.mac.contend(ch, self._intents, k)
+                try:
+                    while True:
+                        slot = next(contention)
+                        yield env.timeout(k + _CONTEND + width * slot - env.now)
+                except StopIteration as done:
+                    started = done.value or []
+            yield env.timeout(k + _RECEIVE - env.now)
+            receive(self, started)
+
+    def _movement(self):
+        """The agents' movement tick."""
+        env = self.env
+        for k in range(self.T):
+            yield env.timeout(k + _MOVE - env.now)
+            move_agents(self)
+
+    def _node_mobility(self):
+        """Mobile nodes follow their stage's waypoints in straight lines at node_speed; idle (no
+        event) while no stage has waypoints left."""
+        env = self.env
+        while True:
+            yield self._nodes_moving
+            k = math.ceil(env.now - _NODES)   # this step's phase, or the next step's
+            while any(self._waypoints.values()):
+                yield env.timeout(k + _NODES - env.now)
+                move_nodes(self)
+                k += 1
+            self._nodes_moving = env.event()
+
+    def _activity(self, first: int, every: int, offset: float, action) -> Any:
+        """One of the controller's periodic activities: ``action(step, obs)`` at steps
+        first, first + every, ... (belief sharing, reselection)."""
+        env = self.env
+        for k in range(first, self.T, every):
+            yield env.timeout(k + _ACTIVITY + offset - env.now)
+            action(k, self.last_obs)
+
+    def _recording(self):
+        """End of each step: traces, link statistics, liveness and the stage's completion; the
+        run's end (completion, or T)."""
+        env = self.env
+        for k in range(self.T):
+            yield env.timeout(k + _RECORD - env.now)
+            if self._periodic(k, self.last_obs):
                 # Let the stage process react to the finished stage within this step (next
                 # stage's packets exist from step k+1; a finished run ends at T_s = k+1).
                 yield env.timeout(0)
@@ -419,7 +327,6 @@ class Simulation:
                     return
             if self.progress is not None and (k + 1) % 500 == 0:
                 self.progress(k + 1, self.T)
-            yield env.timeout(k + 1 - env.now)
         self.end_step = self.T
         if not self._finished.triggered:
             self._finished.succeed()
@@ -443,7 +350,7 @@ class Simulation:
         self._hops = None
         pos = self.positions[:A]
         if self.has_walls:
-            wd, wdir = self.walls._nearest(pos)     # positions validated by the channel
+            wd, wdir = self.walls.nearest_unchecked(pos)     # positions validated by the channel
             self._wall_d, self._wall_dir = wd, wdir     # unclipped, for the move phase
             wd, wdir = sensing_kernels.lidar_view(wd, wdir, self.lidar_range)
         else:
@@ -462,7 +369,7 @@ class Simulation:
         self._geom_key = key
         return self._geom
 
-    def _hop_matrix(self) -> np.ndarray:
+    def hop_matrix(self) -> np.ndarray:
         """(n, N) hops from every device to every node over the beacon graph; cached with the
         geometry (recomputed only after something moved). Breadth-first from each node over
         the reversed links (`desim.net.kernels.hop_counts`); hop counts are small integers, exact
@@ -493,7 +400,7 @@ class Simulation:
         obs.extra["stage"] = self.stage
         obs.extra["recover"] = self.traffic.recover
         obs.extra["last_tried"] = self.traffic.last_tried
-        obs.extra["hops"] = self._hop_matrix
+        obs.extra["hops"] = self.hop_matrix
         obs.extra["undecoded_dbm"] = self.undecoded_dbm
         obs.extra["loud_dir"] = self.loud_dir
         for f in self.observers:
@@ -535,112 +442,16 @@ class Simulation:
         return [(A + c, t, h) for c, (t, h) in enumerate(zip(targets.tolist(), heads))
                 if t >= 0]
 
-    def _contend(self, intents: list[tuple[int, int, int]]) -> None:
-        """Open the step's channel and let the MAC (``mac.kind``, radio.mac) start the intents it
-        admits; CSMA by default."""
-        self._step_channel = ch = self.channel.begin_step(self.streams.radio, self.active_jammers)
-        self._started = self.mac.contend(ch, intents, self.traffic.now) if intents else []
-
-    def _receive(self, intents) -> None:
-        ch = self._step_channel
-        started = self._started
-        self.transmissions = len(started)
-        A = self.A
-        if not started:
-            self._hearing(None)
-            return
-        rec = ch.resolve()
-        taken = rec.taken.tolist()
-        for k, (snd, tgt, pkt) in enumerate(started):
-            if tgt == radio.BROADCAST:
-                payload = self.controller.belief(snd)
-                for r in rec.decoded_by(k):
-                    if r < A:
-                        self.controller.receive_belief(int(r), payload)
-            elif taken[tgt] == k and self.traffic.has_room(tgt, pkt):
-                self.traffic.sent(pkt, True)
-                self.traffic.transfer(pkt, snd, tgt)
-            else:
-                self.traffic.sent(pkt, False)
-        self._hearing(rec)
-
-    def _hearing(self, rec: radio.Reception | None) -> None:
-        """What each agent heard this step, sensed at the next: total noise (floor + jammers +
-        other transmissions, DESIGN §4.3) and the part of it above the floor that it could not
-        decode (jammers, collisions, overheard weaker packets) with the direction of the
-        strongest undecoded transmission — MB-3's jamming detector and its false positives.
-
-        Per agent compiled (`desim.core.kernels.hearing`): sums run in transmission order as
-        numpy's column sum does; the dB conversions stay numpy ufuncs. ``rec`` None: nothing
-        was transmitted (the noise is the floor and the jammers')."""
-        A = self.A
-        # With no jammer active the noise is the floor wherever the agents are.
-        key = (self.channel._gen if self._jamming else None, self._jam_key)
-        if self._base_key != key:
-            noise_dbm = self.channel._noise_mw_dbm(self.active_jammers)[1]  # Channel.noise_dbm
-            self._base_mw = 10.0 ** (noise_dbm[:A] / 10.0)
-            self._base_key = key
-        if rec is None:
-            rec = self._silence
-        levels, self.loud_dir, positive = core_kernels.hearing(
-            rec.rx_mw, np.asarray(rec.senders, np.int64), np.asarray(rec.captured, np.int64),
-            self._base_mw, self._floor_mw, np.ascontiguousarray(self.positions), A)
-        if positive:
-            db = 10.0 * np.log10(levels)
-        else:
-            with np.errstate(divide="ignore"):
-                db = 10.0 * np.log10(levels)
-        self.noise_dbm, self.undecoded_dbm = db
-
-    def _move(self) -> None:
-        """Clip each commanded velocity to max speed, step, stay in the arena and stop at walls
-        (`desim.core.kernels.move_agents`); the rare agents near a wall take the exact swept-disc
-        test on arrays."""
-        A = self.A
-        w, h = self.arena
-        r = self.radius
-        pos = self.positions[:A]
-        # Dead band (in the kernel): a commanded move under 0.1 mm is no move, so agents at
-        # equilibrium keep every position-dependent computation cached.
-        new, v, step_len, moved = core_kernels.move_agents(
-            np.ascontiguousarray(self.velocity, float), np.ascontiguousarray(pos),
-            self.max_speed, self.dt, r, w, h)
-        self.velocity = v                  # as commanded after the speed limit and dead band
-        # Only agents whose LIDAR wall distance (sensed this step from the same positions) is
-        # within reach of this move need the exact swept-disc test; most steps none do.
-        if self.has_walls:
-            near = (step_len > 0) & (self._wall_d <= r + step_len + 1e-6)
-            if near.any():
-                idx = np.flatnonzero(near)
-                ok = self.walls.motion_clear(pos[idx], new[idx], r)
-                blocked = idx[~ok]
-                if len(blocked):
-                    # Slide along the wall: drop the velocity component toward the closest wall.
-                    nrm = self._wall_dir[blocked]
-                    vb = v[blocked]
-                    into = np.sum(vb * nrm, axis=1, keepdims=True)
-                    vt = vb - np.maximum(into, 0.0) * nrm
-                    # ... and step 1 mm off it, so a slide at exactly the collision radius is
-                    # not refused by the strict clearance test.
-                    alt = pos[blocked] + vt * self.dt - 1e-3 * nrm
-                    ok2 = self.walls.motion_clear(pos[blocked], alt, r)
-                    new[blocked] = np.where(ok2[:, None], alt, pos[blocked])
-                    moved = bool((new != pos).any())
-        if moved:
-            self.positions[:A] = new
-            self._pos_version += 1
-
     def _periodic(self, step: int, obs: Observation) -> bool:
         """End of step: the controller's, the trace and link statistics; True when the stage
         finished this step (its event is then triggered)."""
-        self.controller.end_step(obs)
         self.trace.record(step, self.stage, self.controller, self.positions[: self.A])
         self.links.record(step, self.stage, lambda: self.channel.mean_rx_dbm, self._pair,
                           self.traffic.delivered_data, self.transmissions, self._pos_version)
         if self.debug:
             self.traffic.check_conservation(step)
-        if (step + 1) % _STALL_EVERY == 0:
-            self._check_stalls(step, obs)
+        if (step + 1) % STALL_EVERY == 0:
+            check_stalls(self, step, obs)
         if self.traffic.stage_done and not self._stage_done.triggered:
             if self.stage == len(self.scenario.stages) - 1 and self.completed_step is None:
                 self.completed_step = step + 1
@@ -648,52 +459,6 @@ class Simulation:
             return True
         return False
 
-    def _check_stalls(self, step: int, obs: Observation) -> None:
-        """Flag packets that have not moved for `_STALL_STEPS` steps while the beacon graph
-        connects their holder to their destination (`Traffic.stalled`). Livelocked ones (the
-        holder never chose to send them although a neighbour on a route had room) are recorded
-        in ``stalls`` (packet → holder, step first flagged; the summary's ``stalled_packets``)
-        and in debug mode are an error; ``blocked`` (every neighbour on a route full) and
-        ``starved`` (sent, never through) are recorded for the summary."""
-        if not self.traffic.count:
-            return
-        A, N = self.A, self.N
-        hops = self._hop_matrix()
-        reach = np.isfinite(hops[:A])                              # (A, N)
-        nbr_nodes = np.asarray(obs.nbr[:, A:], bool)                 # (A, N): a hears node c
-        room = np.asarray(obs.room_array(), bool)                    # (A, N)
-        # A node reaches another directly (the hand-over rule's mean budget) or through an
-        # agent that hears it and has a route on.
-        direct = self.channel.mean_rx_dbm[A:, A:] >= self.sensitivity
-        via = (nbr_nodes.T.astype(np.int64) @ reach.astype(np.int64)) > 0
-        # Progress: a neighbour with room and fewer hops (a node: an agent in range with room
-        # and a route, or the destination itself in range).
-        nbr = np.asarray(obs.nbr, bool)                              # (A, n)
-        progress = np.zeros((self.n, N), bool)
-        for c in range(N):
-            fewer = hops[:, c][None, :] < hops[:A, c][:, None]       # (A, n): j nearer than a
-            ok = np.zeros(self.n, bool)
-            ok[:A] = room[:, c]
-            ok[A + c] = True
-            progress[:A, c] = (nbr & fewer & ok[None, :]).any(axis=1)
-            progress[A:, c] = ((nbr_nodes & (room[:, c] & reach[:, c])[:, None]).any(axis=0)
-                               | direct[:, c])
-        found, blocked, starved = self.traffic.stalled(step + 1, hops, direct | via,
-                                                       _STALL_STEPS, progress)
-        for pkt, holder in blocked:
-            self.blocked.setdefault(pkt, (holder, step + 1))
-        for pkt, holder in starved:
-            self.starved.setdefault(pkt, (holder, step + 1))
-        for pkt, holder in found:
-            if pkt not in self.stalls:
-                self.stalls[pkt] = (holder, step + 1)
-                if self.debug:
-                    raise AssertionError(
-                        f"step {step + 1}: packet {pkt} has not been sent for {_STALL_STEPS} "
-                        f"steps at device {holder} while a neighbour on a route to its "
-                        f"destination has room (livelock, DESIGN §4.6)")
-
-    # -- running --------------------------------------------------------------------------------
     def run(self, until: int | None = None) -> "Simulation":
         """Run to completion or T; with ``until``, only up to step ``until`` (steps
         0..until−1 simulated), so a notebook can step a run, look at `state`, and go on with

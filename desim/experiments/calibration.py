@@ -44,7 +44,7 @@ class Check:
 
 def calibration_specs(seeds: int, scenario_dir: str) -> list:
     """The built-in study: every designed environment × MB-1..MB-3 × seeds 0..N−1."""
-    from desim.scenario.schema import load_scenario
+    from desim.scenario.loading import load_scenario
     from desim.scenario.study import RunSpec
 
     specs = []

@@ -285,7 +285,7 @@ def generate_scenario(seed: int, index: int) -> dict[str, Any]:
     jammer at the nodes' starting centroid whose zone leaves every node path outside, on or off
     per stage. The data is validated by ``parse_scenario`` before it is returned.
     """
-    from desim.scenario.schema import parse_scenario
+    from desim.scenario.loading import parse_scenario
 
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise DesimError(f"--seed: {seed!r} must be an integer >= 0")

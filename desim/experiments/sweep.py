@@ -31,7 +31,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 from desim.errors import DesimError
-from desim.experiments.directory import locked, read_json, remove_stale, rebuild_summary, summary_table
+from desim.experiments.directory import (
+    locked,
+    read_json,
+    rebuild_summary,
+    remove_stale,
+    summary_table,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -184,9 +190,9 @@ def _execute(task: _Task) -> RunOutcome:
         # Another sweep (or an orphan of a killed one) finished it meanwhile.
         return RunOutcome(task.run_id, "skipped", read_json(final / "summary.json"))
     try:
-        from desim.record.results import write_run
         from desim.core.runner import run
-        from desim.scenario.schema import parse_scenario
+        from desim.record.results import write_run
+        from desim.scenario.loading import parse_scenario
 
         scenario = parse_scenario(task.scenario, source=task.run_id)
         result = run(scenario, task.controller, task.seed, grid=task.grid, debug=task.options.debug,
@@ -392,7 +398,7 @@ def default_workers() -> int:
 def _tasks(specs: Sequence[RunSpec], runs_dir: Path, options: RunOptions) -> list[_Task]:
     """One task per distinct run id, in spec order (a duplicate spec is the same run)."""
     from desim.record.results import run_id
-    from desim.scenario.schema import scenario_hash, scenario_to_dict
+    from desim.scenario.loading import scenario_hash, scenario_to_dict
 
     # Specs of one grid point share one Scenario object: hash and dump it once, not per run.
     cache: dict[int, tuple[str, dict[str, Any]]] = {}
@@ -464,9 +470,9 @@ def run_specs(
     workers and rebuilding the summary (further signals are ignored until it is rebuilt).
     Cost in the parent: O(runs) small records; traces never leave the workers.
     """
-    from desim.record.results import check_out_dir
     from desim.core.runner import version
     from desim.experiments.directory import check_study, record_study, study_digest
+    from desim.record.results import check_out_dir
 
     if client is None:
         workers = default_workers() if workers is None else workers

@@ -97,11 +97,10 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     if counting not in ("frequency", "presence"):
         raise DesimError(f"--counting: {counting!r} must be 'frequency' or 'presence'")
     import rhgn
-
     from desim.experiments.calibration import MBS, summarise
-    from desim.scenario.schema import load_scenario
-    from desim.scenario.study import RunSpec
     from desim.experiments.sweep import RunOptions, run_specs
+    from desim.scenario.loading import load_scenario
+    from desim.scenario.study import RunSpec
 
     specs = []
     for env in TRAINING_ENVIRONMENTS:

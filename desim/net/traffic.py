@@ -6,8 +6,8 @@ from collections import deque
 
 import numpy as np
 
-from desim.net import kernels as net_kernels
 from desim.errors import DesimError
+from desim.net import kernels as net_kernels
 
 __all__ = ["ACK", "DATA", "Traffic", "draw_pairs"]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from radio._kernels import two_way_metrics
+from radio.linkgraph import two_way_metrics
 
 __all__ = ["LinkStats"]
 
@@ -13,7 +13,7 @@ __all__ = ["LinkStats"]
 class LinkStats:
     """Records the `radio.link_metrics` of the mean link graph every step.
 
-    The metrics are recomputed (compiled, `radio._kernels.two_way_metrics`, no graph built)
+    The metrics are recomputed (compiled, `radio.linkgraph.two_way_metrics`, no graph built)
     only when a device moved (``version`` changed) or the pair changed; otherwise the previous
     ones are exact.
     """

@@ -16,8 +16,8 @@ import numpy as np
 import pandas as pd
 
 if TYPE_CHECKING:
-    from desim.sensing.observation import Observation
     from desim.core.simulation import Simulation
+    from desim.sensing.observation import Observation
 
 __all__ = ["DegreeRecorder", "Recorder", "make_recorders"]
 

@@ -99,7 +99,6 @@ class RunResult:
     def link_graphs(self, steps) -> dict[int, Any]:
         """`link_graph` of each of ``steps`` (any order), replaying the edge changes once."""
         import networkx as nx
-        import numpy as np
 
         edges = self.traces.get("edges")
         if edges is None:

@@ -7,23 +7,13 @@ rules run once the schema holds. Every problem becomes one `ScenarioError` line
 
 from __future__ import annotations
 
-import hashlib
-import json
-import math
-import os
-import re
-from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-import yaml
 from pydantic import (
     AfterValidator,
-    BaseModel,
     BeforeValidator,
-    ConfigDict,
     Field,
-    ValidationError,
     model_serializer,
     model_validator,
 )
@@ -36,14 +26,39 @@ from shapely.geometry.base import BaseGeometry
 from desim.core.seeds import SEED_MAX
 from desim.scenario.errors import (
     ScenarioError,
-    _did_you_mean,
-    _from_validation_error,
-    _ids,
-    _key_piece,
-    _num,
-    _pt,
     _show,
-    _type_word,
+)
+from desim.scenario.fields import (
+    _MODEL_DEFAULTS,
+    MAX_AGENTS,
+    MAX_BUFFER,
+    MAX_JAMMERS,
+    MAX_NODES,
+    MAX_PACKETS,
+    MAX_STAGES,
+    MAX_STEPS,
+    MAX_WALL_SEGMENTS,
+    MAX_WAYPOINTS,
+    TRAFFIC_SUM_TOLERANCE,
+    Arena,
+    Db,
+    Dbm,
+    Metres,
+    NodeId,
+    Point,
+    _form_error,
+    _Frozen,
+    _Id,
+    _Int,
+    _known_controller,
+    _known_mac,
+    _known_model,
+    _label,
+    _Name,
+    _Num,
+    _Percent,
+    _Point,
+    _Rect,
 )
 
 __all__ = [
@@ -66,40 +81,7 @@ __all__ = [
     "Swarm",
     "TRAFFIC_SUM_TOLERANCE",
     "Wall",
-    "dump_scenario",
-    "load_scenario",
-    "parse_scenario",
-    "read_mapping",
-    "scenario_hash",
-    "scenario_to_dict",
 ]
-
-# Domain aliases for signatures: units live in the name.
-Metres = float
-Dbm = float
-Db = float
-NodeId = str
-Point = tuple[float, float]
-
-#: Size limits (docs/scenario-reference.md, "Limits"), checked at validation so that a run
-#: never starts what it cannot finish. They are far above the paper's scale (8 agents, 50,000
-#: steps, 1,000 packets, a handful of walls); memory for a large swarm is estimated again when
-#: a run starts (desim.core.simulation), against the memory this machine has free.
-MAX_STEPS = 10_000_000
-MAX_AGENTS = 10_000
-MAX_BUFFER = 100_000
-MAX_PACKETS = 10_000_000      # per run, summed over stages
-MAX_WALL_SEGMENTS = 10_000
-MAX_NODES = 1_000
-MAX_JAMMERS = 1_000
-MAX_STAGES = 1_000
-MAX_WAYPOINTS = 10_000        # per node and stage
-MAX_ARENA_M = 1_000_000.0     # width and height
-MAX_NAME = 64                 # characters of a name (it becomes part of directory names)
-
-#: Outs (and ins) of a stage must sum to 100 within this many percentage points, so that
-#: 33/33/33 is accepted. The traffic model normalises by the actual sum.
-TRAFFIC_SUM_TOLERANCE = 1.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -107,152 +89,9 @@ TRAFFIC_SUM_TOLERANCE = 1.0
 # --------------------------------------------------------------------------------------------
 
 
-# PyYAML implements YAML 1.1, which reads 5e4 (no dot) as a string; accept exactly that form.
-_SCIENTIFIC = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
-
-
-def _is_number(v: Any) -> bool:
-    return (isinstance(v, (int, float)) and not isinstance(v, bool)) or (
-        isinstance(v, str) and bool(_SCIENTIFIC.match(v))
-    )
-
-
-def _number(v: Any) -> Any:
-    """Before-validator for floats: numbers only (pydantic's lax mode would take true and '3')."""
-    if not _is_number(v):
-        raise PydanticCustomError("number_type", "must be a number, got {got}", {"got": _show(v)})
-    return float(v) if isinstance(v, str) else v
-
-
-def _integer(v: Any) -> Any:
-    """Before-validator for ints: integral numbers only (50000.0 and 5e4 are fine, true is not)."""
-    if _is_number(v):
-        f = float(v) if isinstance(v, str) else v
-        if isinstance(f, int) or (math.isfinite(f) and f.is_integer()):
-            return int(f)
-    raise PydanticCustomError("integer_type", "must be an integer, got {got}", {"got": _show(v)})
-
-
-def _ident(v: Any) -> Any:
-    """Before-validator for node/jammer ids: YAML reads `id: 1` as an int; ids are strings."""
-    if isinstance(v, int) and not isinstance(v, bool):
-        return str(v)
-    if not isinstance(v, str):
-        raise PydanticCustomError("ident", "must be an id (a string), got {got}", {"got": _show(v)})
-    return v
-
-
-def _label(v: Any) -> Any:
-    """Before-validator for labels: YAML reads `label: 1.1` as a float; labels are strings."""
-    if isinstance(v, (int, float)) and not isinstance(v, bool):
-        return str(v)
-    return v
-
-
-_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
-
-
-def _name(v: Any) -> Any:
-    """Before-validator for names that become parts of result directory names."""
-    if not isinstance(v, str):
-        raise PydanticCustomError("name", "must be a string, got {got}", {"got": _show(v)})
-    if len(v) > MAX_NAME:
-        raise PydanticCustomError("name", "must be at most {n} characters (it names result "
-                                  "directories), got {k}", {"n": MAX_NAME, "k": len(v)})
-    if not _NAME_RE.match(v):
-        raise PydanticCustomError(
-            "name",
-            "must start with a letter or digit and contain only letters, digits, '.', '_' and '-'"
-            " (it names result directories), got {got}",
-            {"got": _show(v)},
-        )
-    return v
-
-
-def _point(v: Any) -> Any:
-    """Before-validator for points [x, y] in metres."""
-    if isinstance(v, (list, tuple)) and len(v) == 2 and all(_is_number(c) for c in v):
-        return tuple(float(c) for c in v)
-    raise PydanticCustomError("point", "must be a point [x, y] in metres, got {got}", {"got": _show(v)})
-
-
-def _corners(v: Any) -> Any:
-    """Before-validator for a rectangle [[x0, y0], [x1, y1]]."""
-    if isinstance(v, (list, tuple)) and len(v) == 2:
-        return tuple(v)
-    raise PydanticCustomError(
-        "corners", "must be two corners [[x0, y0], [x1, y1]] in metres, got {got}", {"got": _show(v)}
-    )
-
-
-_Num = Annotated[float, BeforeValidator(_number)]
-_Int = Annotated[int, BeforeValidator(_integer)]
-_Id = Annotated[str, BeforeValidator(_ident), Field(min_length=1)]
-_Name = Annotated[str, BeforeValidator(_name)]
-_Point = Annotated[tuple[float, float], BeforeValidator(_point)]
-_Rect = Annotated[tuple[_Point, _Point], BeforeValidator(_corners)]
-_Percent = Annotated[_Num, Field(ge=0, le=100)]
-
-
-def _known_controller(v: str) -> str:
-    """After-validator: a controller desim knows (built in, or registered by the user)."""
-    from desim.core.behaviour import check_controller
-
-    problem = check_controller(v)
-    if problem is not None:
-        raise PydanticCustomError("controller", "{rule}", {"rule": problem})
-    return v
-
-
-class _Frozen(BaseModel):
-    """Base of every file model: unknown keys are errors, values are immutable and finite."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-def _form_error(rule: str) -> PydanticCustomError:
-    return PydanticCustomError("form", "{rule}", {"rule": rule})
-
-
 # --------------------------------------------------------------------------------------------
 # Models: one per mapping of the file format (docs/scenario-reference.md)
 # --------------------------------------------------------------------------------------------
-
-
-class Arena(_Frozen):
-    """The rectangle [0, width] × [0, height], metres, origin bottom-left."""
-
-    width: Annotated[_Num, Field(gt=0, le=MAX_ARENA_M)] = 100.0
-    height: Annotated[_Num, Field(gt=0, le=MAX_ARENA_M)] = 100.0
-
-    def contains(self, p: Point) -> bool:
-        """True if point p (metres) lies in the arena, boundary included."""
-        return 0.0 <= p[0] <= self.width and 0.0 <= p[1] <= self.height
-
-
-def _registered(group: str, what: str):
-    """An after-validator: the value names a component of registry ``group`` (built in, or
-    from an installed plug-in); the rule reads ``'x' is not a <what> (did you mean ...)``."""
-    def check(v: str) -> str:
-        from desim.core import registry
-
-        known = registry.names(group)
-        if v not in known:
-            guess = _did_you_mean(v, known)
-            hint = f" (did you mean {guess!r}?)" if guess else ""
-            raise PydanticCustomError("controller", "{rule}",
-                                      {"rule": f"{v!r} is not a {what}{hint}; known: {', '.join(known)}"})
-        return v
-
-    return check
-
-
-_known_mac = _registered("desim.mac", "MAC")
-_known_model = _registered("desim.propagation", "path-loss model")
-
-
-#: Radio keys that are left out of the canonical form at these values (see Radio).
-_MODEL_DEFAULTS = {"model": "log_distance", "frequency_hz": 2.4e9, "antenna_height_m": 0.2}
 
 
 class Radio(_Frozen):
@@ -489,7 +328,11 @@ class Scenario(_Frozen):
 
     @model_validator(mode="after")
     def _sane(self) -> Scenario:
-        problem = _first_problem(self)
+        from desim.scenario.rules import (
+            first_problem,  # the rules read the finished model
+        )
+
+        problem = first_problem(self)
         if problem is not None:
             path, rule = problem
             raise PydanticCustomError("scenario_rule", "{path}: {rule}", {"path": path, "rule": rule})
@@ -554,306 +397,8 @@ class Scenario(_Frozen):
 # --------------------------------------------------------------------------------------------
 
 
-def _behaviours_problem(sc: Scenario) -> tuple[str, str] | None:
-    """The first bad ``behaviours.<name>.<key>``: an unknown behaviour or parameter (with a
-    did-you-mean), or a fractional value for an integer parameter."""
-    if not sc.behaviours:
-        return None
-    from desim.core.behaviour import behaviour_names, behaviour_parameters
-
-    names = behaviour_names()
-    for name, values in sc.behaviours.items():
-        where = f"behaviours{_key_piece(name)}"
-        if name not in names:
-            guess = _did_you_mean(name, names)
-            hint = f" (did you mean {guess!r}?)" if guess else ""
-            return where, f"{name!r} is not a behaviour{hint}; known: {', '.join(names)}"
-        params = behaviour_parameters(name)
-        for key, value in values.items():
-            if key not in params:
-                guess = _did_you_mean(key, list(params))
-                hint = f"did you mean {guess!r}?" if guess else f"allowed: {', '.join(params)}"
-                return f"{where}{_key_piece(key)}", f"unknown parameter of {name} ({hint})"
-            kind = params[key][0]
-            if kind is int and not float(value).is_integer():
-                return f"{where}{_key_piece(key)}", f"must be an integer, got {_num(value)}"
-    return None
-
-
-def _first_problem(sc: Scenario) -> tuple[str, str] | None:
-    """The first broken cross-reference or geometric rule as (key path, rule), or None."""
-    a = sc.arena
-    where = f"(x 0..{_num(a.width)}, y 0..{_num(a.height)} m)"
-
-    problem = _behaviours_problem(sc)
-    if problem is not None:
-        return problem
-
-    seen: dict[str, int] = {}
-    for i, n in enumerate(sc.nodes):
-        if n.id in seen:
-            return f"nodes[{i}].id", f"duplicate node id {n.id!r} (also nodes[{seen[n.id]}])"
-        seen[n.id] = i
-        if not a.contains(n.position):
-            return f"nodes[{i}].position", f"{_pt(n.position)} is outside the arena {where}"
-
-    st = sc.swarm.start
-    x0, y0, x1, y1 = st.bounds
-    if not (a.contains((x0, y0)) and a.contains((x1, y1))):
-        shape = (
-            f"rect {_show(st.rect)}"
-            if st.kind == "rect"
-            else f"disc (center {_pt(st.center)}, radius {_num(st.radius)} m)"  # type: ignore[arg-type]
-        )
-        return "swarm.start", f"the start {shape} reaches outside the arena {where}"
-
-    segments = sum(len(w.points) - 1 for w in sc.walls)
-    if segments > MAX_WALL_SEGMENTS:
-        return "walls", (f"{segments:,} wall segments; at most {MAX_WALL_SEGMENTS:,} are allowed "
-                         "(limit; docs/scenario-reference.md#limits)")
-    if sc.total_packets > MAX_PACKETS:
-        return "stages", (f"{sc.total_packets:,} packets over all stages; at most {MAX_PACKETS:,} "
-                          "are allowed (limit; docs/scenario-reference.md#limits)")
-    arena_box = box(0.0, 0.0, a.width, a.height)
-    for i, w in enumerate(sc.walls):
-        pts = w.points
-        if not all(a.contains(p) for p in pts) and not LineString(pts).intersects(arena_box):
-            return f"walls[{i}]", f"the wall lies entirely outside the arena {where}"
-        for k in range(1, len(pts)):
-            if pts[k] == pts[k - 1]:
-                if w.polyline is None:
-                    return f"walls[{i}]", f"zero-length wall: start and end are both {_pt(pts[0])}"
-                return f"walls[{i}].polyline[{k}]", f"zero-length segment: {_pt(pts[k])} repeats polyline[{k - 1}]"
-
-    jseen: dict[str, int] = {}
-    for i, j in enumerate(sc.jammers):
-        if j.id in jseen:
-            return f"jammers[{i}].id", f"duplicate jammer id {j.id!r} (also jammers[{jseen[j.id]}])"
-        jseen[j.id] = i
-        if not a.contains(j.position):
-            return f"jammers[{i}].position", f"{_pt(j.position)} is outside the arena {where}"
-
-    free = sc.free_start_region()
-    if free.is_empty or not free.area > 1e-9:
-        return "swarm.start", (
-            f"no room to start: the start region lies entirely within collision_radius "
-            f"{_num(sc.swarm.collision_radius)} m of walls or the arena's edge"
-        )
-
-    node_set = set(seen)
-    for s, stage in enumerate(sc.stages):
-        base = f"stages[{s}]"
-        for nid in stage.traffic:
-            if nid not in node_set:
-                return f"{base}.traffic{_key_piece(nid)}", f"{nid!r} is not a node (nodes: {_ids(seen)})"
-        for key, attr in (("out", "out"), ("in", "in_")):
-            total = sum(getattr(t, attr) for t in stage.traffic.values())
-            if abs(total - 100.0) > TRAFFIC_SUM_TOLERANCE:
-                return f"{base}.traffic", (
-                    f"{key} percentages sum to {_num(round(total, 6))}; they must sum to 100 "
-                    f"(within {_num(TRAFFIC_SUM_TOLERANCE)})"
-                )
-        for nid, t in stage.traffic.items():
-            if t.out > 0 and not any(o != nid and u.in_ > 0 for o, u in stage.traffic.items()):
-                return f"{base}.traffic{_key_piece(nid)}", (
-                    f"{nid!r} sends packets (out {_num(t.out)}) but no other node receives any (in > 0)"
-                )
-        for k, jid in enumerate(stage.jammers_active):
-            if jid not in jseen:
-                known = f"jammers: {_ids(jseen)}" if jseen else "the scenario has no jammers"
-                return f"{base}.jammers_active[{k}]", f"{jid!r} is not a jammer ({known})"
-        for nid, pts in stage.waypoints.items():
-            if nid not in node_set:
-                return f"{base}.waypoints{_key_piece(nid)}", f"{nid!r} is not a node (nodes: {_ids(seen)})"
-            for k, p in enumerate(pts):
-                if not a.contains(p):
-                    return f"{base}.waypoints{_key_piece(nid)}[{k}]", f"{_pt(p)} is outside the arena {where}"
-    return None
-
-
 # --------------------------------------------------------------------------------------------
 # Files
 # --------------------------------------------------------------------------------------------
 
 
-#: Limits on a YAML input file (docs/scenario-reference.md, "Limits"): far above any real
-#: scenario or study, low enough that a hostile file is refused in milliseconds. An alias bomb
-#: (nine anchors of nine aliases each: 9**9 values from 600 bytes) is caught by MAX_YAML_VALUES,
-#: which counts values as the aliases expand them, before anything is built.
-MAX_YAML_BYTES = 4 * 1024 * 1024
-MAX_YAML_DEPTH = 32
-MAX_YAML_ALIASES = 1000
-MAX_YAML_VALUES = 1_000_000
-
-
-class _YamlLimit(yaml.YAMLError):
-    """A file breaks one of the limits above; the message is the rule."""
-
-
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """yaml.SafeLoader (same safety as yaml.safe_load) that rejects duplicate keys, which
-    PyYAML would otherwise silently resolve to the last one, and files beyond the limits above
-    (nesting depth and alias uses while composing; the expanded size and depth, counted over the
-    node graph, before any Python object is constructed)."""
-
-    def __init__(self, stream: Any) -> None:
-        super().__init__(stream)
-        self._depth = 0
-        self._aliases = 0
-
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        mark = self.peek_event().start_mark
-        if self.check_event(yaml.AliasEvent):
-            self._aliases += 1
-            if self._aliases > MAX_YAML_ALIASES:
-                raise _YamlLimit(f"line {mark.line + 1}: more than {MAX_YAML_ALIASES} alias uses (*name)")
-            return super().compose_node(parent, index)
-        self._depth += 1
-        try:
-            if self._depth > MAX_YAML_DEPTH:
-                raise _YamlLimit(f"line {mark.line + 1}: nested more than {MAX_YAML_DEPTH} levels deep")
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
-
-    def construct_document(self, node: yaml.Node) -> Any:
-        _check_expanded(node)
-        return super().construct_document(node)
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
-        seen: set[Any] = set()
-        for key_node, _ in node.value:
-            if key_node.tag == "tag:yaml.org,2002:merge":
-                continue
-            key = self.construct_object(key_node, deep=True)
-            try:
-                duplicate = key in seen
-            except TypeError:  # unhashable key: the base class reports it
-                continue
-            if duplicate:
-                raise yaml.constructor.ConstructorError(
-                    "while constructing a mapping", node.start_mark, f"duplicate key {_show(key)}", key_node.start_mark
-                )
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
-
-
-def _check_expanded(root: yaml.Node) -> None:
-    """Refuse a node graph whose aliases expand it beyond MAX_YAML_VALUES values or
-    MAX_YAML_DEPTH levels, or that refers to itself. Iterative, each distinct node once."""
-    size: dict[int, int] = {}
-    depth: dict[int, int] = {}
-    open_: set[int] = set()
-    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
-    while stack:
-        node, children_done = stack.pop()
-        key = id(node)
-        if children_done:
-            kids = _children(node)
-            size[key] = 1 + sum(size[id(k)] for k in kids)
-            depth[key] = 1 + max((depth[id(k)] for k in kids), default=0)
-            open_.discard(key)
-            if size[key] > MAX_YAML_VALUES:
-                raise _YamlLimit(f"line {node.start_mark.line + 1}: aliases expand this value to more "
-                                 f"than {MAX_YAML_VALUES:,} values")
-            if depth[key] > MAX_YAML_DEPTH:
-                raise _YamlLimit(f"line {node.start_mark.line + 1}: aliases nest this value more "
-                                 f"than {MAX_YAML_DEPTH} levels deep")
-            continue
-        if key in size:
-            continue
-        if key in open_:
-            raise _YamlLimit(f"line {node.start_mark.line + 1}: an alias refers to the value that contains it")
-        open_.add(key)
-        stack.append((node, True))
-        stack.extend((k, False) for k in _children(node) if id(k) not in size)
-
-
-def _children(node: yaml.Node) -> list[yaml.Node]:
-    if isinstance(node, yaml.SequenceNode):
-        return list(node.value)
-    if isinstance(node, yaml.MappingNode):
-        return [n for pair in node.value for n in pair]
-    return []
-
-
-def read_mapping(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read a YAML file whose top level must be a mapping (a scenario or a study).
-
-    Raises ScenarioError with one line for a missing/unreadable file, a YAML syntax error
-    (``FILE: line N: YAML syntax error: ...``), a file beyond the limits (MAX_YAML_*), an empty
-    file or a top level that is not a mapping.
-    """
-    source = str(path)
-    try:
-        if os.path.getsize(path) > MAX_YAML_BYTES:
-            raise ScenarioError(source, None, f"file is larger than {MAX_YAML_BYTES // 2**20} MiB "
-                                              "(limit for scenario and study files)")
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(source, None, "file not found") from None
-    except IsADirectoryError:
-        raise ScenarioError(source, None, "is a directory, not a file") from None
-    except UnicodeDecodeError:
-        raise ScenarioError(source, None, "cannot read file: not UTF-8 text") from None
-    except OSError as exc:
-        raise ScenarioError(source, None, f"cannot read file: {exc.strerror or exc}") from None
-    try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
-    except _YamlLimit as exc:
-        raise ScenarioError(source, None, f"{exc} (limit; docs/scenario-reference.md#limits)") from None
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        where = f"line {mark.line + 1}: " if mark is not None else ""
-        raise ScenarioError(source, None, f"{where}YAML syntax error: {exc.problem or exc.context}") from None
-    except yaml.YAMLError as exc:
-        raise ScenarioError(source, None, f"YAML syntax error: {exc}") from None
-    except RecursionError:
-        raise ScenarioError(source, None, f"nested more than {MAX_YAML_DEPTH} levels deep "
-                                          "(limit; docs/scenario-reference.md#limits)") from None
-    if data is None:
-        raise ScenarioError(source, None, "file is empty (expected a mapping of keys)")
-    if not isinstance(data, dict):
-        raise ScenarioError(source, None, f"top level must be a mapping of keys, got {_type_word(data)}")
-    return data
-
-
-def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
-    """Validate plain data (as read from YAML) into a Scenario.
-
-    ``source`` names the file in error messages. Raises ScenarioError (one line) on the first
-    schema, cross-reference or geometric problem.
-    """
-    if not isinstance(data, dict):
-        raise ScenarioError(source, None, f"top level must be a mapping of keys, got {_type_word(data)}")
-    try:
-        return Scenario.model_validate(data)
-    except ValidationError as exc:
-        raise _from_validation_error(exc, source, Scenario) from None
-
-
-def load_scenario(path: str | os.PathLike[str]) -> Scenario:
-    """Read and validate a scenario YAML file; errors are one-line ScenarioErrors naming the file."""
-    return parse_scenario(read_mapping(path), source=str(path))
-
-
-def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
-    """Plain data (lists, dicts, str, float, int, None) with every default filled in.
-
-    YAML- and JSON-dumpable; ``parse_scenario(scenario_to_dict(sc)) == sc``.
-    """
-    return sc.model_dump(mode="json", by_alias=True)
-
-
-def scenario_hash(sc: Scenario) -> str:
-    """sha256 hex digest of the canonical JSON (sorted keys, no whitespace) of the scenario."""
-    canonical = json.dumps(scenario_to_dict(sc), sort_keys=True, separators=(",", ":"), allow_nan=False)
-    return hashlib.sha256(canonical.encode("utf-8")).hexdigest()
-
-
-def dump_scenario(sc: Scenario, path: str | os.PathLike[str]) -> None:
-    """Write the scenario, defaults filled, as YAML; atomically (temporary file, then rename)."""
-    text = yaml.safe_dump(scenario_to_dict(sc), sort_keys=False, default_flow_style=None, allow_unicode=True)
-    from desim.record.results import write_atomic_text
-
-    write_atomic_text(Path(path), text)

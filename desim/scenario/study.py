@@ -10,22 +10,19 @@ import typing
 from dataclasses import dataclass, field
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BeforeValidator, Field, PrivateAttr, ValidationError, model_validator
+from pydantic import (
+    AfterValidator,
+    BeforeValidator,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    model_validator,
+)
 from pydantic_core import PydanticCustomError
 
 # The schema walk and the error wording are shared with the scenario layer on purpose: an override
 # key is checked against the same schema and reads the same way as a key in a scenario file.
 from desim.core.seeds import SEED_MAX
-from desim.scenario.schema import (
-    Scenario,
-    _form_error,
-    _Frozen,
-    _Name,
-    load_scenario,
-    parse_scenario,
-    read_mapping,
-    scenario_to_dict,
-)
 from desim.scenario.errors import (
     ScenarioError,
     _did_you_mean,
@@ -37,6 +34,14 @@ from desim.scenario.errors import (
     _show,
     _unwrap,
 )
+from desim.scenario.fields import _form_error, _Frozen, _Name
+from desim.scenario.loading import (
+    load_scenario,
+    parse_scenario,
+    read_mapping,
+    scenario_to_dict,
+)
+from desim.scenario.schema import Scenario
 
 __all__ = ["RunSpec", "Study", "StudyError", "apply_overrides", "load_study", "parse_study"]
 

@@ -8,7 +8,6 @@ from itertools import islice
 import numpy as np
 
 from desim.net import kernels as net_kernels
-
 from desim.sensing import kernels as sensing_kernels
 
 __all__ = ["Observation", "Sensing"]

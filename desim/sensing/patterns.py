@@ -9,13 +9,17 @@ from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
-from radio import noise_state
-from radio.noise import _TOP_EDGE_DBM, NOISE_STATE_EDGES_DBM
-
-from desim.sensing.pattern_kernels import (noise_states, pattern_selections, pattern_step, push_windows,
-                              round_columns)
 from desim.errors import DesimError
 from desim.sensing.observation import Observation
+from desim.sensing.pattern_kernels import (
+    noise_states,
+    pattern_selections,
+    pattern_step,
+    push_windows,
+    round_columns,
+)
+from radio import noise_state
+from radio.noise import NOISE_STATE_EDGES_DBM, TOP_EDGE_DBM
 
 if TYPE_CHECKING:  # the simulation is only passed through to observers; no import cycle at runtime
     from desim.core.simulation import Simulation
@@ -159,7 +163,7 @@ class PatternBuilder:
             np.ascontiguousarray(obs.sink, np.int64), np.ascontiguousarray(obs.source, np.int64),
             np.ascontiguousarray(obs.sink_pos, float), np.ascontiguousarray(obs.source_pos, float),
             np.ascontiguousarray(obs.wall_dist, float), np.ascontiguousarray(obs.jam_dbm, float),
-            noise, _NOISE_EDGES, _TOP_EDGE_DBM, self._t, self._ring_id, self._ring_chg,
+            noise, _NOISE_EDGES, TOP_EDGE_DBM, self._t, self._ring_id, self._ring_chg,
             self._last, self._counts, self._unique, self._changes, self._windows,
             1 - _ANGLE_RTOL)
         if status == 1:
@@ -191,7 +195,7 @@ class PatternBuilder:
         out[:, _WINDOW_COLS] = self._push(ids)
         out[:, _COL["jamming_strength"]] = obs.jam_dbm
         noise = np.ascontiguousarray(obs.noise_dbm, float)
-        states = noise_states(noise, _NOISE_EDGES, _TOP_EDGE_DBM)
+        states = noise_states(noise, _NOISE_EDGES, TOP_EDGE_DBM)
         if states.min() < 0:
             noise_state(noise)                       # raises: NaN is not a power
         out[:, _COL["noise_state"]] = states
