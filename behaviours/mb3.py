@@ -76,9 +76,9 @@ class MB3:
         # (`behaviours._kernels.mb3_step`).
         v = np.ascontiguousarray(v, float)
         mb3_step(v, np.ascontiguousarray(agents, np.int64),
-                 np.ascontiguousarray(obs.extra["undecoded_dbm"], float), self.streak,
+                 np.ascontiguousarray(obs.undecoded_dbm, float), self.streak,
                  np.ascontiguousarray(obs.jam_dir, float),
-                 np.ascontiguousarray(obs.extra["loud_dir"], float), self.last_detect,
+                 np.ascontiguousarray(obs.loud_dir, float), self.last_detect,
                  self.avoid_dir, int(obs.step), self.detect_dbm(obs),
                  int(self.p.persist_steps), int(self.p.memory_steps),
                  float(self.p.retreat * obs.max_speed))

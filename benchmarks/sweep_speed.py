@@ -20,7 +20,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from desim.experiments.sweep import default_workers, run_specs
+from desim.experiments.pool import default_workers
+from desim.experiments.sweep import run_specs
 from desim.scenario.loading import load_scenario, parse_scenario, scenario_to_dict
 from desim.scenario.study import RunSpec
 

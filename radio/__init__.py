@@ -3,7 +3,7 @@
 A pure library (arrays in, arrays out): it imports no SimPy, no scenario and nothing from desim.
 """
 
-from radio.channel import BROADCAST, Channel, Reception, StepChannel
+from radio.channel import Channel
 from radio.jammers import Jammers
 from radio.linkgraph import link_graph, link_metrics
 from radio.mac import BackoffSlots
@@ -25,6 +25,7 @@ from radio.propagation import (
     Shadowing,
     TwoRayGround,
 )
+from radio.reception import BROADCAST, Reception, StepChannel
 from radio.walls import Walls
 
 __all__ = [

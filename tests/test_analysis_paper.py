@@ -12,7 +12,8 @@ import pytest
 
 from analysis import AnalysisError, PaperError, load_paper, mann_whitney, report
 from analysis.__main__ import main
-from analysis.paper import PAPER_FILE, beside_at_least_95, beside_text, paper_runs
+from analysis.paper import PAPER_FILE
+from analysis.paper_compare import beside_at_least_95, beside_text, paper_runs
 from test_analysis_loading import FITNESS, write_experiment
 
 #: The paper's LaTeX source (outside the repository; RHGN_PAPER_TEX overrides).

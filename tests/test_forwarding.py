@@ -3,7 +3,6 @@
 from collections import deque
 
 import numpy as np
-
 from test_patterns import make_obs
 
 
@@ -17,9 +16,8 @@ def three_destinations(queue, room):
     obs.packet_dest = dests
     obs.head = np.array([0, -1])
     queues = [deque(range(len(queue))), deque(), deque(), deque(), deque()]
-    obs.extra.update(queues=queues,
-                     room_for=lambda a, d: np.array([room(int(x), int(y)) for x, y in zip(a, d)],
-                                                    bool))
+    obs.queues = queues
+    obs.room_for = lambda a, d: np.array([room(int(x), int(y)) for x, y in zip(a, d)], bool)
     return obs
 
 
@@ -78,8 +76,9 @@ def around_a_wall():
     for a, b in pairs:
         adj[a, b] = adj[b, a] = True
     hops = net_kernels.hop_counts(adj, 4, 2)
-    obs.extra.update(hops=lambda: hops, queues=[deque() for _ in range(6)],
-                     room_for=lambda a, d: np.ones(len(a), bool))
+    obs.hops = lambda: hops
+    obs.queues = [deque() for _ in range(6)]
+    obs.room_for = lambda a, d: np.ones(len(a), bool)
     obs.packet_dest = np.array([4], np.int64)
     return obs, hops
 
@@ -97,12 +96,12 @@ def test_a_packet_with_no_greedy_hop_but_a_route_goes_around_and_never_back():
             break
         obs.head = np.full(4, -1)
         obs.head[holder] = 0
-        obs.extra["queues"][holder] = deque([0])
-        obs.extra.pop("_hop_args_geographic", None)
+        obs.queues[holder] = deque([0])
+        obs._cache.pop("hop_args_geographic", None)
         target, packet = obs.greedy_forward(np.array([holder]))
         assert packet[0] == 0
         path.append(int(target[0]))
-        obs.extra["queues"][holder] = deque()
+        obs.queues[holder] = deque()
         if holder == 0:
             np.testing.assert_allclose(obs.recovery()[0], np.hypot(31, 0), atol=1e-9)
     assert path == [0, 1, 2, 3, 4]
@@ -113,11 +112,11 @@ def test_pure_greedy_would_bounce_the_packet_back_to_the_wall():
     """The reason recovery is sticky: at agent 1 the greedy choice is agent 0 again."""
     obs, _ = around_a_wall()
     obs.head = np.array([-1, 0, -1, -1])
-    obs.extra["queues"][1] = deque([0])
+    obs.queues[1] = deque([0])
     target, _ = obs.greedy_forward(np.array([1]))
     assert target[0] == 0                          # greedy (not in recovery): back to the wall
     obs.recovery()[0] = 31.0                       # in recovery since agent 0
-    obs.extra.pop("_hop_args_geographic", None)
+    obs._cache.pop("hop_args_geographic", None)
     target, _ = obs.greedy_forward(np.array([1]))
     assert target[0] == 2
 
@@ -131,9 +130,9 @@ def test_no_route_means_no_recovery():
     for a, b in [(0, 1), (2, 3), (3, 4)]:
         adj[a, b] = adj[b, a] = True
     hops = net_kernels.hop_counts(adj, 4, 2)
-    obs.extra["hops"] = lambda: hops
+    obs.hops = lambda: hops
     obs.head = np.array([0, -1, -1, -1])
-    obs.extra["queues"][0] = deque([0])
+    obs.queues[0] = deque([0])
     target, _ = obs.greedy_forward(np.array([0]))
     assert target[0] == -1 and obs.recovery()[0] == np.inf
 
@@ -144,7 +143,7 @@ def test_destinations_are_served_in_turn():
     still goes."""
     obs = three_destinations([3, 2], room=lambda a, d: True)
     last = np.full((5, 3), -1, np.int64)
-    obs.extra["last_tried"] = last
+    obs.last_tried = last
     assert obs.greedy_forward(np.array([0]))[1][0] == 0          # never chose either: the head
     last[0, 1] = 7                                               # node 3 (column 1) at step 7
     assert obs.greedy_forward(np.array([0]))[1][0] == 1          # node 2's turn

@@ -10,7 +10,7 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Point
 
-from desim.cli.main import main
+from desim.cli import main
 from desim.experiments.generator import generate
 from desim.scenario.schema import Scenario
 from desim.scenario.loading import load_scenario

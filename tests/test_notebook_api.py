@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 import desim
-from desim.cli.main import main
+from desim.cli import main
 from desim.errors import DesimError
 from desim.record.results import write_run
 from desim.scenario.loading import load_scenario, parse_scenario

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 import desim
-from desim.cli.main import main
+from desim.cli import main
 from desim.record.results import write_run
 
 

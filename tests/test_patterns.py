@@ -4,10 +4,16 @@ import numpy as np
 import pytest
 
 from desim.errors import DesimError
-from desim.sensing.patterns import (
-    PARTS, PATTERN_COMPONENTS, SENTINEL, WINDOWS, PatternBuilder, PatternRecorder, load_patterns,
-)
 from desim.sensing.observation import Observation
+from desim.sensing.patterns import (
+    PARTS,
+    PATTERN_COMPONENTS,
+    SENTINEL,
+    WINDOWS,
+    PatternBuilder,
+    PatternRecorder,
+    load_patterns,
+)
 
 COL = {name: i for i, (name, _) in enumerate(PATTERN_COMPONENTS)}
 
@@ -42,7 +48,7 @@ def make_obs(positions, n_agents, links, *, fill=None, buffer=10, sink=None, sou
         sink_pos=pos[sink] if sink_pos is None else np.asarray(sink_pos, float),
         source_pos=pos[source] if source_pos is None else np.asarray(source_pos, float),
         packet_dest=np.zeros(0, np.int64),
-        extra={"known_pos": np.repeat(pos[None, A:], A, axis=0)},
+        known_pos=np.repeat(pos[None, A:], A, axis=0),
     )
 
 

@@ -24,7 +24,7 @@ import yaml
 
 import desim
 from desim.core import runner
-from desim.cli.main import main
+from desim.cli import main
 from desim.errors import DesimError
 from desim.record.results import remove_orphans, run_id, write_run
 from desim.scenario.schema import ScenarioError
@@ -363,7 +363,8 @@ def test_a_directory_of_unrecorded_runs_counts_as_another_study(tmp_path: Path) 
 
 
 def test_study_identity_ignores_the_seeds() -> None:
-    from desim.experiments.sweep import RunOptions, _tasks
+    from desim.experiments.tasks import RunOptions
+    from desim.experiments.sweep import _tasks
 
     base = parse_scenario(BASE, "t.yaml")
     from desim.scenario.study import RunSpec
@@ -644,7 +645,7 @@ def test_run_killed_mid_write_leaves_a_temporary_the_next_run_removes(tmp_path: 
             "    real(self, *a, **k)\n"
             "    os.kill(os.getpid(), 9)\n"
             "pd.DataFrame.to_parquet = slow\n"
-            f"from desim.cli.main import main; main(['run', {str(scen)!r}, '--out', {str(out)!r}])\n")
+            f"from desim.cli import main; main(['run', {str(scen)!r}, '--out', {str(out)!r}])\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == -9
     left = [p for p in out.iterdir() if p.name.startswith(".")]
@@ -695,7 +696,7 @@ def test_a_write_failing_part_way_leaves_no_partial_run(tmp_path: Path, monkeypa
     """An OSError on the second file of a run: no run directory, no temporary, a one-line error
     in error.json, and a sweep's other runs are unaffected."""
     from desim.scenario.loading import scenario_hash, scenario_to_dict
-    from desim.experiments.sweep import RunOptions, _execute, _Task
+    from desim.experiments.tasks import RunOptions, execute_task, Task
 
     real = pd.DataFrame.to_parquet
     calls = {"n": 0}
@@ -714,14 +715,14 @@ def test_a_write_failing_part_way_leaves_no_partial_run(tmp_path: Path, monkeypa
 
     runs = tmp_path / "exp" / "runs"
     runs.mkdir(parents=True)
-    task = _Task("t-x-mb1-s0", str(runs), scenario_to_dict(sc), scenario_hash(sc), "mb1", 0, {}, RunOptions())
+    task = Task("t-x-mb1-s0", str(runs), scenario_to_dict(sc), scenario_hash(sc), "mb1", 0, {}, RunOptions())
     calls["n"] = 0
-    outcome = _execute(task)
+    outcome = execute_task(task)
     assert outcome.status == "failed" and outcome.error == "OSError: [Errno 28] No space left on device"
     assert sorted(p.name for p in runs.iterdir()) == ["t-x-mb1-s0"]
     assert [p.name for p in (runs / "t-x-mb1-s0").iterdir()] == ["error.json"]
     # The next task of the sweep writes normally.
-    second = _execute(dataclasses_replace(task, run_id="t-x-mb1-s1", seed=1))
+    second = execute_task(dataclasses_replace(task, run_id="t-x-mb1-s1", seed=1))
     assert second.status == "done" and (runs / "t-x-mb1-s1" / "summary.json").is_file()
 
 

@@ -17,7 +17,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from desim.cli.main import main
+from desim.cli import main
 from desim.errors import DesimError
 from desim.scenario.schema import Scenario, ScenarioError, NodeTraffic
 from desim.scenario.loading import dump_scenario, load_scenario, parse_scenario, scenario_hash, scenario_to_dict

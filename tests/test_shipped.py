@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from desim.cli.main import main
+from desim.cli import main
 from desim.scenario.shipped import resolve, shipped
 
 
@@ -91,7 +91,8 @@ def test_render_refuses_an_extension_it_does_not_write(tmp_path: Path, capsys: p
 
 
 def test_progress_defaults_follow_the_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
-    from desim.cli.main import _show_progress, build_parser
+    from desim.cli.common import _show_progress
+    from desim.cli.main import build_parser
 
     args = build_parser().parse_args(["run", "env-1.1"])
     monkeypatch.setattr(sys.stderr, "isatty", lambda: False)
@@ -105,7 +106,7 @@ def test_progress_defaults_follow_the_terminal(monkeypatch: pytest.MonkeyPatch) 
 def test_calibrate_and_train_default_to_the_shipped_environments(tmp_path: Path,
                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     from desim.experiments.calibration import calibration_specs
-    from desim.cli.main import _designed_dir
+    from desim.cli.common import _designed_dir
 
     monkeypatch.chdir(tmp_path)            # no scenarios/ here
     designed = _designed_dir(None)

@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 import yaml
 
-from desim.cli.main import main
+from desim.cli import main
 from desim.errors import DesimError
 from desim.scenario.schema import ScenarioError
 from desim.scenario.loading import parse_scenario, scenario_hash

@@ -20,12 +20,13 @@ import pytest
 import yaml
 
 import desim
-from desim.cli.main import main
+from desim.cli import main
 from desim.errors import DesimError
 from desim.scenario.loading import parse_scenario
 from desim.core.simulation import Simulation
 from desim.scenario.study import load_study
-from desim.experiments.sweep import RunOutcome, run_specs
+from desim.experiments.tasks import RunOutcome
+from desim.experiments.sweep import run_specs
 
 # Two agents between nodes 40 m apart, a jammer between them: each run takes a fraction of a second.
 TINY: dict[str, Any] = {

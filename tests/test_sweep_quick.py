@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from desim.cli.main import main
+from desim.cli import main
 
 ENV = {
     "name": "q", "steps": 3000,

@@ -23,6 +23,7 @@ def primary_pair(out_pct: np.ndarray, in_pct: np.ndarray) -> tuple[int, int]:
     w[o] = -1.0
     return o, int(np.argmax(w))
 
+
 def served_pairs(out_pct: np.ndarray, in_pct: np.ndarray) -> list[tuple[int, int]]:
     """The stage's traffic pairs, dealt out to the agents as home pairs (`Sensing`): every node
     with ``out`` > 0 to every other node with ``in`` > 0, heaviest first (out % × in %, file
@@ -50,6 +51,7 @@ _BYTES_PER_PAIR = 100
 #: for the growing arrays and the frame and file built from them at the end.
 _BYTES_PER_TRACE_CELL = 12 * 3
 
+
 def make_path_loss(settings: Any) -> "radio.PathLoss":
     """The path-loss model a scenario's ``radio`` settings name (``model``, default
     log_distance), built by its registered factory (desim.core.registry, group desim.propagation)."""
@@ -65,6 +67,7 @@ _RADIO_MODEL_DEFAULTS = {"model": "log_distance", "frequency_hz": 2.4e9, "antenn
                          "path_loss_exponent": 2.5, "reference_distance_m": 1.0,
                          "reference_loss_db": 40.05}
 
+
 def make_mac(sc: Any, rng: np.random.Generator, n_devices: int) -> Any:
     """The medium-access rule a scenario's ``mac.kind`` names (default csma), built by its
     registered factory (desim.core.registry, group desim.mac) with the run's mac stream."""
@@ -77,6 +80,7 @@ def make_mac(sc: Any, rng: np.random.Generator, n_devices: int) -> Any:
     except ValueError as exc:
         raise DesimError(f"mac: {exc}") from None
 
+
 def memory_estimate(sc: Any, steps: int, trace_every: int = 1) -> int:
     """Bytes a run of scenario ``sc`` for ``steps`` steps may hold at its peak, beyond the
     interpreter and libraries (~300 MB): the pairwise matrices, the traces, the buffers and the
@@ -88,6 +92,7 @@ def memory_estimate(sc: Any, steps: int, trace_every: int = 1) -> int:
     packets = 100 * sc.total_packets
     return int(pairs + traces + buffers + packets)
 
+
 def available_bytes() -> int | None:
     """MemAvailable of /proc/meminfo (Linux), or None where it cannot be read."""
     try:
@@ -98,6 +103,7 @@ def available_bytes() -> int | None:
     except (OSError, ValueError, IndexError):
         return None
     return None
+
 
 def check_memory(sc: Any, steps: int, trace_every: int = 1) -> None:
     """Refuse (DesimError, before anything is allocated) a run whose `memory_estimate` exceeds

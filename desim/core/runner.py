@@ -17,7 +17,7 @@ __all__ = ["run", "version"]
 
 #: The packages whose files decide a run's results: the kernel, the behaviours (with the
 #: shipped R-HGN model and its behaviour map) and the classifier.
-_RESULT_PACKAGES = ("desim", "behaviours", "rhgn")
+_RESULT_PACKAGES = ("desim", "radio", "behaviours", "rhgn")
 
 
 @functools.lru_cache(maxsize=1)

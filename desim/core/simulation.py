@@ -27,7 +27,7 @@ from desim.core.compose import (
 from desim.core.medium import receive
 from desim.core.motion import move_agents, move_nodes
 from desim.core.seeds import Streams
-from desim.core.state import SimState
+from desim.core.state import SimState, snapshot
 from desim.errors import DesimError
 from desim.net import kernels as net_kernels
 from desim.net.liveness import STALL_EVERY, check_stalls
@@ -275,12 +275,15 @@ class Simulation:
             started: list[tuple[int, int, int]] = []
             if self._intents:
                 contention = self.mac.contend(ch, self._intents, k)
-                try:
-                    while True:
-                        slot = next(contention)
-                        yield env.timeout(k + _CONTEND + width * slot - env.now)
-                except StopIteration as done:
-                    started = done.value or []
+                if not hasattr(contention, "send"):     # a MAC that returns its list at once
+                    started = list(contention)
+                else:
+                    try:
+                        while True:
+                            slot = next(contention)
+                            yield env.timeout(k + _CONTEND + width * slot - env.now)
+                    except StopIteration as done:
+                        started = done.value or []
             yield env.timeout(k + _RECEIVE - env.now)
             receive(self, started)
 
@@ -397,12 +400,12 @@ class Simulation:
             self.traffic.queues, self.traffic.room_for, self.traffic.by_dest,
             self.traffic.room_table, self.traffic.queued,
         )
-        obs.extra["stage"] = self.stage
-        obs.extra["recover"] = self.traffic.recover
-        obs.extra["last_tried"] = self.traffic.last_tried
-        obs.extra["hops"] = self.hop_matrix
-        obs.extra["undecoded_dbm"] = self.undecoded_dbm
-        obs.extra["loud_dir"] = self.loud_dir
+        obs.stage = self.stage
+        obs.recover = self.traffic.recover
+        obs.last_tried = self.traffic.last_tried
+        obs.hops = self.hop_matrix
+        obs.undecoded_dbm = self.undecoded_dbm
+        obs.loud_dir = self.loud_dir
         for f in self.observers:
             f(self, obs)
         self.last_obs = obs
@@ -489,20 +492,4 @@ class Simulation:
     @property
     def state(self) -> "SimState":
         """A read-only snapshot of the run now (arrays are copies marked read-only)."""
-        def frozen(a: np.ndarray) -> np.ndarray:
-            out = np.array(a, copy=True)
-            out.setflags(write=False)
-            return out
-
-        tr = self.traffic
-        return SimState(
-            step=int(min(self.env.now, self.T)) if not self.finished else int(self.end_step or self.T),
-            stage=int(max(self.stage, 0)),
-            positions=frozen(self.positions[: self.A]),
-            node_positions=frozen(self.positions[self.A:]),
-            behaviour=frozen(self.controller.active),
-            buffer_fill=frozen(tr.fill[: self.A]),
-            delivered=int(tr.delivered_data), acknowledged=int(tr.delivered_acks),
-            packets=int(self.total_packets), finished=self.finished,
-            completed_step=self.completed_step,
-        )
+        return snapshot(self)

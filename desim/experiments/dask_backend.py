@@ -2,7 +2,7 @@
 
 `run_specs` imports this module only when it is given a ``distributed.Client``, so a sweep in
 local worker processes never imports Dask (``pip install 'desim[dask]'``). Each run is one task
-that calls `desim.experiments.sweep._execute` on a cluster worker and writes its run directory there, exactly
+that calls `desim.experiments.sweep.execute_task` on a cluster worker and writes its run directory there, exactly
 as a local pool worker does: the summary table is the same bit for bit. The workers must import
 desim and see the experiment directory at the same path (a shared filesystem).
 """
@@ -15,13 +15,13 @@ from typing import Any
 
 from distributed import KilledWorker, wait
 
-from desim.experiments.sweep import RunOutcome, _execute, _Task
+from desim.experiments.tasks import RunOutcome, Task, execute_task
 
 __all__ = ["DaskBackend"]
 
 
 class DaskBackend:
-    """Tasks submitted to a ``distributed.Client``; the cluster's workers run ``_execute``.
+    """Tasks submitted to a ``distributed.Client``; the cluster's workers run ``execute_task``.
 
     The scheduler already restarts a task whose worker died (up to its ``allowed-failures``);
     only a task that exhausted them (KilledWorker) or was cancelled comes back as lost.
@@ -37,8 +37,8 @@ class DaskBackend:
         threads = sum(self.client.nthreads().values())
         return max(2, 2 * threads)
 
-    def submit(self, task: _Task) -> Any:
-        fut = self.client.submit(_execute, task, key=f"desim-{task.run_id}-{uuid.uuid4().hex[:8]}",
+    def submit(self, task: Task) -> Any:
+        fut = self.client.submit(execute_task, task, key=f"desim-{task.run_id}-{uuid.uuid4().hex[:8]}",
                                  pure=False)
         self._futures.append(fut)
         return fut

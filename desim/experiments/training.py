@@ -98,7 +98,8 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
         raise DesimError(f"--counting: {counting!r} must be 'frequency' or 'presence'")
     import rhgn
     from desim.experiments.calibration import MBS, summarise
-    from desim.experiments.sweep import RunOptions, run_specs
+    from desim.experiments.sweep import run_specs
+    from desim.experiments.tasks import RunOptions
     from desim.scenario.loading import load_scenario
     from desim.scenario.study import RunSpec
 

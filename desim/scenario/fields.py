@@ -67,16 +67,19 @@ TRAFFIC_SUM_TOLERANCE = 1.0
 # PyYAML implements YAML 1.1, which reads 5e4 (no dot) as a string; accept exactly that form.
 _SCIENTIFIC = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
 
+
 def _is_number(v: Any) -> bool:
     return (isinstance(v, (int, float)) and not isinstance(v, bool)) or (
         isinstance(v, str) and bool(_SCIENTIFIC.match(v))
     )
+
 
 def _number(v: Any) -> Any:
     """Before-validator for floats: numbers only (pydantic's lax mode would take true and '3')."""
     if not _is_number(v):
         raise PydanticCustomError("number_type", "must be a number, got {got}", {"got": _show(v)})
     return float(v) if isinstance(v, str) else v
+
 
 def _integer(v: Any) -> Any:
     """Before-validator for ints: integral numbers only (50000.0 and 5e4 are fine, true is not)."""
@@ -86,6 +89,7 @@ def _integer(v: Any) -> Any:
             return int(f)
     raise PydanticCustomError("integer_type", "must be an integer, got {got}", {"got": _show(v)})
 
+
 def _ident(v: Any) -> Any:
     """Before-validator for node/jammer ids: YAML reads `id: 1` as an int; ids are strings."""
     if isinstance(v, int) and not isinstance(v, bool):
@@ -94,6 +98,7 @@ def _ident(v: Any) -> Any:
         raise PydanticCustomError("ident", "must be an id (a string), got {got}", {"got": _show(v)})
     return v
 
+
 def _label(v: Any) -> Any:
     """Before-validator for labels: YAML reads `label: 1.1` as a float; labels are strings."""
     if isinstance(v, (int, float)) and not isinstance(v, bool):
@@ -101,6 +106,7 @@ def _label(v: Any) -> Any:
     return v
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+
 
 def _name(v: Any) -> Any:
     """Before-validator for names that become parts of result directory names."""
@@ -118,11 +124,13 @@ def _name(v: Any) -> Any:
         )
     return v
 
+
 def _point(v: Any) -> Any:
     """Before-validator for points [x, y] in metres."""
     if isinstance(v, (list, tuple)) and len(v) == 2 and all(_is_number(c) for c in v):
         return tuple(float(c) for c in v)
     raise PydanticCustomError("point", "must be a point [x, y] in metres, got {got}", {"got": _show(v)})
+
 
 def _corners(v: Any) -> Any:
     """Before-validator for a rectangle [[x0, y0], [x1, y1]]."""
@@ -146,6 +154,7 @@ _Rect = Annotated[tuple[_Point, _Point], BeforeValidator(_corners)]
 
 _Percent = Annotated[_Num, Field(ge=0, le=100)]
 
+
 def _known_controller(v: str) -> str:
     """After-validator: a controller desim knows (built in, or registered by the user)."""
     from desim.core.behaviour import check_controller
@@ -155,13 +164,16 @@ def _known_controller(v: str) -> str:
         raise PydanticCustomError("controller", "{rule}", {"rule": problem})
     return v
 
+
 class _Frozen(BaseModel):
     """Base of every file model: unknown keys are errors, values are immutable and finite."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
+
 def _form_error(rule: str) -> PydanticCustomError:
     return PydanticCustomError("form", "{rule}", {"rule": rule})
+
 
 class Arena(_Frozen):
     """The rectangle [0, width] × [0, height], metres, origin bottom-left."""
@@ -172,6 +184,7 @@ class Arena(_Frozen):
     def contains(self, p: Point) -> bool:
         """True if point p (metres) lies in the arena, boundary included."""
         return 0.0 <= p[0] <= self.width and 0.0 <= p[1] <= self.height
+
 
 def _registered(group: str, what: str):
     """An after-validator: the value names a component of registry ``group`` (built in, or

@@ -37,8 +37,10 @@ MAX_YAML_ALIASES = 1000
 
 MAX_YAML_VALUES = 1_000_000
 
+
 class _YamlLimit(yaml.YAMLError):
     """A file breaks one of the limits above; the message is the rule."""
+
 
 class _UniqueKeyLoader(yaml.SafeLoader):
     """yaml.SafeLoader (same safety as yaml.safe_load) that rejects duplicate keys, which
@@ -87,6 +89,7 @@ class _UniqueKeyLoader(yaml.SafeLoader):
             seen.add(key)
         return super().construct_mapping(node, deep=deep)
 
+
 def _check_expanded(root: yaml.Node) -> None:
     """Refuse a node graph whose aliases expand it beyond MAX_YAML_VALUES values or
     MAX_YAML_DEPTH levels, or that refers to itself. Iterative, each distinct node once."""
@@ -117,12 +120,14 @@ def _check_expanded(root: yaml.Node) -> None:
         stack.append((node, True))
         stack.extend((k, False) for k in _children(node) if id(k) not in size)
 
+
 def _children(node: yaml.Node) -> list[yaml.Node]:
     if isinstance(node, yaml.SequenceNode):
         return list(node.value)
     if isinstance(node, yaml.MappingNode):
         return [n for pair in node.value for n in pair]
     return []
+
 
 def read_mapping(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Read a YAML file whose top level must be a mapping (a scenario or a study).
@@ -164,6 +169,7 @@ def read_mapping(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise ScenarioError(source, None, f"top level must be a mapping of keys, got {_type_word(data)}")
     return data
 
+
 def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
     """Validate plain data (as read from YAML) into a Scenario.
 
@@ -177,9 +183,11 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>") -> Scenario
     except ValidationError as exc:
         raise _from_validation_error(exc, source, Scenario) from None
 
+
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:
     """Read and validate a scenario YAML file; errors are one-line ScenarioErrors naming the file."""
     return parse_scenario(read_mapping(path), source=str(path))
+
 
 def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
     """Plain data (lists, dicts, str, float, int, None) with every default filled in.
@@ -188,10 +196,12 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
     """
     return sc.model_dump(mode="json", by_alias=True)
 
+
 def scenario_hash(sc: Scenario) -> str:
     """sha256 hex digest of the canonical JSON (sorted keys, no whitespace) of the scenario."""
     canonical = json.dumps(scenario_to_dict(sc), sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(canonical.encode("utf-8")).hexdigest()
+
 
 def dump_scenario(sc: Scenario, path: str | os.PathLike[str]) -> None:
     """Write the scenario, defaults filled, as YAML; atomically (temporary file, then rename)."""

@@ -54,6 +54,7 @@ def _behaviours_problem(sc: Scenario) -> tuple[str, str] | None:
                 return f"{where}{_key_piece(key)}", f"must be an integer, got {_num(value)}"
     return None
 
+
 def first_problem(sc: Scenario) -> tuple[str, str] | None:
     """The first broken cross-reference or geometric rule as (key path, rule), or None."""
     a = sc.arena

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from itertools import islice
+from typing import Callable
 
 import numpy as np
 
@@ -44,10 +45,23 @@ class Observation:
     sink_pos: np.ndarray             # (A, 2) assumed position of the sink
     source_pos: np.ndarray           # (A, 2) assumed position of the source
     packet_dest: np.ndarray          # (P,) destination device of every packet so far
-    extra: dict = field(default_factory=dict)
     # dBm: the noise at which a signal at the sensitivity no longer decodes (sensitivity − SNIR
     # threshold): the edge of a jammer's zone for links at the edge of range
     noise_limit_dbm: float = -75.0
+    # -- the run's state behind the sensing (set by `Sensing.observe` and the kernel; an
+    #    observation built by hand may leave them out, and the methods below then assume none)
+    stage: int = 0                                   # the current stage's index
+    known_pos: np.ndarray | None = None              # (A, N, 2) where each agent assumes each node is
+    queues: list | None = None                       # (n,) deques of packet ids (`Traffic.queues`)
+    room_for: Callable | None = None                 # `Traffic.room_for(devices, dests)`
+    room_table: Callable | None = None               # `Traffic.room_table()`: (A, N) bool at once
+    queued: Callable | None = None                   # `Traffic.queued(depth)`: (A, depth) packet ids
+    recover: np.ndarray | None = None                # (P,) `Traffic.recover`, written by forwarding
+    last_tried: np.ndarray | None = None             # (n, N) `Traffic.last_tried`
+    hops: Callable[[], np.ndarray] | None = None     # the kernel's hop matrix, built on first call
+    undecoded_dbm: np.ndarray | None = None          # (A,) dBm heard last step and not decoded
+    loud_dir: np.ndarray | None = None               # (A, 2) toward the loudest undecoded sender
+    _cache: dict = field(default_factory=dict, repr=False)   # arrays derived once per step
 
     @property
     def agent_pos(self) -> np.ndarray:
@@ -58,44 +72,44 @@ class Observation:
         (inf where no route); network nodes do not relay. Computed on first use and cached by
         the kernel while nothing moves. It stands for the hop-count gradient that beacons carry
         (each device advertising its hops to each node), exact in the steady state."""
-        return self.extra["hops"]()
+        return self.hops()
 
     # -- forwarding ----------------------------------------------------------------------------
 
     def room_array(self) -> np.ndarray:
         """(A, N) bool: ``[j, c]`` agent j can take a packet bound for node A + c
         (`Traffic.room_for` of every pair; the kernel's `Traffic.room_table` when given)."""
-        arr = self.extra.get("_room_array")
+        arr = self._cache.get("room_array")
         if arr is None:
-            table = self.extra.get("room_table")
+            table = self.room_table
             if table is not None:
                 arr = table()
             else:
-                A, N = self.n_agents, self.extra["known_pos"].shape[1]
-                arr = np.asarray(self.extra["room_for"](
+                A, N = self.n_agents, self.known_pos.shape[1]
+                arr = np.asarray(self.room_for(
                     np.repeat(np.arange(A), N), np.tile(np.arange(A, A + N), A)),
                     bool).reshape(A, N)
-            self.extra["_room_array"] = arr
+            self._cache["room_array"] = arr
         return arr
 
     def _hop_args(self, rule: str) -> tuple:
         """Arrays of this step for `desim.net.kernels.next_hops` (built once per observation)."""
-        key = "_hop_args_" + rule
-        args = self.extra.get(key)
+        key = "hop_args_" + rule
+        args = self._cache.get(key)
         if args is None:
-            if rule == "recovery" and "hops" not in self.extra:
+            if rule == "recovery" and self.hops is None:
                 # An observation without the beacons' hop table knows no route: no recovery.
-                hops = np.full((len(self.positions), self.extra["known_pos"].shape[1]), np.inf)
+                hops = np.full((len(self.positions), self.known_pos.shape[1]), np.inf)
             elif rule in ("gradient", "recovery"):
                 hops = np.ascontiguousarray(self.hops_to_nodes(), float)
             else:
                 hops = _NO_HOPS
             args = (np.ascontiguousarray(self.nbr, bool),
                     np.ascontiguousarray(self.positions, float),
-                    np.ascontiguousarray(self.extra["known_pos"], float),
+                    np.ascontiguousarray(self.known_pos, float),
                     self.room_array(), hops,
                     rule == "gradient")
-            self.extra[key] = args
+            self._cache[key] = args
         return args
 
     def next_hops(self, agents: np.ndarray, packets: np.ndarray,
@@ -121,7 +135,7 @@ class Observation:
         """(target (k,), packet (k,)): each agent forwards one packet to its next hop. Each
         destination among its head and first ``depth`` packets is represented by its first
         packet in queue order; of those with a next hop, the agent sends toward the destination
-        it last chose longest ago (``extra["last_tried"]``, `Traffic.last_tried`; ties: queue
+        it last chose longest ago (``last_tried``, `Traffic.last_tried`; ties: queue
         order, so the head first when it can go). So an acknowledgement is not stuck behind
         data that cannot move, and a packet for one destination is not stuck behind another
         destination's packet whose link keeps failing (a relay beside a jammed node, trying
@@ -140,13 +154,13 @@ class Observation:
         its own buffer. The next hop depends only on the destination, so at most one next-hop
         search is made per destination whatever the buffer holds (compiled,
         `desim.net.kernels.greedy_forward`)."""
-        table = self.extra.get("queued")          # the kernel's Traffic.queued
+        table = self.queued                       # the kernel's Traffic.queued
         queued = (table(depth) if table is not None
-                  else _queued_table(self.extra["queues"], self.n_agents, depth))
+                  else _queued_table(self.queues, self.n_agents, depth))
         recover = self.recovery()
-        last = self.extra.get("last_tried")
+        last = self.last_tried
         if last is None:                          # no history: every destination alike
-            last = np.full((len(self.positions), self.extra["known_pos"].shape[1]), -1, np.int64)
+            last = np.full((len(self.positions), self.known_pos.shape[1]), -1, np.int64)
         call = (np.ascontiguousarray(agents, np.int64),
                 np.ascontiguousarray(self.head, np.int64), queued,
                 np.ascontiguousarray(self.packet_dest, np.int64))
@@ -166,17 +180,17 @@ class Observation:
         to its destination of the holder where recovery began (`desim.net.kernels.greedy_forward`).
         The kernel's `Traffic.recover` (written in place by forwarding); for observations built
         without a Traffic, an array kept on the observation."""
-        rec = self.extra.get("recover")
+        rec = self.recover
         if rec is None or len(rec) < len(self.packet_dest):
             rec = np.full(len(self.packet_dest), np.inf)
-            self.extra["recover"] = rec
+            self.recover = rec
         return rec
 
     def sink_pos_for(self, agents: np.ndarray, dest: np.ndarray) -> np.ndarray:
         """(k, 2) position agent ``agents[i]`` assumes for device ``dest[i]``: a node it hears
         is where it is (the sensing memory was refreshed with it this step), any other node
         where it was last heard; an agent is where it is."""
-        known = self.extra["known_pos"]              # (A, N, 2), refreshed by `Sensing.observe`
+        known = self.known_pos              # (A, N, 2), refreshed by `Sensing.observe`
         A = self.n_agents
         is_node = dest >= A
         if is_node.all():
@@ -268,9 +282,8 @@ class Sensing:
             jam_dbm=jam_sense[0], jam_dir=jam_sense[1], noise_dbm=noise_dbm,
             head=heads, sink=serve_sink, source=serve_source,
             sink_pos=sink_pos, source_pos=source_pos,
-            packet_dest=packet_dest, extra={"known_pos": self.known_pos, "queues": queues,
-                                         "room_for": room_for, "room_table": room_table,
-                                         "queued": queued},
+            packet_dest=packet_dest, known_pos=self.known_pos, queues=queues,
+            room_for=room_for, room_table=room_table, queued=queued,
             noise_limit_dbm=self.noise_limit_dbm,
         )
         return obs

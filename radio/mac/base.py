@@ -8,7 +8,8 @@ yield into a SimPy event at that slot's time within the step (``slots`` mini-slo
 contention phase), so other processes could act between slots. It returns the intents it
 started, in the order they started. Every started transmission of a step interferes with every
 other at reception (SNIR, §4.5), so a MAC decides *who* transmits in a step and in which order
-they sense. `contend_now` runs one without a kernel (tests, notebooks).
+they sense. A MAC that needs no slot events may instead return the started list directly.
+`contend_now` runs one without a kernel (tests, notebooks).
 
 Factories registered in the entry-point group ``desim.mac`` (``mac.kind`` of a scenario) take the
 scenario's ``mac`` and ``radio`` settings and the run's context (its mac random stream and the
@@ -42,6 +43,8 @@ class Mac(Protocol):
 def contend_now(mac: Mac, channel: Any, intents: list[Intent], step: int) -> list[Intent]:
     """Run one step's contention to its end, with nothing between the slots; the started intents."""
     gen = mac.contend(channel, intents, step)
+    if not hasattr(gen, "send"):   # a MAC may also return its started list directly
+        return list(gen)
     try:
         while True:
             next(gen)

@@ -18,6 +18,7 @@ Mw = float  # absolute power, milliwatts
 
 SHADOWING_MODES = ("per_transmission", "per_link")
 
+
 def finite(name: str, value: float) -> float:
     """`value` as a float, or ValueError naming it if it is not a finite number."""
     try:

@@ -12,9 +12,12 @@ class PPersistent:
     def __init__(self, rng: np.random.Generator, p: float) -> None:
         self.rng, self.p = rng, float(p)
 
+    slots = 1   # one mini-slot: every sender senses at the step's contention instant
+
     def contend(self, channel, intents, step):
         if not intents:
             return []
+        yield 0     # the one occupied slot: a SimPy event at its time in the step
         clear = [channel.clear_to_send(s) for s, _, _ in intents]   # all sense before any starts
         draws = self.rng.random(len(intents))
         started = [it for it, ok, u in zip(intents, clear, draws) if ok and u < self.p]
