@@ -15,12 +15,12 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Polygon, Rectangle
 
-__all__ = ["draw_environment", "jammer_zone_radius", "jammer_zones", "run_selections", "plot_behaviour_map",
+__all__ = ["OTHER_COLOUR", "draw_environment", "jammer_zone_radius", "jammer_zones", "run_selections", "plot_behaviour_map",
            "BEHAVIOUR_COLOURS", "environment_legend"]
 
 #: MB-1 red, MB-2 blue, MB-3 green, as in the paper's Figures 7 and 8.
 BEHAVIOUR_COLOURS = {1: "tab:red", 2: "tab:blue", 3: "tab:green"}
-_OTHER_COLOUR = "0.4"
+OTHER_COLOUR = "0.4"   # agents running a behaviour with no colour of its own
 _ZONE_COLOUR = "#e6a100"
 #: Radio defaults of DESIGN §4.1/§4.5, used when a scenario dict omits a key.
 _RADIO_DEFAULTS = {"path_loss_exponent": 2.5, "reference_distance_m": 1.0,
@@ -211,7 +211,7 @@ def plot_behaviour_map(points: pd.DataFrame, scenario: dict[str, Any], title: st
     for ax, stage in zip(axes, panels):
         draw_environment(ax, scenario, stage)
         cur = points if stage is None else points[points["stage"] == stage]
-        colours = [BEHAVIOUR_COLOURS.get(int(b), _OTHER_COLOUR) for b in cur["behaviour"]]
+        colours = [BEHAVIOUR_COLOURS.get(int(b), OTHER_COLOUR) for b in cur["behaviour"]]
         ax.scatter(cur["x"], cur["y"], c=colours, s=6, alpha=0.5, lw=0, zorder=4.5,
                    rasterized=True)
         ax.set_title(f"{title}" + ("" if stage is None else f", stage {stage}")

@@ -56,8 +56,8 @@ def _add_sweep(p: argparse.ArgumentParser) -> None:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """Run a study's runs (skipping complete ones); 0 if all complete, 1 if any failed or was
     lost, 2 for bad input, 130 if interrupted. Progress on stderr, the final line on stdout."""
-    from desim.experiments.tasks import RunOptions
     from desim.experiments.sweep import SweepInterrupted, default_out, run_specs
+    from desim.experiments.tasks import RunOptions
     from desim.scenario.study import load_study
 
     if args.workers is not None and args.scheduler:

@@ -23,11 +23,13 @@ from desim.cli.runs import (
     _add_generate,
     _add_list,
     _add_render,
+    _add_replay,
     _add_run,
     _add_validate,
     _cmd_generate,
     _cmd_list,
     _cmd_render,
+    _cmd_replay,
     _cmd_run,
     _cmd_validate,
 )
@@ -86,6 +88,8 @@ _COMMANDS: dict[str, tuple[str, _AddArgs, _Handler]] = {
     "generate": ("write generated environments and their study (experiment two)", _add_generate, _cmd_generate),
     "render": ("draw a scenario (walls, nodes, jammer zones, start region) to a PNG",
                _add_render, _cmd_render),
+    "replay": ("draw a run (agents, links, jammers, counters) as a .gif, .mp4 or .html animation",
+               _add_replay, _cmd_replay),
     "report": ("write report.md, report.html, figures and tables for an experiment directory "
                "(the same as python -m analysis report)", _add_report, _cmd_report),
     "list": ("list the shipped scenarios and studies (each name works as a FILE or STUDY)",
@@ -111,6 +115,7 @@ _EXAMPLES = {
     "train": "python -m desim train --seeds 3 --model models/rhgn-designed.npz",
     "generate": "python -m desim generate --count 50 --seed 0 --out scenarios/generated",
     "render": "python -m desim render env-1.3 --out env-1.3.png",
+    "replay": "python -m desim replay results/env-1.2-2cb1f4f5a10c-mb2-s0 --every 50 --out run.html",
     "report": "python -m desim report results/jammer-power --out reports/jammer-power --paper",
     "list": "python -m desim list --paths",
 }

@@ -1,4 +1,4 @@
-"""Sub-commands about one scenario: validate, run, render, list and generate."""
+"""Sub-commands about one scenario or run: validate, run, render, replay, list and generate."""
 
 from __future__ import annotations
 
@@ -248,4 +248,24 @@ def _cmd_list(args: argparse.Namespace) -> int:
         print(f"{section} ({len(names)}):")
         for name in names:
             print(f"  {name}" + (f"  {root / section / (name + '.yaml')}" if args.paths else ""))
+    return 0
+
+
+def _add_replay(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run's result directory (results/<run id>)")
+    p.add_argument("--out", required=True, metavar="FILE",
+                   help="animation to write: .gif, .mp4 (needs ffmpeg) or .html (a self-contained "
+                        "player with play/pause and a slider)")
+    p.add_argument("--every", type=int, metavar="N",
+                   help="steps per frame (default: the fewest that give at most 200 frames)")
+    p.add_argument("--start", type=int, metavar="STEP", help="first step drawn (default: the run's first)")
+    p.add_argument("--end", type=int, metavar="STEP", help="last step drawn (default: the run's last)")
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    """Draw a run (docs/replay.md); every input is checked before the first frame is drawn."""
+    from analysis.replay import replay
+
+    steps = replay(args.run_dir, args.out, every=args.every, start=args.start, end=args.end)
+    print(f"{args.out}: written, {len(steps)} frames of steps {steps[0]}..{steps[-1]}")
     return 0
