@@ -8,6 +8,18 @@ import pytest
 
 from desim.scenario.loading import parse_scenario
 
+
+@pytest.fixture(scope="session", autouse=True)
+def _kernels_compiled():
+    """Compile every kernel once before any test (what the first `desim run` of an install
+    does), so that no test's output depends on whether it happened to run first."""
+    import io
+
+    from desim.core.jit import ensure_compiled
+
+    ensure_compiled(io.StringIO())
+
+
 SMALL = {
     "name": "small",
     "label": "small",

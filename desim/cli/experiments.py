@@ -82,6 +82,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     options = RunOptions(debug=args.debug, trace_every=args.trace_every, record_patterns=args.record_patterns,
                          record=_check_record(args.record), trace_hops=args.trace_hops)
     interrupted = terminated = False
+    if client is None:
+        from desim.core.jit import ensure_compiled
+
+        ensure_compiled()   # here, once, so that the workers load the kernels compiled
     _on_sigterm()
     try:
         report = run_specs(specs, out, workers=args.workers, client=client, progress=_show_progress(args),

@@ -122,6 +122,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         check_memory(scenario, args.steps or scenario.steps, args.trace_every)
     except DesimError as exc:
         raise DesimError(f"{args.file}: {exc}") from None
+    from desim.core.jit import ensure_compiled
+
+    ensure_compiled()
     bar = None
     progress = None
     if _show_progress(args):
