@@ -9,7 +9,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ['mb2_steer', 'mb3_avoid', 'mb3_step', 'spacing_targets']
+__all__ = ['mb2_steer', 'mb3_avoid', 'mb3_step', 'separation', 'spacing_targets']
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -197,3 +197,26 @@ def spacing_targets(P, nbr, nbr_dist, agents, sink_pos, src_pos, all_sink, all_s
             v[i, 0] = x / m * speed
             v[i, 1] = y / m * speed
     return v, both, close
+
+
+@_jit
+def separation(v, pos, nbr_dist, agents, A, separation_m, max_speed):
+    """MB-1's separation push added to the spacing velocity v (k, 2): for each agent, the sum
+    over swarm neighbours closer than ``separation_m``, in neighbour order, of its offset from
+    them weighted by (1 − d / separation) / max(d, 1e-6). Only the close pairs are visited
+    (the array form summed zeros for all the others), so the cost follows the close pairs."""
+    k = agents.shape[0]
+    out = v.copy()
+    for i in range(k):
+        a = agents[i]
+        sx = 0.0
+        sy = 0.0
+        for j in range(A):
+            d = nbr_dist[a, j]
+            if d < separation_m:
+                w = (1.0 - d / separation_m) / max(d, 1e-6)
+                sx += (pos[a, 0] - pos[j, 0]) * w
+                sy += (pos[a, 1] - pos[j, 1]) * w
+        out[i, 0] = v[i, 0] + max_speed * sx
+        out[i, 1] = v[i, 1] + max_speed * sy
+    return out

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from behaviours._kernels import spacing_targets
+from behaviours._kernels import separation, spacing_targets
 from desim.sensing.observation import Observation
 
 __all__ = ["SpacingParams", "spacing_velocity", "wall_repulsion", "toward"]
@@ -62,15 +62,12 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
         float(params.separation_m))
     if linked is not None:
         linked.append(both)
-    # Separation among swarm neighbours (rare: only when some are that close).
+    # Separation among swarm neighbours (rare: only when some are that close), compiled over
+    # the close pairs only (`behaviours._kernels.separation`).
     if near:
-        d = obs.nbr_dist[agents, :A]
-        close = d < params.separation_m
-        me = pos[agents]
-        diff = me[:, None, :] - pos[None, :A, :]
-        with np.errstate(invalid="ignore"):
-            w = np.where(close, (1.0 - d / params.separation_m) / np.maximum(d, 1e-6), 0.0)
-        v = v + obs.max_speed * np.sum(diff * w[:, :, None], axis=1)
+        v = separation(v, np.ascontiguousarray(pos, float),
+                       np.ascontiguousarray(obs.nbr_dist, float), agents, A,
+                       float(params.separation_m), float(obs.max_speed))
     return v
 
 

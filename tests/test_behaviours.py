@@ -296,3 +296,27 @@ def test_designed_environment_runs_1000_steps(env, controller):
     assert np.all((xy >= 0) & (xy <= [sc.arena.width, sc.arena.height]))
     assert np.all(np.hypot(*(xy - start).T) <= 1000 * MAX_STEP_M + 1e-9)
     assert sim.traffic.created_data > 0
+
+
+def test_separation_kernel_equals_the_array_formulation_bit_for_bit():
+    """behaviours._kernels.separation against the dense array form it replaced (every agent
+    against every swarm device, zeros summed for the ones not close), on random swarms."""
+    from behaviours._kernels import separation
+
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        A = int(rng.integers(2, 120))
+        n = A + 2
+        pos = rng.uniform(0, rng.uniform(1, 30), (n, 2))
+        d = np.hypot(*(pos[:, None, :] - pos[None, :, :]).transpose(2, 0, 1))
+        nbr_dist = np.where(rng.random((A, n)) < 0.7, d[:A], np.inf)
+        np.fill_diagonal(nbr_dist[:, :A], np.inf)
+        agents = np.sort(rng.choice(A, int(rng.integers(1, A + 1)), replace=False)).astype(np.int64)
+        v = rng.normal(size=(len(agents), 2))
+        sep = float(rng.uniform(0.5, 5))
+        dd = nbr_dist[agents, :A]
+        with np.errstate(invalid="ignore"):
+            w = np.where(dd < sep, (1.0 - dd / sep) / np.maximum(dd, 1e-6), 0.0)
+        diff = pos[agents][:, None, :] - pos[None, :A, :]
+        expected = v + 1.3 * np.sum(diff * w[:, :, None], axis=1)
+        assert np.array_equal(separation(v, pos, nbr_dist, agents, A, sep, 1.3), expected)

@@ -73,6 +73,7 @@ def run(
     scenario_dir: str | None = None,
     recorders: list | tuple = (),
     trace_hops: bool = False,
+    grid_applied: bool = False,
 ) -> RunResult:
     """Run ``scenario`` (a `Scenario` or a path to a YAML file) and return its `RunResult`.
 
@@ -81,7 +82,8 @@ def run(
     every step in ``result.patterns``. ``scenario_dir`` resolves a relative ``rhgn.model``
     (default: the scenario file's directory when ``scenario`` is a path). ``grid``: dotted-key
     overrides (``{"radio.model": "free_space"}``), applied to the scenario and recorded in the
-    summary. ``recorders``: objects of desim.record.recorders.Recorder (or names of registered ones)
+    summary; ``grid_applied``: the scenario already has them (a sweep's expanded run), so they
+    are only recorded. ``recorders``: objects of desim.record.recorders.Recorder (or names of registered ones)
     whose frames join ``result.traces`` (``<name>.parquet`` when written). ``trace_hops``:
     also record every hand-over (``result.traces["hops"]``, hops.parquet).
     """
@@ -102,7 +104,7 @@ def run(
         source = os.fspath(scenario)
         scenario_dir = os.path.dirname(os.path.abspath(scenario))
         scenario = load_scenario(scenario)
-    if grid:
+    if grid and not grid_applied:
         from desim.scenario.study import apply_overrides
 
         data = apply_overrides(scenario_to_dict(scenario), dict(grid), source)

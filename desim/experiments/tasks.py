@@ -100,7 +100,8 @@ def execute_task(task: Task) -> RunOutcome:
         from desim.scenario.loading import parse_scenario
 
         scenario = parse_scenario(task.scenario, source=task.run_id)
-        result = run(scenario, task.controller, task.seed, grid=task.grid, debug=task.options.debug,
+        result = run(scenario, task.controller, task.seed, grid=task.grid, grid_applied=True,
+                     debug=task.options.debug,
                      trace_every=task.options.trace_every,
                      record_patterns=task.options.record_patterns,
                      scenario_dir=task.scenario_dir, recorders=list(task.options.record),
