@@ -17,8 +17,10 @@ stored sub-pattern keeps its exact tuple; an unseen one, such as a source-to-sin
 met in training, still gives the closest stored one's). The upper HGN is recalled exactly in both modes: its components are labels, for which
 "the nearest value" means nothing, and a failed upper recall has a defined fallback.
 
-Recall is a pure function of the pattern once trained, so predictions are cached, exactly: the
-key is the pattern's float64 bytes, so only an identical pattern hits.
+Recall is a pure function of the pattern once trained. `predict_proba_many` recalls a batch with
+one compiled call per part HGN and one for the upper HGN, and composes the tuples with array
+operations; `predict_proba` caches its predictions, exactly: the key is the pattern's float64
+bytes, so only an identical pattern hits.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import _kernels
 from .hgn import HGN, HGNStats, quantise
 from .modelfile import ModelFileError, read_model, write_model
 
@@ -76,8 +79,9 @@ class RHGN:
         "mean" (the mean of the parts' tuples: a part whose tuple is nearly flat, such as one
         that sees the same state in every environment, then weighs in as the near-flat tuple
         it is instead of as its argmax label). Kept in the model file.
-    cache_size: predictions kept for repeated patterns (0 disables the cache). The cache is
-        emptied when full: recall is exact, so clearing costs time, never correctness.
+    cache_size: predictions `predict_proba` keeps for repeated patterns (0 disables the
+        cache; `predict_proba_many` does not use it). The cache is emptied when full: recall is
+        exact, so clearing costs time, never correctness.
     """
 
     def __init__(self, labels: Sequence[Label], parts: Sequence[Sequence[int]] = DEFAULT_PARTS,
@@ -107,7 +111,8 @@ class RHGN:
         self._upper_counts = np.zeros((0, k), dtype=np.int64)
         self._tuples: list[np.ndarray] = []
         self._upper_tuples = np.zeros((0, k))
-        self._argmax: list[list[int]] = []
+        self._argmax: list[np.ndarray] = []  # per part: id -> most probable label index
+        self._flat_argmax = np.zeros(0, dtype=np.int64)
         self._weights = np.ones(k)          # label weights of the tuples (fit's ``balance``)
         self._fitted = False
         self._cache: dict[bytes, np.ndarray | None] = {}
@@ -201,11 +206,32 @@ class RHGN:
         return self
 
     def _finish(self) -> None:
-        """Derive the tuples and argmax tables from the counts; mark trained."""
+        """Derive the tuples and argmax tables from the counts and stack the parts' tables for
+        the compiled recall; mark trained."""
         w = self._weights
-        self._tuples = [_normalise(c * w) for c in self._counts]
         self._upper_tuples = _normalise(self._upper_counts * w)
-        self._argmax = [np.argmax(c * w, axis=1).tolist() for c in self._counts]
+        # The parts' pattern tables, orders, tuples and argmax labels, each stacked into one
+        # array; the HGNs and the per-part lists keep views of them (nothing is copied twice).
+        tables = [h._table() for h in self._hgns]
+        lengths = [len(t) for t in tables]
+        self._coff = _offsets([len(p) for p in self._parts])
+        self._cols = np.array([i for p in self._parts for i in p], dtype=np.int64)
+        self._toff = _offsets([t.size for t in tables])
+        self._ooff = _offsets(lengths)
+        flat = np.concatenate([t.ravel() for t in tables])
+        flat = flat.astype(np.result_type(*tables), copy=False)
+        self._flat_table = flat
+        self._flat_order = np.concatenate([h._order for h in self._hgns])
+        self._flat_tuples = _normalise(np.concatenate([c * w for c in self._counts]))
+        self._flat_argmax = np.concatenate([np.argmax(c * w, axis=1) for c in self._counts])
+        self._tuples, self._argmax = [], []
+        for i, h in enumerate(self._hgns):
+            a, b = self._ooff[i], self._ooff[i + 1]
+            h._share(flat[self._toff[i]: self._toff[i + 1]].reshape(tables[i].shape),
+                     self._flat_order[a:b])
+            self._tuples.append(self._flat_tuples[a:b])
+            self._argmax.append(self._flat_argmax[a:b])
+        self._upper_flat = np.ascontiguousarray(self._upper._table()).ravel()
         self._fitted = True
         self._cache = {}
 
@@ -227,8 +253,8 @@ class RHGN:
         """The tuple for one pattern ((n_components,) floats): (k,) float64 summing to 1, or
         None if no part recalls. The array is read-only (it may be shared with the cache).
 
-        Cost: a cache hit is one hash of the pattern's bytes; a miss is one HGN recall per part
-        plus the upper HGN, O(sum of S**2).
+        Cost: a cache hit is one hash of the pattern's bytes; a miss is `predict_proba_many` on
+        one row.
         """
         x = np.asarray(pattern, dtype=np.float64)
         if x.shape != (self._width,):
@@ -239,67 +265,59 @@ class RHGN:
         hit = self._cache.get(key, _MISS)
         if hit is not _MISS:
             return hit  # type: ignore[return-value]
-        result = self._predict_codes(quantise(x).tolist())
+        proba, failed = self._predict_codes(quantise(x)[None, :])
+        result = None if failed[0] else proba[0]
+        if result is not None:
+            result.flags.writeable = False
         self._remember(key, result)
         return result
 
     def predict_proba_many(self, patterns: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Tuples for (n, n_components) patterns: (proba (n, k) float64, failed (n,) bool).
 
-        failed[i] is True where there is no prediction; those rows of proba are NaN. Each
-        distinct pattern is recalled once (and looked up in the cache first).
+        failed[i] is True where there is no prediction; those rows of proba are NaN. Each part
+        HGN recalls the batch in one call (exact: a binary search per row), then the upper HGN
+        the rows whose parts all recalled. Equal, row for row, to `predict_proba`.
         """
-        x = np.ascontiguousarray(patterns, dtype=np.float64)
+        x = np.asarray(patterns, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self._width:
             raise ValueError(f"patterns shape {x.shape} must be (n, {self._width})")
         if not self._fitted:
             raise ValueError("RHGN is not trained: call fit() or RHGN.load() first")
-        n, k = len(x), len(self._labels)
-        step = 8 * self._width
-        buf = x.tobytes()
-        keys = [buf[i: i + step] for i in range(0, n * step, step)]
-        # Distinct patterns of this batch in first-seen order, then one lookup or recall each.
-        distinct = list(dict.fromkeys(keys))
-        position = {key: j for j, key in enumerate(distinct)}
-        cache = self._cache
-        results = [cache.get(key, _MISS) for key in distinct]
-        missing = [j for j, r in enumerate(results) if r is _MISS]
-        if missing:
-            rows = np.frombuffer(b"".join(distinct[j] for j in missing), dtype=np.float64)
-            codes = quantise(rows.reshape(len(missing), self._width)).tolist()
-            for j, q in zip(missing, codes):
-                results[j] = self._predict_codes(q)
-                self._remember(distinct[j], results[j])
-        table = np.full((len(distinct) + 1, k), np.nan)
-        ok = np.array([r is not None for r in results] + [False])
-        if ok.any():
-            table[np.flatnonzero(ok)] = np.stack([r for r in results if r is not None])
-        index = np.fromiter((position[key] for key in keys), dtype=np.intp, count=n)
-        return table[index], ~ok[index]
+        x = np.ascontiguousarray(x)
+        codes = np.empty(x.shape, dtype=np.int64)
+        if not _kernels.quantise_rows(x, codes):
+            quantise(x)  # raises, naming the value
+        return self._predict_codes(codes)
 
-    def _predict_codes(self, q: list[int]) -> np.ndarray | None:
-        """Prediction for one pattern given as integer codes (no cache)."""
-        found, labels = [], []
-        nearest = self._mode == "nearest"
-        fallback = self._mode == "fallback"
-        for hgn, part, sl, tuples, argmax in zip(self._hgns, self._parts, self._slices,
-                                                 self._tuples, self._argmax):
-            sub = q[sl] if sl is not None else [q[i] for i in part]
-            pid = hgn._recall_nearest_codes(sub)[0] if nearest else hgn._recall_codes(sub)
-            if pid is None and fallback:
-                pid = hgn._recall_nearest_codes(sub)[0]
-            if pid is not None:
-                found.append(tuples[pid])
-                labels.append(argmax[pid])
-        if len(labels) == len(self._parts) and self._compose == "upper":
-            uid = self._upper._recall_codes(labels)
-            if uid is not None:
-                return self._upper_tuples[uid]
-        if not found:
-            return None
-        mean = np.mean(found, axis=0)
-        mean.flags.writeable = False
-        return mean
+    def _predict_codes(self, codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`predict_proba_many` on integer codes (n, n_components) int64 (no cache).
+
+        Exact mode recalls every part of every row in one compiled call; the tuples are then
+        composed in another (`_kernels.compose`: the mean of the found tuples is what np.mean
+        over them gives, to the bit; tests/test_rhgn_kernels.py checks it).
+        """
+        n, k = len(codes), len(self._labels)
+        ids = np.empty((len(self._parts), n), dtype=np.int64)
+        if self._mode == "exact":
+            _kernels.exact_ids(codes, self._cols, self._coff, self._flat_table, self._toff,
+                               self._flat_order, self._ooff, ids)
+        else:
+            for i, (hgn, part, sl) in enumerate(zip(self._hgns, self._parts, self._slices)):
+                sub = codes[:, sl] if sl is not None else codes[:, list(part)]
+                if self._mode == "nearest":
+                    ids[i] = hgn._recall_nearest_codes_many(sub)[0]
+                else:
+                    ids[i] = hgn._recall_codes_many(sub)
+                    miss = np.flatnonzero(ids[i] < 0)
+                    if len(miss):
+                        ids[i, miss] = hgn._recall_nearest_codes_many(sub[miss])[0]
+        proba = np.empty((n, k))
+        failed = np.empty(n, dtype=np.bool_)
+        _kernels.compose(ids, self._ooff, self._flat_tuples, self._flat_argmax,
+                         self._compose == "upper", self._upper_flat, self._upper._order,
+                         self._upper_tuples, proba, failed)
+        return proba, failed
 
     def _remember(self, key: bytes, result: np.ndarray | None) -> None:
         if self._cache_size == 0:
@@ -321,7 +339,7 @@ class RHGN:
         tables = self._counts + [self._upper_counts]
         rows = sum(len(c) for c in tables)
         size = sum(p.bytes for p in parts) + upper.bytes + sum(2 * c.nbytes for c in tables)
-        size += 8 * sum(len(a) for a in self._argmax)  # argmax lists: pointers to small ints
+        size += self._flat_argmax.nbytes
         return RHGNStats(parts, upper, rows, size)
 
     # -- model files ------------------------------------------------------------------------
@@ -408,6 +426,7 @@ class RHGN:
             if len(hgn) != len(patterns):  # distinct rows get the ids 0, 1, ... in row order
                 raise ModelFileError(f"{name}: {prefix}_patterns: repeated patterns")
             assert (ids == np.arange(len(patterns))).all()
+            hgn._table()  # the compact table now, before the next file array is stored
             counts.append(count.astype(np.int64))
         model._counts = counts[:-1]
         model._upper_counts = counts[-1]
@@ -427,6 +446,10 @@ def _count(ids: np.ndarray, labels: np.ndarray, n_ids: int, k: int,
                              return_counts=True)
     return np.bincount(pairs[:, 1], weights=np.minimum(times, cap),
                        minlength=n_ids * k).astype(np.int64).reshape(n_ids, k)
+
+
+def _offsets(lengths: Sequence[int]) -> np.ndarray:
+    return np.cumsum([0, *lengths]).astype(np.int64)
 
 
 def _normalise(counts: np.ndarray) -> np.ndarray:

@@ -27,7 +27,9 @@ exact. `quantise` does it.
 
 Recall (exact, the paper's): a value with no GN, or an entry a GN does not hold, is NONE, and NONE
 propagates upward, so recall fails. Exact recall succeeds exactly for the stored patterns; it has
-no crosstalk. Recall never changes memory.
+no crosstalk: by induction up the layers, the node an entry names covers a window of components
+on which the query equals the stored pattern that created the node, and the top window is the
+whole pattern. Recall never changes memory.
 
 Recall (nearest): an unseen value of component c maps to the seen value of c nearest to it (the
 smallest |difference|; a tie goes to the smaller value). An entry a GN does not hold maps to the
@@ -38,17 +40,25 @@ the entry stored first. The query's own values are compared, so a value replaced
 seen value counts as a disagreement. Every GN reached holds at least one such entry, so nearest
 recall always returns an id. Its match score is the fraction of the S components on which the
 query equals the recalled stored pattern: 1.0 only for a stored pattern.
+
+Layout. The memory is a deterministic function of the distinct patterns in the order first
+stored, so that table (int codes, the smallest integer dtype that holds them) is what an HGN
+keeps, with its rows' lexicographic order. Exact recall is a binary search of that order
+(compiled, O(S log patterns) per pattern), which by the no-crosstalk property above gives what
+the walk up the layers gives. The GNs and their bias arrays are derived from the table by one
+vectorised pass when nearest recall or `stats` first needs them: per column the seen values
+sorted with their GN slots, per GN position the entry keys sorted with their nodes (numpy
+arrays, no per-node objects). Nearest recall walks those arrays in compiled code.
 """
 
 from __future__ import annotations
 
-import bisect
-import sys
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+from . import _kernels
 
 __all__ = ["HGN", "HGNStats", "QUANTUM", "quantise"]
 
@@ -61,7 +71,6 @@ QUANTUM = 0.1
 _SCALE = 10.0  # 1 / QUANTUM, exact as a float
 _MAX_CODE = 2**53  # codes beyond this are not exact in float64
 _BITS = 21
-_MASK = (1 << _BITS) - 1
 _LIMIT = 1 << _BITS  # GN slots per column and nodes per column must stay below this
 _PAD: Code = 0  # code of the dummy component that makes an even pattern odd
 
@@ -85,7 +94,6 @@ def _pack(left: np.ndarray | int, centre: np.ndarray | int, right: np.ndarray | 
     """One int key for an entry (left, centre, right), each < 2**21; absent fields are 0.
 
     Which fields are absent depends only on the column, so 0 never collides within a column.
-    The same formula serves numpy arrays (store) and Python ints (recall).
     """
     return (left << (2 * _BITS)) | (centre << _BITS) | right
 
@@ -97,9 +105,9 @@ class HGNStats:
     size: pattern components S; width: S rounded up to odd; layers: L = (width+1)/2;
     patterns: distinct patterns stored; values[c]: values seen at column c, i.e. GNs per layer
     position of that column (the dummy column of an even S holds one); gns[l] and entries[l]:
-    GNs and bias-array entries in layer l; bytes: approximate bytes held by the memory (hash
-    tables, their int keys and values, the pattern table; CPython object sizes), excluding the
-    recall cache and the nearest-recall index, which are derived from it.
+    GNs and bias-array entries in layer l; bytes: bytes held by the memory (the pattern table
+    and its order), excluding the recall caches and the GN arrays of nearest recall, which are
+    derived from it.
     """
 
     size: int
@@ -121,9 +129,12 @@ class HGN:
     distinct patterns were first stored; storing a pattern again returns its id and changes
     nothing.
 
-    Cost: exact recall visits (S+1)**2/4 GNs with one hash lookup each, O(S**2). Nearest recall
-    adds, for each entry not held, a scan of the entries with the same centre. `store_many` on m
-    patterns is vectorised: O(m log m) per GN position.
+    Cost: exact recall is a binary search of the stored patterns, O(S log patterns); the
+    `_many` methods recall a batch in one compiled call. Nearest recall visits (S+1)**2/4 GN
+    positions with a binary search each, plus, for each entry not held, a scan of the entries
+    with the same centre; the first nearest recall after a store builds the GN arrays,
+    O(patterns * S**2). `store_many` on m patterns is O((m + patterns) log) plus a copy of the
+    order.
     """
 
     def __init__(self, size: int) -> None:
@@ -132,19 +143,11 @@ class HGN:
         self._size = int(size)
         self._width = self._size + (1 - self._size % 2)
         self._layers = (self._width + 1) // 2
-        # The gate of column c: value code -> GN slot (0, 1, ... in first-seen order).
-        self._gates: list[dict[int, int]] = [{} for _ in range(self._width)]
-        self._values: list[list[int]] = [[] for _ in range(self._width)]  # slot -> code
-        # _tables[l][j] holds the bias arrays of all GNs at (l, c = l + j): packed entry key ->
-        # node. One table per position rather than per GN: the key's centre field names the GN
-        # (base layer: its slot; above: the centre node, which lies in the GN of the same value).
-        self._tables: list[list[dict[int, int]]] = [
-            [{} for _ in range(self._width - 2 * layer)] for layer in range(self._layers)
-        ]
         self._chunks: list[np.ndarray] = []  # stored patterns (codes, unpadded), id order
         self._n_patterns = 0
         self._pattern_table: np.ndarray | None = None
-        self._nearest: _NearestIndex | None = None
+        self._order = np.empty(0, dtype=np.int64)  # ids in lexicographic order of their pattern
+        self._graph: _Graph | None = None
 
     # -- properties -------------------------------------------------------------------------
 
@@ -160,7 +163,7 @@ class HGN:
     # -- store ------------------------------------------------------------------------------
 
     def store(self, pattern: ArrayLike) -> PatternId:
-        """Store one pattern (S floats on the 0.1 grid); return its id. O(S**2)."""
+        """Store one pattern (S floats on the 0.1 grid); return its id."""
         return int(self._store_codes(quantise(self._check_row(pattern))[None, :])[0])
 
     def store_many(self, patterns: ArrayLike) -> np.ndarray:
@@ -174,92 +177,51 @@ class HGN:
     def _store_codes(self, codes: np.ndarray) -> np.ndarray:
         """`store_many` on integer codes (m, S) int64."""
         codes = np.ascontiguousarray(codes, dtype=np.int64)
-        m = codes.shape[0]
-        if m == 0:
+        if len(codes) == 0:
             return np.empty(0, dtype=np.int64)
         rows, inverse, _ = _unique_rows(codes)
-        if self._width != self._size:
-            rows = np.hstack([rows, np.full((len(rows), 1), _PAD, dtype=np.int64)])
-        u = len(rows)
-        # Compute everything first and commit at the end, so a capacity error leaves the memory
-        # as it was.
-        gate_updates = []
-        slots = np.empty((u, self._width), dtype=np.int64)
-        for c in range(self._width):
-            values, vfirst, vinv = np.unique(rows[:, c], return_index=True, return_inverse=True)
-            got, new_values, new_slots = _assign(self._gates[c], values, vfirst)
-            if new_slots[1] >= _LIMIT:
-                raise ValueError(f"HGN capacity exceeded: column {c} would hold {new_slots[1]} "
-                                 f"values (the limit is {_LIMIT - 1})")
-            slots[:, c] = got[vinv]
-            gate_updates.append((new_values, new_slots))
-        table_updates = []
-        ids = slots
-        for layer in range(self._layers):
-            keys = _layer_keys(ids, base=(layer == 0))
-            ids = np.empty_like(keys)
-            for j in range(keys.shape[1]):
-                uk, kfirst, kinv = np.unique(keys[:, j], return_index=True, return_inverse=True)
-                got, new_keys, new_ids = _assign(self._tables[layer][j], uk, kfirst)
-                if new_ids[1] >= _LIMIT:
-                    raise ValueError(f"HGN capacity exceeded: layer {layer} column {layer + j} "
-                                     f"would hold {new_ids[1]} entries (the limit is "
-                                     f"{_LIMIT - 1})")
-                ids[:, j] = got[kinv]
-                table_updates.append((layer, j, new_keys, new_ids))
-        top = ids[:, 0]
-        # Commit. Node numbers are drawn from one list of ints so that all tables share the int
-        # objects (about 28 bytes saved per entry).
-        end = max([b for _, (a, b) in gate_updates if b > a]
-                  + [b for *_, (a, b) in table_updates if b > a] + [0])
-        pool = list(range(end))
-        for c, (new_values, (a, b)) in enumerate(gate_updates):
-            self._gates[c].update(zip(new_values, pool[a:b]))
-            self._values[c].extend(new_values)
-        for layer, j, new_keys, (a, b) in table_updates:
-            self._tables[layer][j].update(zip(new_keys, pool[a:b]))
-        fresh = top >= self._n_patterns
-        if fresh.any():
-            order = np.argsort(top[fresh], kind="stable")
-            self._chunks.append(rows[fresh][order][:, : self._size].copy())
-            self._n_patterns += int(fresh.sum())
+        ids, pos = self._find(rows)
+        new = np.flatnonzero(ids < 0)  # in first-occurrence order
+        if len(new):
+            n_old = self._n_patterns
+            total = n_old + len(new)
+            fresh = rows[new]
+            if total >= _LIMIT:  # below it no column can reach the limit: check (and raise)
+                _Graph(self._padded(np.concatenate([self._table(), fresh])))
+            ids[new] = np.arange(n_old, total)
+            # Merge the new rows into the order: sorted among themselves, each goes before the
+            # old rows above it (np.insert keeps equal positions in the order given).
+            srt = _lexorder(fresh)
+            self._order = np.insert(self._order, pos[new][srt], ids[new][srt])
+            self._chunks.append(fresh)
+            self._n_patterns = total
             self._pattern_table = None
-            self._nearest = None
-        return top[inverse]
+            self._graph = None
+        return ids[inverse]
 
     # -- recall -----------------------------------------------------------------------------
 
     def recall(self, pattern: ArrayLike) -> PatternId | None:
-        """Exact recall: the id of `pattern` (S floats) if it was stored, else None. O(S**2)."""
-        return self._recall_codes(quantise(self._check_row(pattern)).tolist())
+        """Exact recall: the id of `pattern` (S floats) if it was stored, else None."""
+        got = int(self._recall_codes_many(quantise(self._check_row(pattern))[None, :])[0])
+        return None if got < 0 else got
 
     def recall_nearest(self, pattern: ArrayLike) -> tuple[PatternId, float]:
         """Nearest recall: (id, match score in [0, 1]) for any pattern (S floats).
 
-        Raises ValueError if nothing is stored. The first call after a store builds the nearest
-        index (a vectorised pass over the stored patterns); it holds nothing new.
+        Raises ValueError if nothing is stored. The first call after a store builds the GN
+        arrays (a vectorised pass over the stored patterns); they hold nothing new.
         """
-        return self._recall_nearest_codes(quantise(self._check_row(pattern)).tolist())
+        ids, scores = self._recall_nearest_codes_many(quantise(self._check_row(pattern))[None])
+        return int(ids[0]), float(scores[0])
 
     def recall_many(self, patterns: ArrayLike) -> np.ndarray:
-        """Exact recall of (m, S) patterns: ids (m,) int64, -1 where recall fails.
-
-        Duplicate rows are recalled once.
-        """
-        codes = quantise(self._check_rows(patterns))
-        rows, inverse, _ = _unique_rows(codes)
-        out = np.array([-1 if (r := self._recall_codes(row)) is None else r
-                        for row in rows.tolist()], dtype=np.int64)
-        return out[inverse] if len(out) else np.empty(0, dtype=np.int64)
+        """Exact recall of (m, S) patterns: ids (m,) int64, -1 where recall fails."""
+        return self._recall_codes_many(quantise(self._check_rows(patterns)))
 
     def recall_nearest_many(self, patterns: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Nearest recall of (m, S) patterns: ids (m,) int64 and scores (m,) float64."""
-        codes = quantise(self._check_rows(patterns))
-        rows, inverse, _ = _unique_rows(codes)
-        got = [self._recall_nearest_codes(row) for row in rows.tolist()]
-        ids = np.array([g[0] for g in got], dtype=np.int64)
-        scores = np.array([g[1] for g in got], dtype=np.float64)
-        return (ids[inverse], scores[inverse]) if got else (ids, scores)
+        return self._recall_nearest_codes_many(quantise(self._check_rows(patterns)))
 
     def pattern(self, pattern_id: PatternId) -> np.ndarray:
         """The stored pattern with this id, (S,) float64 (codes / 10)."""
@@ -267,83 +229,50 @@ class HGN:
             raise ValueError(f"pattern id {pattern_id} must be in [0, {self._n_patterns})")
         return self._table()[pattern_id] / _SCALE
 
-    def _recall_codes(self, q: list[int]) -> PatternId | None:
-        """Exact recall of one pattern given as S integer codes. Pure Python: a numpy call per
-        GN costs more than the hash lookup it wraps."""
-        if self._width != self._size:
-            q = q + [_PAD]
-        try:
-            s = [gate[v] for gate, v in zip(self._gates, q)]
-        except KeyError:
-            return None
-        tabs = self._tables[0]
-        if len(tabs) == 1:
-            return tabs[0].get(s[0] << _BITS)
-        b2 = 2 * _BITS
-        prev = [tabs[0].get((s[0] << _BITS) | s[1])]
-        prev += [t.get((a << b2) | (b << _BITS) | c)
-                 for t, a, b, c in zip(tabs[1:-1], s, s[1:], s[2:])]
-        prev.append(tabs[-1].get((s[-2] << b2) | (s[-1] << _BITS)))
-        if None in prev:
-            return None
-        for tabs in self._tables[1:]:
-            if len(tabs) == 1:
-                return tabs[0].get(prev[1] << _BITS)
-            cur = [tabs[0].get((prev[1] << _BITS) | prev[2])]
-            cur += [t.get((a << b2) | (b << _BITS) | c)
-                    for t, a, b, c in zip(tabs[1:-1], prev[1:], prev[2:], prev[3:])]
-            cur.append(tabs[-1].get((prev[-3] << b2) | (prev[-2] << _BITS)))
-            if None in cur:
-                return None
-            prev = cur
-        raise AssertionError("unreachable: the top layer has one column")
+    def _recall_codes_many(self, codes: np.ndarray) -> np.ndarray:
+        """Exact recall of integer codes (m, S): ids (m,) int64, -1 where recall fails."""
+        return self._find(codes)[0]
 
-    def _recall_nearest_codes(self, q: list[int]) -> tuple[PatternId, float]:
-        """Nearest recall of one pattern given as S integer codes."""
+    def _recall_nearest_codes_many(self, codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest recall of integer codes (m, S): ids (m,) int64, scores (m,) float64."""
         if self._n_patterns == 0:
             raise ValueError("nearest recall needs at least one stored pattern")
-        exact = self._recall_codes(q)
-        if exact is not None:  # every lookup hits, so nearest recall would walk the same path
-            return exact, 1.0
-        index = self._nearest_index()
-        qp = q + [_PAD] if self._width != self._size else q
-        slots = []
-        for c, v in enumerate(qp):
-            s = self._gates[c].get(v)
-            slots.append(index.nearest_slot(c, v) if s is None else s)
-        prev = slots
-        for layer, tabs in enumerate(self._tables):
-            cur = []
-            last = len(tabs) - 1
-            for j, table in enumerate(tabs):
-                if layer == 0:
-                    left, centre, right = j - 1, j, j + 1
-                else:
-                    left, centre, right = j, j + 1, j + 2
-                a = prev[left] if j > 0 else 0
-                b = prev[centre]
-                c = prev[right] if j < last else 0
-                node = table.get(_pack(a, b, c))
-                cur.append(index.closest(layer, j, b, qp) if node is None else node)
-            prev = cur
-        pid = prev[0]
-        stored = self._table()[pid].tolist()
-        agree = sum(1 for x, y in zip(stored, q) if x == y)
-        return pid, agree / self._size
+        codes = np.asarray(codes, dtype=np.int64)
+        m = len(codes)
+        ids = np.empty(m, dtype=np.int64)
+        agree = np.empty(m, dtype=np.int64)
+        if m:
+            g = self._graph_arrays()
+            _kernels.nearest_walk(self._padded(codes), self._width, g.gvals, g.gslots, g.goff,
+                                  g.keys, g.nodes, g.koff, g.starts, g.soff, g.gnodes, g.greps,
+                                  g.wlo, g.whi, g.patterns, self._size, ids, agree)
+        return ids, agree / self._size
+
+    def _find(self, codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rows of codes (m, S) among the stored patterns: (ids, -1 if absent; positions in
+        the order)."""
+        m = len(codes)
+        ids = np.empty(m, dtype=np.int64)
+        pos = np.empty(m, dtype=np.int64)
+        if self._n_patterns == 0:
+            ids.fill(-1)
+            pos.fill(0)
+        elif m:
+            _kernels.find_rows(self._table(), self._order, codes, ids, pos)
+        return ids, pos
 
     # -- reporting --------------------------------------------------------------------------
 
     def stats(self) -> HGNStats:
-        """Counts and approximate bytes of the memory. O(S**2)."""
-        values = tuple(len(g) for g in self._gates)
+        """Counts and bytes of the memory. Builds the GN arrays if nearest recall has not (and
+        keeps them only if it has): O(patterns * S**2)."""
+        g = self._graph if self._graph is not None else _Graph(self._padded(self._table()))
+        values = tuple(int(g.goff[c + 1] - g.goff[c]) for c in range(self._width))
         gns = tuple(sum(values[layer: self._width - layer]) for layer in range(self._layers))
-        entries = tuple(sum(len(t) for t in tabs) for tabs in self._tables)
-        n_entries = sum(entries)
-        size = sum(sys.getsizeof(t) for tabs in self._tables for t in tabs)
-        size += sum(sys.getsizeof(g) + sys.getsizeof(v) for g, v in zip(self._gates, self._values))
-        size += 32 * n_entries + 28 * max([self._n_patterns] + list(values))  # keys, shared ints
-        size += 36 * sum(values)  # value codes
-        size += sum(ch.nbytes for ch in self._chunks)
+        per = np.diff(g.koff)
+        bounds = np.cumsum([0] + [self._width - 2 * layer for layer in range(self._layers)])
+        entries = tuple(int(per[a:b].sum()) for a, b in zip(bounds[:-1], bounds[1:]))
+        size = self._table().nbytes + self._order.nbytes
         return HGNStats(self._size, self._width, self._layers, self._n_patterns, values, gns,
                         entries, size)
 
@@ -362,94 +291,143 @@ class HGN:
         return a
 
     def _table(self) -> np.ndarray:
-        """Stored patterns as codes, (patterns, S) int64, id order."""
+        """Stored patterns as codes, (patterns, S), id order, in the smallest integer dtype
+        that holds them."""
         if self._pattern_table is None:
-            self._pattern_table = (np.concatenate(self._chunks) if self._chunks
-                                   else np.empty((0, self._size), dtype=np.int64))
+            table = (np.concatenate(self._chunks) if self._chunks
+                     else np.empty((0, self._size), dtype=np.int64))
+            self._pattern_table = _smallest(table)
             self._chunks = [self._pattern_table]
         return self._pattern_table
 
-    def _nearest_index(self) -> _NearestIndex:
-        if self._nearest is None:
-            self._nearest = _NearestIndex(self)
-        return self._nearest
+    def _share(self, table: np.ndarray, order: np.ndarray) -> None:
+        """Hold `table` and `order`, equal to the own (views of arrays stacked with other
+        HGNs'), instead of the own."""
+        assert table.shape == (self._n_patterns, self._size) and order.shape == (len(table),)
+        self._pattern_table = table
+        self._chunks = [table]
+        self._order = order
+
+    def _padded(self, codes: np.ndarray) -> np.ndarray:
+        """Codes (m, S) with the dummy column of an even S, int64."""
+        codes = np.asarray(codes, dtype=np.int64)
+        if self._width == self._size:
+            return codes
+        return np.hstack([codes, np.full((len(codes), 1), _PAD, dtype=np.int64)])
+
+    def _graph_arrays(self) -> _Graph:
+        if self._graph is None:
+            self._graph = _Graph(self._padded(self._table()))
+        return self._graph
 
 
-class _NearestIndex:
-    """What nearest recall needs beyond the memory, derived from it: each column's seen values
-    sorted, and per GN position the nodes grouped by centre with a stored pattern through each.
+class _Graph:
+    """The GNs and bias arrays of an HGN as flat numpy arrays, derived from its patterns, with
+    what nearest recall needs beyond them (see `_kernels.nearest_walk` for the layout).
 
-    Built by one vectorised pass of the stored patterns through the HGN: O(patterns * S**2).
+    table: (patterns, width) padded codes in id order. One vectorised pass, as storing them one
+    after another would number slots and nodes: in order of first occurrence. Raises
+    ValueError if a column holds 2**21 GNs or nodes (checked columns first, then layer by
+    layer, as `store` reports it). O(patterns * width**2) time.
     """
 
-    def __init__(self, hgn: HGN) -> None:
-        width = hgn._width
-        table = hgn._table()
-        if width != hgn._size:
-            table = np.hstack([table, np.full((len(table), 1), _PAD, dtype=np.int64)])
-        self._patterns = table  # (patterns, width) codes, id order
-        self._sorted: list[tuple[list[int], list[int]]] = []
+    def __init__(self, table: np.ndarray) -> None:
+        n, width = table.shape
+        self.patterns = table
+        slots = np.empty((n, width), dtype=np.int64)
+        gvals, gslots = [], []
         for c in range(width):
-            order = sorted(range(len(hgn._values[c])), key=hgn._values[c].__getitem__)
-            self._sorted.append(([hgn._values[c][i] for i in order], order))
-        # Walk every stored pattern up the layers (like store, with nothing new).
-        ids = np.empty_like(table)
-        for c in range(width):
-            values, vinv = np.unique(table[:, c], return_inverse=True)
-            gate = hgn._gates[c]
-            ids[:, c] = np.array([gate[v] for v in values.tolist()], dtype=np.int64)[vinv]
-        self._groups: list[list[tuple[np.ndarray, np.ndarray, np.ndarray, int, int]]] = []
+            values, first, inv = np.unique(table[:, c], return_index=True, return_inverse=True)
+            if len(values) >= _LIMIT:
+                raise ValueError(f"HGN capacity exceeded: column {c} would hold {len(values)} "
+                                 f"values (the limit is {_LIMIT - 1})")
+            rank = _first_ranks(first)
+            slots[:, c] = rank[inv.ravel()]
+            gvals.append(values)
+            gslots.append(rank)
+        keys, nodes, starts, gnodes, greps, wlo, whi = [], [], [], [], [], [], []
+        ids = slots
+        n_below = [len(v) for v in gvals]  # centres: GN slots at the base, else nodes below
         lo = list(range(width))
         hi = list(range(width))
-        for layer in range(hgn._layers):
+        for layer in range((width + 1) // 2):
             base = layer == 0
-            keys = _layer_keys(ids, base=base)
+            k = _layer_keys(ids, base=base)
             centres = ids if base else ids[:, 1:-1]
-            nodes = np.empty_like(keys)
-            row = []
-            new_lo, new_hi = [], []
-            m = keys.shape[1]
+            m = k.shape[1]
+            nxt = np.empty_like(k)
+            new_lo, new_hi, counts = [], [], []
             for j in range(m):
-                uk, kinv = np.unique(keys[:, j], return_inverse=True)
-                tab = hgn._tables[layer][j]
-                nodes[:, j] = np.array([tab[k] for k in uk.tolist()], dtype=np.int64)[kinv]
-                node_ids, rep = np.unique(nodes[:, j], return_index=True)  # rep: first pattern
+                uk, first, inv = np.unique(k[:, j], return_index=True, return_inverse=True)
+                if len(uk) >= _LIMIT:
+                    raise ValueError(f"HGN capacity exceeded: layer {layer} column {layer + j} "
+                                     f"would hold {len(uk)} entries (the limit is "
+                                     f"{_LIMIT - 1})")
+                rank = _first_ranks(first)
+                nxt[:, j] = rank[inv.ravel()]
+                keys.append(uk)
+                nodes.append(rank)
+                rep = np.empty_like(first)
+                rep[rank] = first  # node -> the first pattern through it
                 centre = centres[rep, j]
-                order = np.lexsort((node_ids, centre))
-                # Centres are GN slots at the base, else the nodes of the column below.
-                n_centres = (len(hgn._gates[j]) if base
-                             else len(hgn._tables[layer - 1][j + 1]))
-                starts = np.searchsorted(centre[order], np.arange(n_centres + 1))
-                # The window (components covered) of this position's entries.
+                order = np.lexsort((np.arange(len(rep)), centre))
+                n_centres = n_below[j] if base else n_below[j + 1]
+                starts.append(np.searchsorted(centre[order], np.arange(n_centres + 1)))
+                gnodes.append(order)
+                greps.append(rep[order])
                 if base:
                     a, b = max(j - 1, 0), min(j + 1, width - 1)
                 else:
                     a = lo[j] if j > 0 else lo[j + 1]
                     b = hi[j + 2] if j < m - 1 else hi[j + 1]
+                wlo.append(a)
+                whi.append(b + 1)
                 new_lo.append(a)
                 new_hi.append(b)
-                row.append((starts.astype(np.int64), node_ids[order].astype(np.int64),
-                            rep[order].astype(np.int64), a, b + 1))
-            self._groups.append(row)
-            lo, hi = new_lo, new_hi
-            ids = nodes
+                counts.append(len(uk))
+            lo, hi, n_below = new_lo, new_hi, counts
+            ids = nxt
+        self.gvals = np.concatenate(gvals).astype(np.int64)
+        self.gslots = np.concatenate(gslots).astype(np.int32)
+        self.goff = _offsets(gvals)
+        self.keys = np.concatenate(keys).astype(np.int64)
+        self.nodes = np.concatenate(nodes).astype(np.int32)
+        self.koff = _offsets(keys)
+        self.starts = np.concatenate(starts).astype(np.int32)
+        self.soff = _offsets(starts)
+        self.gnodes = np.concatenate(gnodes).astype(np.int32)
+        self.greps = np.concatenate(greps).astype(np.int32)
+        self.wlo = np.array(wlo, dtype=np.int64)
+        self.whi = np.array(whi, dtype=np.int64)
 
-    def nearest_slot(self, column: int, code: Code) -> int:
-        """Slot of the seen value nearest `code` in `column` (a tie goes to the smaller)."""
-        values, slots = self._sorted[column]
-        k = bisect.bisect_left(values, code)
-        if k == len(values) or (k > 0 and code - values[k - 1] <= values[k] - code):
-            k -= 1
-        return slots[k]
 
-    def closest(self, layer: int, j: int, centre: int, query: Sequence[int]) -> int:
-        """Node of the closest stored entry at (layer, column layer + j) with this centre."""
-        starts, nodes, reps, a, b = self._groups[layer][j]
-        lo, hi = int(starts[centre]), int(starts[centre + 1])
-        if hi - lo == 1:
-            return int(nodes[lo])
-        agree = (self._patterns[reps[lo:hi], a:b] == np.asarray(query[a:b])).sum(axis=1)
-        return int(nodes[lo + int(np.argmax(agree))])  # argmax: first of the best, lowest id
+def _offsets(arrays: list[np.ndarray]) -> np.ndarray:
+    return np.cumsum([0] + [len(a) for a in arrays]).astype(np.int64)
+
+
+def _first_ranks(first: np.ndarray) -> np.ndarray:
+    """rank[u]: the number of the u-th sorted distinct key, keys numbered in order of first
+    occurrence (`first`: each key's first row)."""
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    return rank
+
+
+def _lexorder(rows: np.ndarray) -> np.ndarray:
+    """Row indices of (m, k) integer rows in lexicographic order (column 0 first)."""
+    if rows.shape[1] == 0:
+        return np.arange(len(rows))
+    return np.lexsort(rows.T[::-1])
+
+
+def _smallest(a: np.ndarray) -> np.ndarray:
+    """Integer array `a` in the smallest of int16, int32, int64 that holds it (C order)."""
+    lo, hi = (int(a.min()), int(a.max())) if a.size else (0, 0)
+    for dtype in (np.int16, np.int32):
+        info = np.iinfo(dtype)
+        if info.min <= lo and hi <= info.max:
+            return np.ascontiguousarray(a, dtype=dtype)
+    return np.ascontiguousarray(a, dtype=np.int64)
 
 
 def _unique_rows(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -471,26 +449,6 @@ def _unique_rows(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     rank[order] = np.arange(len(order))
     first = first[order]
     return codes[first], rank[inverse.ravel()], first
-
-
-def _assign(table: dict[int, int], keys: np.ndarray, first: np.ndarray):
-    """Numbers for distinct keys (sorted, with their first-occurrence ranks `first`).
-
-    Keys already in `table` keep their number; the others get len(table), len(table)+1, ... in
-    order of first occurrence, as one `store` after another would give. Returns (numbers (u,),
-    new keys as a list in number order, (first new number, end)). `table` is not changed.
-    """
-    n_old = len(table)
-    if n_old:
-        got = np.fromiter((table.get(k, -1) for k in keys.tolist()), dtype=np.int64,
-                          count=len(keys))
-        miss = np.flatnonzero(got < 0)
-    else:
-        got = np.empty(len(keys), dtype=np.int64)
-        miss = np.arange(len(keys))
-    miss = miss[np.argsort(first[miss], kind="stable")]
-    got[miss] = np.arange(n_old, n_old + len(miss))
-    return got, keys[miss].tolist(), (n_old, n_old + len(miss))
 
 
 def _layer_keys(ids: np.ndarray, base: bool) -> np.ndarray:

@@ -1,0 +1,234 @@
+"""Compiled recall loops of the HGN (numba, cached on disk after the first compile).
+
+Integer comparisons and additions only: the results are those of the pure-Python walks they
+replace (tests/test_rhgn_kernels.py holds those walks and checks the two agree).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+__all__ = ["compose", "exact_ids", "find_rows", "nearest_walk", "quantise_rows"]
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def _compare(table, row, queries, i):
+    """-1, 0 or 1 as table[row] is lexicographically below, equal to or above queries[i]."""
+    for c in range(table.shape[1]):
+        a = table[row, c]
+        b = queries[i, c]
+        if a != b:
+            return -1 if a < b else 1
+    return 0
+
+
+@_jit
+def find_rows(table, order, queries, ids, pos):
+    """Binary search of each query row among the rows of `table` sorted by `order`.
+
+    table: (n, S) integer codes; order: (n,) row numbers, the rows in lexicographic order;
+    queries: (m, S) int64. Writes ids[i]: the row number equal to queries[i], else -1; pos[i]:
+    the number of table rows below queries[i] (where it would go in `order`).
+    """
+    n = order.shape[0]
+    for i in range(queries.shape[0]):
+        lo = 0
+        hi = n
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            if _compare(table, order[mid], queries, i) < 0:
+                lo = mid + 1
+            else:
+                hi = mid
+        pos[i] = lo
+        ids[i] = order[lo] if lo < n and _compare(table, order[lo], queries, i) == 0 else -1
+
+
+@_jit
+def _search(keys, lo, hi, key):
+    """Index of `key` in the sorted keys[lo:hi], else -1."""
+    a = lo
+    b = hi
+    while a < b:
+        mid = (a + b) >> 1
+        if keys[mid] < key:
+            a = mid + 1
+        else:
+            b = mid
+    return a if a < hi and keys[a] == key else -1
+
+
+@_jit
+def nearest_walk(queries, width, gvals, gslots, goff, keys, nodes, koff, starts, soff,
+                 gnodes, greps, wlo, whi, patterns, size, ids, agree):
+    """Nearest recall (hgn.py's module docstring) of each padded query row (m, width).
+
+    Gates: column c's seen values sorted, gvals[goff[c]:goff[c+1]], and their GN slots gslots.
+    Positions p = 0, 1, ... layer by layer, left to right: the sorted entry keys
+    keys[koff[p]:koff[p+1]] and their nodes; the same range of gnodes / greps holds the
+    position's nodes grouped by centre (ties by node), with a stored pattern through each;
+    starts[soff[p] + centre] is where a centre's group begins; wlo[p]:whi[p] is the window of
+    components an entry covers. patterns: (n, width) stored codes, padded. Writes ids[i] and
+    agree[i], the components (of the first `size`) on which the query equals the pattern.
+    """
+    bits = 21
+    prev = np.empty(width, np.int64)
+    cur = np.empty(width, np.int64)
+    for i in range(queries.shape[0]):
+        for c in range(width):
+            v = queries[i, c]
+            lo = goff[c]
+            hi = goff[c + 1]
+            a = lo
+            b = hi
+            while a < b:
+                mid = (a + b) >> 1
+                if gvals[mid] < v:
+                    a = mid + 1
+                else:
+                    b = mid
+            if not (a < hi and gvals[a] == v):  # the nearest seen value, a tie to the smaller
+                if a == hi or (a > lo and v - gvals[a - 1] <= gvals[a] - v):
+                    a -= 1
+            prev[c] = gslots[a]
+        p = 0
+        m = width
+        layer = 0
+        while m > 0:
+            last = m - 1
+            for j in range(m):
+                off = 0 if layer == 0 else 1
+                left = prev[j + off - 1] if j > 0 else 0
+                centre = prev[j + off]
+                right = prev[j + off + 1] if j < last else 0
+                key = (left << (2 * bits)) | (centre << bits) | right
+                k = _search(keys, koff[p], koff[p + 1], key)
+                if k >= 0:
+                    cur[j] = nodes[k]
+                else:  # the closest stored entry with this centre, the first of the best
+                    base = koff[p]
+                    g0 = base + starts[soff[p] + centre]
+                    g1 = base + starts[soff[p] + centre + 1]
+                    best = -1
+                    node = gnodes[g0]
+                    if g1 - g0 > 1:
+                        for g in range(g0, g1):
+                            rep = greps[g]
+                            n_same = 0
+                            for x in range(wlo[p], whi[p]):
+                                if patterns[rep, x] == queries[i, x]:
+                                    n_same += 1
+                            if n_same > best:
+                                best = n_same
+                                node = gnodes[g]
+                    cur[j] = node
+                p += 1
+            for j in range(m):
+                prev[j] = cur[j]
+            m -= 2
+            layer += 1
+        pid = prev[0]
+        ids[i] = pid
+        n_same = 0
+        for x in range(size):
+            if patterns[pid, x] == queries[i, x]:
+                n_same += 1
+        agree[i] = n_same
+
+
+@_jit
+def _find_flat(tab, start, width, order, o0, n, q, cols, c0):
+    """find_rows for one query: the row of a flat table (rows of `width` codes from tab[start],
+    in lexicographic order order[o0:o0+n]) equal to q[cols[c0:c0+width]], else -1."""
+    lo = 0
+    hi = n
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        base = start + order[o0 + mid] * width
+        below = False
+        for c in range(width):
+            a = tab[base + c]
+            b = q[cols[c0 + c]]
+            if a != b:
+                below = a < b
+                break
+        if below:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo == n:
+        return -1
+    row = order[o0 + lo]
+    base = start + row * width
+    for c in range(width):
+        if tab[base + c] != q[cols[c0 + c]]:
+            return -1
+    return row
+
+
+@_jit
+def quantise_rows(x, codes):
+    """codes = rint(x * 10) as int64 (half to even, as hgn.quantise); False (codes unfinished)
+    if a value is not finite or its code not below 2**53 in magnitude."""
+    for r in range(x.shape[0]):
+        for c in range(x.shape[1]):
+            q = np.rint(x[r, c] * 10.0)
+            if not abs(q) < 9007199254740992.0:
+                return False
+            codes[r, c] = np.int64(q)
+    return True
+
+
+@_jit
+def exact_ids(codes, cols, coff, tab, toff, order, ooff, ids):
+    """Exact recall of every part of every row: ids[i, r], the id of row r's part i, else -1.
+
+    Part i: its components codes[:, cols[coff[i]:coff[i+1]]]; its stored patterns the rows of
+    tab[toff[i]:toff[i+1]] (id order), sorted by order[ooff[i]:ooff[i+1]].
+    """
+    for i in range(coff.shape[0] - 1):
+        width = coff[i + 1] - coff[i]
+        n = ooff[i + 1] - ooff[i]
+        for r in range(codes.shape[0]):
+            ids[i, r] = _find_flat(tab, toff[i], width, order, ooff[i], n, codes[r], cols,
+                                   coff[i])
+
+
+@_jit
+def compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, proba, failed):
+    """Tuples of rows from their parts' ids (P, n): with `upper`, the upper HGN's tuple where
+    every part recalled and the upper HGN holds their labels; else the mean of the found parts'
+    tuples, summed in part order from 0.0 and divided by their number (np.mean's arithmetic).
+    tuples (rows of all parts, k) and argmax (rows) are the parts' tables stacked, part i's
+    from row ooff[i]; utab the upper HGN's patterns (U * P, flat) sorted by uorder. Rows with no part
+    are NaN and failed."""
+    n_parts, n = ids.shape
+    k = tuples.shape[1]
+    total = np.empty(k)
+    labels = np.empty(n_parts, np.int64)
+    allp = np.arange(n_parts)
+    for r in range(n):
+        total[:] = 0.0
+        found = 0
+        for i in range(n_parts):
+            pid = ids[i, r]
+            if pid >= 0:
+                found += 1
+                for j in range(k):
+                    total[j] += tuples[ooff[i] + pid, j]
+                labels[i] = argmax[ooff[i] + pid]
+        failed[r] = found == 0
+        if found == 0:
+            proba[r, :] = np.nan
+            continue
+        if upper and found == n_parts:
+            uid = _find_flat(utab, 0, n_parts, uorder, 0, uorder.shape[0], labels, allp, 0)
+            if uid >= 0:
+                for j in range(k):
+                    proba[r, j] = utuples[uid, j]
+                continue
+        for j in range(k):
+            proba[r, j] = total[j] / found

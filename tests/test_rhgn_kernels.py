@@ -1,0 +1,186 @@
+"""The compiled HGN recall (rhgn/_kernels.py) and the batched R-HGN prediction against plain-Python
+references written from the definitions in rhgn/hgn.py's module docstring: one GN dict per
+column, one bias-array dict per GN position, stored and recalled one pattern at a time."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rhgn import HGN, RHGN, quantise
+
+BITS = 21
+
+
+class ReferenceHGN:
+    """The HGN walked layer by layer through Python dicts, one pattern at a time."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self.width = size + (1 - size % 2)
+        self.layers = (self.width + 1) // 2
+        self.gates = [{} for _ in range(self.width)]                # value -> GN slot
+        self.tables = [[{} for _ in range(self.width - 2 * layer)]  # entry key -> node
+                       for layer in range(self.layers)]
+        self.reps = [[{} for _ in range(self.width - 2 * layer)]    # node -> first pattern
+                     for layer in range(self.layers)]
+        self.patterns: list[list[int]] = []                         # padded codes, id order
+
+    def _pad(self, q):
+        return list(q) + [0] * (self.width - self.size)
+
+    def _key(self, layer, j, prev, m):
+        lo, mid, hi = (j - 1, j, j + 1) if layer == 0 else (j, j + 1, j + 2)
+        a = prev[lo] if j > 0 else 0
+        c = prev[hi] if j < m - 1 else 0
+        return (a << 2 * BITS) | (prev[mid] << BITS) | c
+
+    def window(self, layer, j):
+        c = layer + j
+        return max(c - layer - 1, 0), min(c + layer + 1, self.width - 1) + 1
+
+    def store(self, q) -> int:
+        qp = self._pad(q)
+        prev = [gate.setdefault(v, len(gate)) for gate, v in zip(self.gates, qp)]
+        pid = len(self.patterns)
+        for layer, tabs in enumerate(self.tables):
+            cur = []
+            for j, table in enumerate(tabs):
+                node = table.setdefault(self._key(layer, j, prev, len(tabs)), len(table))
+                self.reps[layer][j].setdefault(node, pid)
+                cur.append(node)
+            prev = cur
+        if prev[0] == pid:
+            self.patterns.append(qp)
+        return prev[0]
+
+    def recall(self, q):
+        prev = [gate.get(v) for gate, v in zip(self.gates, self._pad(q))]
+        if None in prev:
+            return None
+        for layer, tabs in enumerate(self.tables):
+            prev = [table.get(self._key(layer, j, prev, len(tabs)))
+                    for j, table in enumerate(tabs)]
+            if None in prev:
+                return None
+        return prev[0]
+
+    def recall_nearest(self, q):
+        qp = self._pad(q)
+        prev = []
+        for gate, v in zip(self.gates, qp):
+            if v in gate:
+                prev.append(gate[v])
+            else:  # smallest |difference|, a tie to the smaller value
+                prev.append(gate[min(gate, key=lambda s: (abs(s - v), s))])
+        for layer, tabs in enumerate(self.tables):
+            cur = []
+            for j, table in enumerate(tabs):
+                key = self._key(layer, j, prev, len(tabs))
+                if key in table:
+                    cur.append(table[key])
+                    continue
+                centre = prev[j if layer == 0 else j + 1]
+                a, b = self.window(layer, j)
+                best = None
+                for k, node in sorted(table.items(), key=lambda kv: kv[1]):  # stored first
+                    if (k >> BITS) & ((1 << BITS) - 1) != centre:
+                        continue
+                    p = self.patterns[self.reps[layer][j][node]]
+                    same = sum(p[x] == qp[x] for x in range(a, b))
+                    if best is None or same > best[0]:
+                        best = (same, node)
+                cur.append(best[1])
+            prev = cur
+        pid = prev[0]
+        return pid, sum(x == y for x, y in zip(self.patterns[pid], q)) / self.size
+
+    def counts(self):
+        values = tuple(len(g) for g in self.gates)
+        entries = tuple(sum(len(t) for t in tabs) for tabs in self.tables)
+        return values, entries
+
+
+def _rows(size, alphabet, max_rows):
+    return st.lists(st.lists(st.integers(-alphabet, alphabet), min_size=size, max_size=size),
+                    min_size=1, max_size=max_rows)
+
+
+@st.composite
+def stores_and_queries(draw):
+    size = draw(st.integers(1, 8))
+    alphabet = draw(st.integers(1, 3))
+    batches = draw(st.lists(_rows(size, alphabet, 12), min_size=1, max_size=4))
+    queries = draw(_rows(size, alphabet + 1, 20))
+    return size, batches, queries
+
+
+@given(stores_and_queries())
+@settings(max_examples=150, deadline=None)
+def test_compiled_recall_equals_the_reference_walk(case):
+    """Ids of store / store_many, exact recall, nearest recall (id and score) and the GN counts
+    equal the dict walk's, for batches stored one after another and random queries."""
+    size, batches, queries = case
+    h, ref = HGN(size), ReferenceHGN(size)
+    for batch in batches:
+        if len(batch) == 1:
+            assert h.store(np.array(batch[0]) / 10) == ref.store(batch[0])
+        else:
+            got = h.store_many(np.array(batch) / 10)
+            assert got.tolist() == [ref.store(q) for q in batch]
+    stored = [q for batch in batches for q in batch]
+    for rows in (stored, queries):
+        x = np.array(rows) / 10
+        want = [ref.recall(q) for q in rows]
+        assert h.recall_many(x).tolist() == [-1 if w is None else w for w in want]
+        assert [h.recall(r) for r in x] == want
+        ids, scores = h.recall_nearest_many(x)
+        want_n = [ref.recall_nearest(q) for q in rows]
+        assert ids.tolist() == [w[0] for w in want_n]
+        assert scores.tolist() == [w[1] for w in want_n]
+        assert [h.recall_nearest(r) for r in x] == want_n
+    values, entries = ref.counts()
+    s = h.stats()
+    assert s.values == values and s.entries == entries and s.patterns == len(ref.patterns)
+
+
+def _reference_predict(model: RHGN, row: np.ndarray):
+    """The tuple of one pattern as the part-by-part definition gives it, the mean by np.mean."""
+    q = quantise(row)
+    found, labels = [], []
+    for i, part in enumerate(model.parts):
+        hgn = model._hgns[i]
+        sub = q[list(part)][None, :]
+        pid = int(hgn._recall_codes_many(sub)[0])
+        if model.mode == "nearest" or (pid < 0 and model.mode == "fallback"):
+            pid = int(hgn._recall_nearest_codes_many(sub)[0][0])
+        if pid >= 0:
+            found.append(model._tuples[i][pid])
+            labels.append(int(model._argmax[i][pid]))
+    if len(labels) == len(model.parts) and model.compose == "upper":
+        uid = int(model._upper._recall_codes_many(np.array([labels]))[0])
+        if uid >= 0:
+            return model._upper_tuples[uid]
+    return np.mean(found, axis=0) if found else None
+
+
+@given(st.lists(st.tuples(st.lists(st.integers(0, 2), min_size=7, max_size=7),
+                          st.sampled_from("abcd")), min_size=1, max_size=60),
+       st.lists(st.lists(st.integers(0, 3), min_size=7, max_size=7), min_size=1, max_size=30),
+       st.sampled_from(["exact", "nearest", "fallback"]), st.sampled_from(["upper", "mean"]))
+@settings(max_examples=80, deadline=None)
+def test_batched_prediction_equals_the_part_by_part_one_to_the_bit(rows, queries, mode, compose):
+    """predict_proba_many (array composition, one recall call per part) gives, bit for bit, the
+    tuples of the definition: the upper HGN's tuple, else np.mean of the parts that recalled."""
+    parts = [[0, 1, 2], [3, 4], [5, 6]]
+    x = np.array([r for r, _ in rows], dtype=float)
+    model = RHGN(list("abcd"), parts=parts, mode=mode, compose=compose)
+    model.fit(x, [lab for _, lab in rows])
+    tests = np.concatenate([x, np.array(queries, dtype=float)])
+    proba, failed = model.predict_proba_many(tests)
+    for row, p, f in zip(tests, proba, failed):
+        want = _reference_predict(model, row)
+        assert f == (want is None)
+        if want is not None:
+            assert p.tobytes() == np.asarray(want).tobytes()
