@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 from typing import Any
 
+import numba
 import numpy as np
 
 from desim.behaviour import ControllerContext, Decision, behaviour_numbers, make_behaviour
@@ -21,6 +23,24 @@ __all__ = ["PAPER_MAP", "RHGNController", "default_model_path", "read_behaviour_
 PAPER_MAP = {"1.1": 1, "1.2": 2, "1.3": 1, "2.1": 1, "2.2": 1, "2.3": 3}
 
 _NUMBER = {v: k for k, v in BEHAVIOUR_NAMES.items()}
+
+#: The model last read, by (real path, mtime, size, mode): the runs of one process (a sweep
+#: worker, a benchmark's warm-up and measured run) share it instead of each holding a copy.
+#: Prediction never changes a model (the caches it fills are exact), so sharing is invisible.
+_LOADED: dict[tuple, Any] = {}
+
+
+def _load_model(path: str, mode: str | None):
+    from rhgn import RHGN
+
+    st = os.stat(path)
+    key = (os.path.realpath(path), st.st_mtime_ns, st.st_size, mode)
+    model = _LOADED.get(key)
+    if model is None:
+        model = RHGN.load(path, mode=mode)
+        _LOADED.clear()
+        _LOADED[key] = model
+    return model
 
 
 def default_model_path() -> str:
@@ -78,7 +98,7 @@ class RHGNController:
     name = "rhgn"
 
     def __init__(self, ctx: ControllerContext) -> None:
-        from rhgn import RHGN, ModelFileError
+        from rhgn import ModelFileError
 
         opts = ctx.options or {}
         path = opts.get("model") or default_model_path()
@@ -88,7 +108,7 @@ class RHGNController:
             raise DesimError(f"rhgn.model: {path}: model file not found "
                              "(train one with `python -m desim train`)")
         try:
-            self.model = RHGN.load(path, mode=opts.get("mode") or None)
+            self.model = _load_model(path, opts.get("mode") or None)
         except ModelFileError as err:
             raise DesimError(str(err)) from None
         self.labels = [str(x) for x in self.model.labels]
@@ -113,23 +133,32 @@ class RHGNController:
         self._offset = np.arange(n)
         self._choice = np.full(n, -1, np.int16)
         self._step = 0
+        self._groups_of: bytes | None = None   # self.active the groups below were made for
+        self._groups: list[tuple[Any, np.ndarray]] = []
+        self._memo: dict = {}  # the model's memo of this run's last patterns and part ids
 
     def decide(self, obs: Observation) -> Decision:
         self._step = obs.step
         pattern = self.builder.update(obs)
-        proba, failed = self.model.predict_proba_many(pattern)
-        ok = ~failed
-        self.sum[ok] += proba[ok]
-        self.count[ok] += 1
+        proba, failed = self.model.predict_proba_many(pattern, self._memo)
+        _accumulate(self.sum, self.count, proba, failed)
         out = Decision.idle(self.n)
-        for num, beh in self.behaviours.items():
-            agents = np.flatnonzero(self.active == num)
-            if len(agents):
-                d = beh.decide(obs, agents)
-                out.velocity[agents] = d.velocity
-                out.target[agents] = d.target
-                out.packet[agents] = d.packet
+        for beh, agents in self._behaviour_groups():
+            d = beh.decide(obs, agents)
+            out.velocity[agents] = d.velocity
+            out.target[agents] = d.target
+            out.packet[agents] = d.packet
         return out
+
+    def _behaviour_groups(self) -> list[tuple[Any, np.ndarray]]:
+        """(behaviour, its agents) for each behaviour some agent runs, in behaviour order; made
+        again only when ``active`` has changed."""
+        key = self.active.tobytes()
+        if key != self._groups_of:
+            self._groups = [(beh, agents) for num, beh in self.behaviours.items()
+                            if len(agents := np.flatnonzero(self.active == num))]
+            self._groups_of = key
+        return self._groups
 
     def _sharing(self, step: int) -> np.ndarray:
         """(A,) bool: agents whose turn to share it is and that have something to share."""
@@ -143,6 +172,8 @@ class RHGNController:
 
     def _share_on_beacons(self, obs: Observation) -> None:
         """``share: beacon``: each sharer's mean reaches the agents that decoded its beacon."""
+        if _share_one(obs.step, self.share_every, self.sum, self.count, obs.nbr) < 2:
+            return  # none, or one sharer (added by the compiled loop)
         sharing = self._sharing(obs.step)
         if not sharing.any():
             return
@@ -180,9 +211,78 @@ class RHGNController:
     def prediction(self) -> np.ndarray:
         """(A,) label index each agent would select now; on a selection step, the one it chose
         (its collection has just been cleared)."""
-        out = np.full(self.n, -1, np.int16)
-        have = self.count > 0
-        if have.any():
-            out[have] = np.argmax(self.sum[have], axis=1)
-        out[self.selected] = self._choice[self.selected]
+        out = np.empty(self.n, np.int16)
+        _prediction(self.sum, self.count, self.selected, self._choice, out)
         return out
+
+
+# Compiled per-step bookkeeping (cached on disk, no fast-math): IEEE additions, one division
+# and comparisons in the order of the array formulations they replace, so every value is the
+# same to the last bit (benchmarks/identity_check.py checks whole runs).
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def _accumulate(total, count, proba, failed):
+    """total[ok] += proba[ok]; count[ok] += 1 for the rows ok = ~failed."""
+    for r in range(total.shape[0]):
+        if not failed[r]:
+            for j in range(total.shape[1]):
+                total[r, j] += proba[r, j]
+            count[r] += 1
+
+
+@_jit
+def _share_one(step, every, total, count, nbr):
+    """The number of agents sharing this step (``(step + a) % every == 0`` with a collection).
+
+    With exactly one, its mean is added to the agents that decoded it as ``heard @ means``
+    adds it: every row gains heard * mean (a product with one term is exact) and the hearers'
+    counts one. With two or more nothing is changed (the caller's matrix product does it).
+    """
+    n, k = total.shape
+    sender = -1
+    found = 0
+    for a in range(n):
+        if (step + a) % every == 0 and count[a] > 0:
+            found += 1
+            sender = a
+    if found != 1:
+        return found
+    heard = False
+    for r in range(n):
+        if r != sender and nbr[r, sender]:
+            heard = True
+    if not heard:
+        return 1
+    mean = np.empty(k)
+    for j in range(k):
+        mean[j] = total[sender, j] / count[sender]
+    for r in range(n):
+        h = 1.0 if r != sender and nbr[r, sender] else 0.0
+        for j in range(k):
+            total[r, j] += h * mean[j]
+        if h > 0.0:
+            count[r] += 1
+    return 1
+
+
+@_jit
+def _prediction(total, count, selected, choice, out):
+    """out[r]: np.argmax(total[r]) (the first maximum, or the first NaN) where count[r] > 0,
+    else -1; choice[r] where selected[r]."""
+    for r in range(total.shape[0]):
+        best = -1
+        if count[r] > 0:
+            best = 0
+            bv = total[r, 0]
+            if not math.isnan(bv):
+                for j in range(1, total.shape[1]):
+                    v = total[r, j]
+                    if math.isnan(v):
+                        best = j
+                        break
+                    if v > bv:
+                        best = j
+                        bv = v
+        out[r] = choice[r] if selected[r] else best

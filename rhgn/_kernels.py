@@ -183,16 +183,28 @@ def quantise_rows(x, codes):
 
 
 @_jit
-def exact_ids(codes, cols, coff, tab, toff, order, ooff, ids):
+def exact_ids(codes, cols, coff, tab, toff, order, ooff, last_codes, last_ids, ids):
     """Exact recall of every part of every row: ids[i, r], the id of row r's part i, else -1.
 
     Part i: its components codes[:, cols[coff[i]:coff[i+1]]]; its stored patterns the rows of
-    tab[toff[i]:toff[i+1]] (id order), sorted by order[ooff[i]:ooff[i+1]].
+    tab[toff[i]:toff[i+1]] (id order), sorted by order[ooff[i]:ooff[i+1]]. last_codes and
+    last_ids: a previous batch's codes and ids, (n, W) and (P, n), or (0, 0) arrays: a part
+    equal to the same part of the same row there keeps that id without a search.
     """
+    memo = last_codes.shape[0] == codes.shape[0] and last_codes.shape[1] == codes.shape[1]
     for i in range(coff.shape[0] - 1):
         width = coff[i + 1] - coff[i]
         n = ooff[i + 1] - ooff[i]
         for r in range(codes.shape[0]):
+            if memo:
+                same = True
+                for c in range(coff[i], coff[i + 1]):
+                    if codes[r, cols[c]] != last_codes[r, cols[c]]:
+                        same = False
+                        break
+                if same:
+                    ids[i, r] = last_ids[i, r]
+                    continue
             ids[i, r] = _find_flat(tab, toff[i], width, order, ooff[i], n, codes[r], cols,
                                    coff[i])
 

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import _kernels
-from .hgn import HGN, HGNStats, quantise
+from .hgn import HGN, HGNStats, _smallest, quantise
 from .modelfile import ModelFileError, read_model, write_model
 
 __all__ = ["DEFAULT_PARTS", "MODES", "RHGN", "RHGNStats"]
@@ -54,13 +54,14 @@ MODES = ("exact", "nearest", "fallback")
 COMPOSE = ("upper", "mean")
 
 _MISS = object()  # cache sentinel: None is a cached "no prediction"
+_NO_CODES = np.zeros((0, 0), dtype=np.int64)  # no last batch (predict_proba_many's memo)
 
 
 @dataclass(frozen=True)
 class RHGNStats:
     """Size of a trained R-HGN: each part's HGN (in `parts` order) and the upper HGN; tuples:
     rows of the id -> tuple tables (all parts and the upper HGN); bytes: approximate memory of
-    the HGNs and the tables (float64 tuples, int64 counts), excluding the recall cache."""
+    the HGNs and the tables (float64 tuples, integer counts), excluding the recall cache."""
 
     parts: tuple[HGNStats, ...]
     upper: HGNStats
@@ -113,6 +114,7 @@ class RHGN:
         self._upper_tuples = np.zeros((0, k))
         self._argmax: list[np.ndarray] = []  # per part: id -> most probable label index
         self._flat_argmax = np.zeros(0, dtype=np.int64)
+        self._flat_tuples = np.zeros((0, k))
         self._weights = np.ones(k)          # label weights of the tuples (fit's ``balance``)
         self._fitted = False
         self._cache: dict[bytes, np.ndarray | None] = {}
@@ -197,11 +199,11 @@ class RHGN:
             codes = quantise(x[:, self._slices[i]] if self._slices[i] else x[:, list(part)])
             ids = self._hgns[i]._store_codes(codes)
             part_ids.append(ids)
-            self._counts[i] = _count(ids, y, len(self._hgns[i]), k, g, cap)
+            self._counts[i] = _smallest(_count(ids, y, len(self._hgns[i]), k, g, cap))
         upper = np.stack([np.argmax(c * self._weights, axis=1)[ids]
                           for c, ids in zip(self._counts, part_ids)], axis=1)
         uid = self._upper._store_codes(upper)
-        self._upper_counts = _count(uid, y, len(self._upper), k, g, cap)
+        self._upper_counts = _smallest(_count(uid, y, len(self._upper), k, g, cap))
         self._finish()
         return self
 
@@ -272,12 +274,19 @@ class RHGN:
         self._remember(key, result)
         return result
 
-    def predict_proba_many(self, patterns: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    def predict_proba_many(self, patterns: ArrayLike,
+                           memo: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Tuples for (n, n_components) patterns: (proba (n, k) float64, failed (n,) bool).
 
         failed[i] is True where there is no prediction; those rows of proba are NaN. Each part
         HGN recalls the batch in one call (exact: a binary search per row), then the upper HGN
         the rows whose parts all recalled. Equal, row for row, to `predict_proba`.
+
+        memo: a dict the caller keeps for a stream of batches (one per simulation, say; start
+        it empty). It holds the last batch's codes and part ids, and a part of row i equal to
+        the same part of row i of the last batch is not recalled again: agents whose
+        observation barely changes from one step to the next cost a comparison instead of a
+        search. Results are the same with or without it.
         """
         x = np.asarray(patterns, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self._width:
@@ -288,9 +297,10 @@ class RHGN:
         codes = np.empty(x.shape, dtype=np.int64)
         if not _kernels.quantise_rows(x, codes):
             quantise(x)  # raises, naming the value
-        return self._predict_codes(codes)
+        return self._predict_codes(codes, memo)
 
-    def _predict_codes(self, codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _predict_codes(self, codes: np.ndarray,
+                       memo: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
         """`predict_proba_many` on integer codes (n, n_components) int64 (no cache).
 
         Exact mode recalls every part of every row in one compiled call; the tuples are then
@@ -299,19 +309,32 @@ class RHGN:
         """
         n, k = len(codes), len(self._labels)
         ids = np.empty((len(self._parts), n), dtype=np.int64)
+        last = memo.get("codes", _NO_CODES) if memo is not None else _NO_CODES
+        last_ids = memo.get("ids", _NO_CODES) if memo is not None else _NO_CODES
+        if last.shape != codes.shape or last_ids.shape != ids.shape:
+            last, last_ids = _NO_CODES, _NO_CODES
         if self._mode == "exact":
             _kernels.exact_ids(codes, self._cols, self._coff, self._flat_table, self._toff,
-                               self._flat_order, self._ooff, ids)
+                               self._flat_order, self._ooff, last, last_ids, ids)
         else:
             for i, (hgn, part, sl) in enumerate(zip(self._hgns, self._parts, self._slices)):
                 sub = codes[:, sl] if sl is not None else codes[:, list(part)]
+                rows = np.arange(n)
+                if last is not _NO_CODES:  # parts unchanged since the last batch keep their id
+                    ids[i] = last_ids[i]
+                    rows = np.flatnonzero((sub != (last[:, sl] if sl is not None
+                                                   else last[:, list(part)])).any(axis=1))
+                sub = sub[rows]
                 if self._mode == "nearest":
-                    ids[i] = hgn._recall_nearest_codes_many(sub)[0]
+                    ids[i, rows] = hgn._recall_nearest_codes_many(sub)[0]
                 else:
-                    ids[i] = hgn._recall_codes_many(sub)
-                    miss = np.flatnonzero(ids[i] < 0)
+                    got = hgn._recall_codes_many(sub)
+                    miss = np.flatnonzero(got < 0)
                     if len(miss):
-                        ids[i, miss] = hgn._recall_nearest_codes_many(sub[miss])[0]
+                        got[miss] = hgn._recall_nearest_codes_many(sub[miss])[0]
+                    ids[i, rows] = got
+        if memo is not None:
+            memo["codes"], memo["ids"] = codes, ids
         proba = np.empty((n, k))
         failed = np.empty(n, dtype=np.bool_)
         _kernels.compose(ids, self._ooff, self._flat_tuples, self._flat_argmax,
@@ -338,7 +361,8 @@ class RHGN:
         upper = self._upper.stats()
         tables = self._counts + [self._upper_counts]
         rows = sum(len(c) for c in tables)
-        size = sum(p.bytes for p in parts) + upper.bytes + sum(2 * c.nbytes for c in tables)
+        size = sum(p.bytes for p in parts) + upper.bytes + sum(c.nbytes for c in tables)
+        size += self._flat_tuples.nbytes + self._upper_tuples.nbytes
         size += self._flat_argmax.nbytes
         return RHGNStats(parts, upper, rows, size)
 
@@ -427,7 +451,7 @@ class RHGN:
                 raise ModelFileError(f"{name}: {prefix}_patterns: repeated patterns")
             assert (ids == np.arange(len(patterns))).all()
             hgn._table()  # the compact table now, before the next file array is stored
-            counts.append(count.astype(np.int64))
+            counts.append(_smallest(count))
         model._counts = counts[:-1]
         model._upper_counts = counts[-1]
         model._finish()

@@ -184,3 +184,28 @@ def test_batched_prediction_equals_the_part_by_part_one_to_the_bit(rows, queries
         assert f == (want is None)
         if want is not None:
             assert p.tobytes() == np.asarray(want).tobytes()
+
+
+@given(st.lists(st.lists(st.integers(0, 2), min_size=7, max_size=7), min_size=1, max_size=40),
+       st.lists(st.lists(st.lists(st.integers(0, 3), min_size=7, max_size=7), min_size=3,
+                         max_size=3), min_size=1, max_size=8),
+       st.sampled_from(["exact", "nearest", "fallback"]))
+@settings(max_examples=60, deadline=None)
+def test_the_memo_of_the_last_batch_changes_no_prediction(rows, batches, mode):
+    """A stream of batches through one memo (rows that repeat, change in one part or change
+    wholly, a batch of another size) predicts what each batch alone predicts."""
+    parts = [[0, 1, 2], [3, 4], [5, 6]]
+    x = np.array(rows, dtype=float)
+    model = RHGN(list("ab"), parts=parts, mode=mode)
+    model.fit(x, [("a", "b")[i % 2] for i in range(len(x))])
+    memo: dict = {}
+    stream = []
+    for batch in batches:
+        q = np.array(batch, dtype=float)
+        one = q.copy()
+        one[0, 3] += 0.1  # part 1 of row 0 changes, the rest repeats
+        stream += [q, q, one]
+    for q in stream + [x[:2]]:
+        a, fa = model.predict_proba_many(q, memo)
+        b, fb = model.predict_proba_many(q)
+        assert a.tobytes() == b.tobytes() and fa.tolist() == fb.tolist()
