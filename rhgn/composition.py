@@ -224,8 +224,9 @@ class RHGN:
         flat = flat.astype(np.result_type(*tables), copy=False)
         self._flat_table = flat
         self._flat_order = np.concatenate([h._order for h in self._hgns])
-        self._flat_tuples = _normalise(np.concatenate([c * w for c in self._counts]))
-        self._flat_argmax = np.concatenate([np.argmax(c * w, axis=1) for c in self._counts])
+        weighted = np.concatenate(self._counts) * w
+        self._flat_argmax = np.argmax(weighted, axis=1)
+        self._flat_tuples = _normalise(weighted, in_place=True)
         self._tuples, self._argmax = [], []
         for i, h in enumerate(self._hgns):
             a, b = self._ooff[i], self._ooff[i + 1]
@@ -400,7 +401,7 @@ class RHGN:
         Raises ModelFileError (one line naming the file and the problem) for a file that is
         missing, truncated, altered, of another format version, or inconsistent.
         """
-        header, arrays = read_model(path)
+        header, arrays = read_model(path, widen=False)
         name = os.fspath(path)
         try:
             model = cls(header["labels"], header["parts"], header["mode"] if mode is None else mode,
@@ -476,9 +477,14 @@ def _offsets(lengths: Sequence[int]) -> np.ndarray:
     return np.cumsum([0, *lengths]).astype(np.int64)
 
 
-def _normalise(counts: np.ndarray) -> np.ndarray:
-    """Rows of counts divided by their sums, read-only (n, k) float64. The ids are dense
-    0 .. n-1, so this array is the id -> tuple hash table (a perfect hash)."""
+def _normalise(counts: np.ndarray, in_place: bool = False) -> np.ndarray:
+    """Rows of counts divided by their sums, read-only (n, k) float64 (in_place: counts is
+    float64 and becomes the result). The ids are dense 0 .. n-1, so this array is the
+    id -> tuple hash table (a perfect hash)."""
+    if in_place:
+        counts /= counts.sum(axis=1, keepdims=True)
+        counts.flags.writeable = False
+        return counts
     tuples = counts / counts.sum(axis=1, keepdims=True)
     tuples.flags.writeable = False
     return tuples

@@ -175,8 +175,11 @@ class HGN:
         return self._store_codes(quantise(self._check_rows(patterns)))
 
     def _store_codes(self, codes: np.ndarray) -> np.ndarray:
-        """`store_many` on integer codes (m, S) int64."""
-        codes = np.ascontiguousarray(codes, dtype=np.int64)
+        """`store_many` on integer codes (m, S), any signed integer dtype (not kept: the table
+        is a copy)."""
+        codes = np.ascontiguousarray(codes)
+        if codes.dtype.kind != "i":
+            codes = codes.astype(np.int64)
         if len(codes) == 0:
             return np.empty(0, dtype=np.int64)
         rows, inverse, _ = _unique_rows(codes)
@@ -185,7 +188,7 @@ class HGN:
         if len(new):
             n_old = self._n_patterns
             total = n_old + len(new)
-            fresh = rows[new]
+            fresh = rows if len(new) == len(rows) else rows[new]
             if total >= _LIMIT:  # below it no column can reach the limit: check (and raise)
                 _Graph(self._padded(np.concatenate([self._table(), fresh])))
             ids[new] = np.arange(n_old, total)
@@ -197,6 +200,7 @@ class HGN:
             self._n_patterns = total
             self._pattern_table = None
             self._graph = None
+            self._table()  # one compact copy now; the batch's arrays go
         return ids[inverse]
 
     # -- recall -----------------------------------------------------------------------------
@@ -431,19 +435,22 @@ def _smallest(a: np.ndarray) -> np.ndarray:
 
 
 def _unique_rows(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Distinct rows of (m, k) int64 in first-occurrence order.
+    """Distinct rows of (m, k) integers in first-occurrence order.
 
-    Returns (rows (u, k), inverse (m,) with codes == rows[inverse], first (u,) row indices).
-    Sorting rows as opaque bytes is about four times faster than numpy's unique(axis=0).
+    Returns (rows (u, k), inverse (m,) with codes == rows[inverse], first (u,) row indices);
+    rows is `codes` itself when its rows are distinct. Sorting rows as opaque bytes is about
+    four times faster than numpy's unique(axis=0).
     """
-    codes = np.ascontiguousarray(codes, dtype=np.int64)
+    codes = np.ascontiguousarray(codes)
     m, k = codes.shape
     if m == 0:
         return codes, np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
     if k == 0:
         return codes[:1], np.zeros(m, dtype=np.int64), np.zeros(1, dtype=np.int64)
-    view = codes.view(np.dtype((np.void, 8 * k))).ravel()
+    view = codes.view(np.dtype((np.void, codes.itemsize * k))).ravel()
     _, first, inverse = np.unique(view, return_index=True, return_inverse=True)
+    if len(first) == m:  # all distinct: inverse is the rank of each row's bytes
+        return codes, np.arange(m), np.arange(m)
     order = np.argsort(first, kind="stable")
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))

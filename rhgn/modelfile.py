@@ -9,7 +9,7 @@ whose other members are integer arrays. The header holds
 The digest covers the header without it (canonical JSON) and every array's name, dtype, shape
 and bytes, so any change to the file after writing is caught; the zip's own CRCs catch damaged
 members and a missing central directory catches truncation. Arrays are written in the smallest
-integer dtype that holds them and read back as int64.
+integer dtype that holds them and read back as int64 (or as written, on request).
 """
 
 from __future__ import annotations
@@ -62,8 +62,10 @@ def write_model(path: str | os.PathLike, fields: Mapping[str, Any],
             os.remove(tmp)
 
 
-def read_model(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """Read and check a model file: (header fields, arrays as int64).
+def read_model(path: str | os.PathLike,
+               widen: bool = True) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Read and check a model file: (header fields, arrays as int64; widen=False: in the
+    signed dtype each was written in, a quarter of the memory for most).
 
     Checks, in order: readable zip archive; JSON header; format and version; the array list
     matches the header (names, dtypes, shapes); digest. Raises ModelFileError otherwise.
@@ -107,6 +109,9 @@ def read_model(path: str | os.PathLike) -> tuple[dict[str, Any], dict[str, np.nd
     if _digest(header, arrays) != stored:
         raise ModelFileError(f"{name}: checksum mismatch (the file was altered after writing)")
     fields = {k: v for k, v in header.items() if k not in ("format", "version", "arrays")}
+    if not widen:
+        return fields, {key: a if a.dtype.kind == "i" else a.astype(np.int64)
+                        for key, a in arrays.items()}
     return fields, {key: a.astype(np.int64) for key, a in arrays.items()}
 
 
