@@ -1,0 +1,66 @@
+"""The composition's count tables and argument checks: pattern-id x label counts, their
+normalisation into probability tuples, part offsets, and the label and part rules."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__: list[str] = []   # helpers of rhgn.composition
+
+Label = str
+
+
+def _count(ids: np.ndarray, labels: np.ndarray, n_ids: int, k: int,
+           groups: np.ndarray | None = None, cap: int = 1) -> np.ndarray:
+    """Label counts per id: (n_ids, k) int64; with ``groups``, each (group, id, label) at most
+    ``cap`` times."""
+    key = ids.astype(np.int64) * k + labels
+    if groups is None:
+        return np.bincount(key, minlength=n_ids * k).reshape(n_ids, k)
+    # Distinct (group, key) pairs and how often each occurs, capped.
+    pairs, times = np.unique(np.stack([groups.astype(np.int64), key], axis=1), axis=0,
+                             return_counts=True)
+    return np.bincount(pairs[:, 1], weights=np.minimum(times, cap),
+                       minlength=n_ids * k).astype(np.int64).reshape(n_ids, k)
+
+
+def _offsets(lengths: Sequence[int]) -> np.ndarray:
+    return np.cumsum([0, *lengths]).astype(np.int64)
+
+
+def _normalise(counts: np.ndarray, in_place: bool = False) -> np.ndarray:
+    """Rows of counts divided by their sums, read-only (n, k) float64 (in_place: counts is
+    float64 and becomes the result). The ids are dense 0 .. n-1, so this array is the
+    id -> tuple hash table (a perfect hash)."""
+    if in_place:
+        counts /= counts.sum(axis=1, keepdims=True)
+        counts.flags.writeable = False
+        return counts
+    tuples = counts / counts.sum(axis=1, keepdims=True)
+    tuples.flags.writeable = False
+    return tuples
+
+
+def _check_labels(labels: Sequence[Label]) -> tuple[Label, ...]:
+    if isinstance(labels, str):
+        raise ValueError(f"labels {labels!r} must be a sequence of label names, not one string")
+    out = tuple(labels)
+    if not out or not all(isinstance(name, str) and name for name in out):
+        raise ValueError(f"labels {list(out)!r} must be one or more non-empty strings")
+    if len(set(out)) != len(out):
+        raise ValueError(f"labels {list(out)!r} must be distinct")
+    return out
+
+
+def _check_parts(parts: Sequence[Sequence[int]]) -> tuple[tuple[int, ...], ...]:
+    out = tuple(tuple(int(i) for i in p) for p in parts)
+    if not out:
+        raise ValueError("parts must hold at least one part")
+    for n, p in enumerate(out):
+        if not p or min(p) < 0 or len(set(p)) != len(p):
+            raise ValueError(f"parts[{n}] {list(p)} must be distinct component indices >= 0")
+        if any(int(i) != i for i in parts[n]):
+            raise ValueError(f"parts[{n}] must hold integers")
+    return out
