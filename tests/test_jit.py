@@ -30,3 +30,13 @@ def test_the_stamp_lives_beside_the_kernel_cache_and_names_the_sources() -> None
         pytest.skip("numba caching is disabled in this environment (no cache directory)")
     assert str(stamp.parent) == str(kernels.move_agents._cache._cache_path)
     assert stamp.name == f"desim-compiled-{source_digest()[:12]}"
+
+
+def test_the_compile_time_is_logged(tmp_path, monkeypatch, caplog) -> None:
+    """`desim -v` shows compile times: the jit logger reports the seconds at INFO."""
+    monkeypatch.setattr(jit, "compiled_stamp", lambda: tmp_path / "stamp")
+    monkeypatch.setattr(jit, "WARM_UP", (("env-2.2", "mb1"),))
+    with caplog.at_level("INFO", logger="desim.core.jit"):
+        jit.ensure_compiled(io.StringIO())
+    assert any(r.name == "desim.core.jit" and "kernels compiled in" in r.getMessage()
+               for r in caplog.records)

@@ -11,6 +11,7 @@ so that later runs neither compile nor print.
 
 from __future__ import annotations
 
+import logging
 import sys
 import time
 from pathlib import Path
@@ -53,8 +54,10 @@ def ensure_compiled(stream: TextIO | None = None) -> bool:
     for env, controller in WARM_UP:
         scenario = load_scenario(resolve(env, ("designed",)))
         Simulation(scenario, controller, 0, steps=WARM_UP_STEPS, early_stop=False).run()
+    seconds = time.perf_counter() - t0
+    logging.getLogger("desim.core.jit").info("kernels compiled in %.1f s (stamp %s)", seconds, stamp)
     try:
-        stamp.write_text(f"{time.perf_counter() - t0:.1f} s\n")
+        stamp.write_text(f"{seconds:.1f} s\n")
     except OSError:
         pass   # a read-only cache: numba falls back to its own; the line shows again next time
     return True
