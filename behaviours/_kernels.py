@@ -9,7 +9,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ['mb2_steer', 'mb3_avoid', 'mb3_step', 'separation', 'spacing_targets']
+__all__ = ['mb2_steer', 'mb3_avoid', 'mb3_step', 'repel_walls', 'separation', 'spacing_targets']
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -219,4 +219,36 @@ def separation(v, pos, nbr_dist, agents, A, separation_m, max_speed):
                 sy += (pos[a, 1] - pos[j, 1]) * w
         out[i, 0] = v[i, 0] + max_speed * sx
         out[i, 1] = v[i, 1] + max_speed * sy
+    return out
+
+
+@_jit
+def repel_walls(v, wall_dist, wall_dir, agents, wall_gain, max_speed, lidar_range):
+    """MB-1's (and MB-3's) wall repulsion added to v (k, 2): push away from the closest wall in
+    LIDAR range with strength gain · max_speed · (1 − d / range), minus any component of the
+    push against v's direction, so walls bend a path but never stop it. Agents with no wall in
+    range keep v exactly."""
+    k = agents.shape[0]
+    out = v.copy()
+    g = wall_gain * max_speed
+    for i in range(k):
+        a = agents[i]
+        wd = wall_dist[a]
+        if not math.isfinite(wd):
+            continue
+        s = g * (1.0 - wd / lidar_range)
+        rx = -wall_dir[a, 0] * s
+        ry = -wall_dir[a, 1] * s
+        speed = math.sqrt(v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
+        if speed > 1e-9:
+            m = max(speed, 1e-12)
+            ux = v[i, 0] / m
+            uy = v[i, 1] / m
+        else:
+            ux = 0.0
+            uy = 0.0
+        along = rx * ux + ry * uy
+        back = min(along, 0.0)
+        out[i, 0] = v[i, 0] + (rx - back * ux)
+        out[i, 1] = v[i, 1] + (ry - back * uy)
     return out

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from behaviours._kernels import separation, spacing_targets
+from behaviours._kernels import repel_walls, separation, spacing_targets
 from desim.sensing.observation import Observation
 
 __all__ = ["SpacingParams", "spacing_velocity", "wall_repulsion", "toward"]
@@ -74,15 +74,9 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
 def wall_repulsion(obs: Observation, agents: np.ndarray, v: np.ndarray,
                    params: SpacingParams) -> np.ndarray:
     """Add repulsion from the closest wall in LIDAR range, never opposing the spacing velocity
-    ``v`` (its component against ``v`` is dropped), so walls bend the path but never stop it."""
-    wd = obs.wall_dist[agents]
-    near = np.isfinite(wd)
-    if not near.any():
-        return v
-    strength = np.where(near, params.wall_gain * obs.max_speed * (1.0 - wd / obs.lidar_range), 0.0)
-    rep = -obs.wall_dir[agents] * strength[:, None]
-    speed = np.linalg.norm(v, axis=1, keepdims=True)
-    u = np.where(speed > 1e-9, v / np.maximum(speed, 1e-12), 0.0)
-    along = np.sum(rep * u, axis=1, keepdims=True)
-    rep = rep - np.minimum(along, 0.0) * u
-    return v + rep
+    ``v`` (its component against ``v`` is dropped), so walls bend the path but never stop it.
+    Compiled per agent (`behaviours._kernels.repel_walls`)."""
+    return repel_walls(np.ascontiguousarray(v, float), np.ascontiguousarray(obs.wall_dist, float),
+                       np.ascontiguousarray(obs.wall_dir, float),
+                       np.ascontiguousarray(agents, np.int64), float(params.wall_gain),
+                       float(obs.max_speed), float(obs.lidar_range))

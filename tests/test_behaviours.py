@@ -320,3 +320,29 @@ def test_separation_kernel_equals_the_array_formulation_bit_for_bit():
         diff = pos[agents][:, None, :] - pos[None, :A, :]
         expected = v + 1.3 * np.sum(diff * w[:, :, None], axis=1)
         assert np.array_equal(separation(v, pos, nbr_dist, agents, A, sep, 1.3), expected)
+
+
+def test_wall_repulsion_kernel_equals_the_array_formulation_bit_for_bit():
+    """behaviours._kernels.repel_walls against the array form it replaced, with agents near a
+    wall, with none in range, and at rest."""
+    from behaviours._kernels import repel_walls
+
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        A = int(rng.integers(1, 40))
+        agents = np.sort(rng.choice(A, int(rng.integers(1, A + 1)), replace=False)).astype(np.int64)
+        wd = np.where(rng.random(A) < 0.6, rng.uniform(0, 6, A), np.inf)
+        ang = rng.uniform(0, 2 * np.pi, A)
+        wdir = np.where(np.isfinite(wd)[:, None], np.column_stack([np.cos(ang), np.sin(ang)]), 0.0)
+        v = rng.normal(size=(len(agents), 2)) * (rng.random((len(agents), 1)) < 0.8)
+        gain, lidar = float(rng.uniform(0.1, 2)), 6.0
+        w = wd[agents]
+        near = np.isfinite(w)
+        expected = v
+        if near.any():
+            rep = -wdir[agents] * np.where(near, gain * 1.0 * (1.0 - w / lidar), 0.0)[:, None]
+            speed = np.linalg.norm(v, axis=1, keepdims=True)
+            u = np.where(speed > 1e-9, v / np.maximum(speed, 1e-12), 0.0)
+            along = np.sum(rep * u, axis=1, keepdims=True)
+            expected = v + (rep - np.minimum(along, 0.0) * u)
+        assert np.array_equal(repel_walls(v, wd, wdir, agents, gain, 1.0, lidar), expected)
