@@ -2,6 +2,10 @@
 
 Prints figures; asserts nothing. Usage: python benchmarks/rhgn_speed.py [--quick] [--seed N]
 
+The "against the layer walk" section measures, in this process, the recall this package used
+before its compiled one (a walk up the layers through one Python dict per GN position, one
+pattern at a time) on the same stored patterns, and prints both with their ratio.
+
 Data: 49-component observations shaped like DESIGN 4.9, from agents that hold relay positions
 for long spells (mean 1,000 steps) and move between them (mean 50 steps), as a converged swarm
 does. Small counts and flags change now and then; while an agent moves its distances drift
@@ -221,6 +225,92 @@ def speed(n_train: int, n_recall: int, seed: int) -> None:
           f"{near_us:.0f} us per uncached pattern")
 
 
+class DictWalk:
+    """Exact recall as rhgn did it before the compiled binary search: per column a dict from
+    value to GN slot, per GN position a dict from packed entry key to node, walked layer by layer
+    one pattern at a time (tests/test_rhgn_kernels.py holds the same walk as the reference)."""
+
+    def __init__(self, size: int) -> None:
+        self.width = size + (1 - size % 2)
+        self.pad = [0] * (self.width - size)
+        self.gates = [{} for _ in range(self.width)]
+        self.tables = [[{} for _ in range(self.width - 2 * layer)]
+                       for layer in range((self.width + 1) // 2)]
+
+    @staticmethod
+    def _key(layer, j, prev, m):
+        lo, mid, hi = (j - 1, j, j + 1) if layer == 0 else (j, j + 1, j + 2)
+        return (((prev[lo] if j > 0 else 0) << 42) | (prev[mid] << 21)
+                | (prev[hi] if j < m - 1 else 0))
+
+    def store(self, q: list[int]) -> int:
+        prev = [g.setdefault(v, len(g)) for g, v in zip(self.gates, q + self.pad)]
+        for layer, tabs in enumerate(self.tables):
+            prev = [t.setdefault(self._key(layer, j, prev, len(tabs)), len(t))
+                    for j, t in enumerate(tabs)]
+        return prev[0]
+
+    def recall(self, q: list[int]) -> int:
+        prev = [g.get(v) for g, v in zip(self.gates, q + self.pad)]
+        if None in prev:
+            return -1
+        for layer, tabs in enumerate(self.tables):
+            prev = [t.get(self._key(layer, j, prev, len(tabs))) for j, t in enumerate(tabs)]
+            if None in prev:
+                return -1
+        return prev[0]
+
+
+def versus_walk(x: np.ndarray, xr: np.ndarray, n_store: int) -> None:
+    """The compiled exact recall against the dict walk, both holding the first `n_store`
+    distinct training patterns of each part, on the recall observations."""
+    print(f"\nagainst the layer walk (the recall before the compiled one), up to {n_store:,} "
+          f"distinct patterns stored per part, exact recall of {len(xr):,} observations' parts:")
+    print(f"  {'part':8s} {'stored':>7s} {'walk us':>8s} {'batch of 8 us':>13s} {'ratio':>6s} "
+          f"{'one batch us':>12s} {'ratio':>6s} {'walk MB':>8s} {'table MB':>8s} "
+          f"{'walk build s':>12s} {'build s':>8s}")
+    for name, part in zip(("network", "packets", "distance"), rhgn.DEFAULT_PARTS):
+        codes = rhgn.quantise(distinct_rows(x[:, list(part)]))[:n_store]
+        queries = rhgn.quantise(xr[:, list(part)])
+        before = rss_mb()
+        t = time.perf_counter()
+        walk = DictWalk(len(part))
+        for row in codes.tolist():
+            walk.store(row)
+        walk_build = time.perf_counter() - t
+        walk_mb = rss_mb() - before
+        t = time.perf_counter()
+        hgn = rhgn.HGN(len(part))
+        hgn.store_many(codes / 10)
+        build = time.perf_counter() - t
+        table_mb = (hgn._table().nbytes + hgn._order.nbytes) / 2**20
+        rows = queries.tolist()
+        t = time.perf_counter()
+        want = np.array([walk.recall(q) for q in rows])
+        walk_us = (time.perf_counter() - t) / len(rows) * 1e6
+        hgn._recall_codes_many(queries)  # compiled (or read from the cache) before timing
+
+        def best(batch: int) -> tuple[float, np.ndarray]:
+            times = []
+            for _ in range(3):
+                t = time.perf_counter()
+                got = np.concatenate([hgn._recall_codes_many(queries[i: i + batch])
+                                      for i in range(0, len(queries), batch)])
+                times.append((time.perf_counter() - t) / len(rows) * 1e6)
+            return min(times), got
+
+        batch8_us, got8 = best(8)
+        batch_us, got = best(len(queries))
+        assert (got == want).all() and (got8 == want).all()
+        print(f"  {name:8s} {len(codes):7,d} {walk_us:8.2f} {batch8_us:13.2f} {walk_us / batch8_us:5.0f}x "
+              f"{batch_us:12.3f} {walk_us / batch_us:5.0f}x {walk_mb:8.0f} {table_mb:8.1f} "
+              f"{walk_build:12.1f} {build:8.2f}")
+        del walk
+    print("  (walk: one pattern per call, once; compiled: best of 3, in batches of 8 rows (a "
+          "swarm's step) and in one batch. walk MB: RSS growth while the dicts were built; table "
+          "MB: the compiled recall's pattern table and order. Both found the same ids.)")
+
+
 def perturb(proto: np.ndarray, m: int, columns: list[tuple[np.ndarray, np.ndarray]],
             rng: np.random.Generator) -> np.ndarray:
     """A copy of `proto` with m components replaced by another value of that component, drawn
@@ -290,6 +380,9 @@ def main() -> None:
     args = parser.parse_args()
     n_train, n_recall = (100_000, 40_000) if args.quick else (1_000_000, 400_000)
     speed(n_train, n_recall, args.seed)
+    x, _ = observations(n_train // 4, args.seed)
+    xr, _ = observations(n_recall // 4, args.seed + 1)
+    versus_walk(x, xr, 20_000 if args.quick else 100_000)
     distortion(10 if args.quick else 50, 4 if args.quick else 10, args.seed)
 
 
