@@ -86,3 +86,13 @@ def test_the_private_import_check_finds_one() -> None:
         assert _private_imports(scratch) == ["line 1: from radio._kernels import capture"]
     finally:
         scratch.unlink()
+
+
+def test_pyproject_installs_every_package() -> None:
+    """A non-editable install gets every sub-package: pyproject's explicit list names them all."""
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {_dotted(p) for pkg in PACKAGES for p in (ROOT / pkg).rglob("__init__.py")
+             if "__pycache__" not in p.parts}
+    assert found <= listed, sorted(found - listed)
