@@ -3,6 +3,7 @@ peak memory of each run, each in a fresh process (the worst case users pay, not 
 
     python benchmarks/designed_matrix.py                  # 50,000 steps, early stop off
     python benchmarks/designed_matrix.py --steps 10000    # a quicker look
+    python benchmarks/designed_matrix.py --docs docs/performance.md   # and write the table there
 
 The baseline is measured in the same child process as its run: 8 SimPy processes × the same
 steps of unit timeouts. Peak RSS is the child's own (`resource.getrusage`), so it includes the
@@ -43,6 +44,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=50_000)
     ap.add_argument("--envs", nargs="+", default=ENVS)
     ap.add_argument("--controllers", nargs="+", default=CONTROLLERS)
+    ap.add_argument("--docs", metavar="FILE",
+                    help="also write the table between the designed-matrix markers of FILE")
     args = ap.parse_args()
     rows = {}
     print(f"{'env':8} {'ctl':5} {'seconds':>8} {'ratio':>6} {'peak MB':>8}")
@@ -66,6 +69,37 @@ def main() -> None:
     worst = max(rows.items(), key=lambda kv: kv[1]["seconds"])
     print(f"\nworst: {worst[0][0]} {worst[0][1]} {worst[1]['seconds']:.2f} s "
           f"(ratio {worst[1]['seconds'] / worst[1]['baseline']:.1f}), steps {args.steps}")
+    if args.docs:
+        write_docs(Path(args.docs), rows, args.steps)
+
+
+START, END = "<!-- designed-matrix:start -->", "<!-- designed-matrix:end -->"
+
+
+def write_docs(path: Path, rows: dict, steps: int) -> None:
+    """Replace the text between the markers of ``path`` with this run's table."""
+    envs = sorted({e for e, _ in rows})
+    ctls = [c for c in CONTROLLERS if any((e, c) in rows for e in envs)]
+    head = "| env | " + " | ".join(ctls) + " | R-HGN ÷ MB mean |"
+    lines = [f"{steps:,} steps, early stop off; seconds (ratio to the bare SimPy loop, peak MB).", "",
+             head, "|" + "---|" * (len(ctls) + 2)]
+    for e in envs:
+        cells = []
+        for c in ctls:
+            r = rows.get((e, c))
+            cells.append("" if r is None else
+                         f"{r['seconds']:.2f} ({r['seconds'] / r['baseline']:.0f}, {r['rss_mb']:.0f})")
+        mbs = [rows[(e, c)]["seconds"] for c in ("mb1", "mb2", "mb3") if (e, c) in rows]
+        over = (f"×{rows[(e, 'rhgn')]['seconds'] / (sum(mbs) / len(mbs)):.2f}"
+                if mbs and (e, "rhgn") in rows else "")
+        lines.append(f"| {e} | " + " | ".join(cells) + f" | {over} |")
+    text = path.read_text()
+    if START not in text or END not in text:
+        raise SystemExit(f"{path}: no {START} ... {END} section to write")
+    before, rest = text.split(START, 1)
+    _, after = rest.split(END, 1)
+    path.write_text(before + START + "\n" + "\n".join(lines) + "\n" + END + after)
+    print(f"{path}: table written")
 
 
 if __name__ == "__main__":
