@@ -48,7 +48,8 @@ def hear(sim: Simulation, rec: radio.Reception | None) -> None:
 
     Per agent compiled (`desim.core.kernels.hearing`): sums run in transmission order as
     numpy's column sum does; the dB conversions stay numpy ufuncs. ``rec`` None: nothing
-    was transmitted (the noise is the floor and the jammers')."""
+    was transmitted (the noise is the floor and the jammers'); a silent step after a silent step
+    over the same floor and jammers keeps the arrays it made (they depend on nothing else)."""
     A = sim.A
     # With no jammer active the noise is the floor wherever the agents are.
     key = (sim.channel.generation if sim._jamming else None, sim._jam_key)
@@ -57,7 +58,12 @@ def hear(sim: Simulation, rec: radio.Reception | None) -> None:
         sim._base_mw = 10.0 ** (noise_dbm[:A] / 10.0)
         sim._base_key = key
     if rec is None:
+        if sim._silent_key == key:
+            return   # silence again over the same floor and jammers: nothing heard changes
+        sim._silent_key = key
         rec = sim._silence
+    else:
+        sim._silent_key = None
     levels, sim.loud_dir, positive = core_kernels.hearing(
         rec.rx_mw, np.asarray(rec.senders, np.int64), np.asarray(rec.captured, np.int64),
         sim._base_mw, sim._floor_mw, np.ascontiguousarray(sim.positions), A)

@@ -152,6 +152,7 @@ class Simulation:
         self._pos_version = 0
         self._geom_key = None
         self._base_key = None          # (channel generation or None, jammers) of _base_mw
+        self._silent_key = None        # _base_key of the silence the noise arrays now hold
         # Sensed with no walls: distance inf, direction (0, 0); with no jammer active: power
         # -inf, direction (0, 0) (shared, read-only).
         self._no_walls = (np.full(A, np.inf), np.zeros((A, 2)))

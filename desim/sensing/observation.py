@@ -154,6 +154,9 @@ class Observation:
         its own buffer. The next hop depends only on the destination, so at most one next-hop
         search is made per destination whatever the buffer holds (compiled,
         `desim.net.kernels.greedy_forward`)."""
+        agents = np.ascontiguousarray(agents, np.int64)
+        if not (np.asarray(self.head)[agents] >= 0).any():   # nobody holds a packet: -1 for all
+            return np.full(len(agents), -1, np.int64), np.full(len(agents), -1, np.int64)
         table = self.queued                       # the kernel's Traffic.queued
         queued = (table(depth) if table is not None
                   else _queued_table(self.queues, self.n_agents, depth))
