@@ -8,18 +8,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
+from test_sweep import TINY
 
 from desim.cli import main
 
-ENV = {
-    "name": "q", "steps": 3000,
-    "arena": {"width": 80, "height": 40},
-    "swarm": {"size": 2, "start": {"center": [30, 20], "radius": 3}},
-    "nodes": [{"id": "source", "position": [10, 20]}, {"id": "sink", "position": [50, 20]}],
-    "jammers": [{"id": "j1", "position": [30, 32], "power_dbm": 0}],
-    "stages": [{"packets": 5, "traffic": {"source": {"out": 100}, "sink": {"in": 100}},
-                "jammers_active": ["j1"]}],
-}
+ENV = {**TINY, "name": "q", "steps": 3000}   # test_sweep's tiny jammed pair, longer
 
 
 def test_steps_override_changes_run_ids_and_is_reported(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

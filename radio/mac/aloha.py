@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from radio.mac.base import Contention, Intent
+from radio.mac.base import Contention, Intent, start_together
 
 __all__ = ["SlottedAloha", "aloha_from"]
 
@@ -32,11 +32,7 @@ class SlottedAloha:
             return []
         go = self._rng.random(len(intents)) < self.p if self.p < 1.0 else np.ones(len(intents), bool)
         started = [it for it, ok in zip(intents, go) if ok]
-        if started:
-            yield 0
-        for snd, tgt, _ in started:
-            channel.start(snd, tgt)
-        return started
+        return (yield from start_together(channel, started))
 
 
 def aloha_from(mac: Mapping[str, Any], radio: Mapping[str, Any], *, rng: np.random.Generator,

@@ -21,7 +21,7 @@ from __future__ import annotations
 from collections.abc import Generator
 from typing import Any, Protocol
 
-__all__ = ["Contention", "Intent", "Mac", "contend_now"]
+__all__ = ["Contention", "Intent", "Mac", "contend_now", "start_together"]
 
 Intent = tuple[int, int, int]
 #: What ``Mac.contend`` returns: a generator yielding occupied mini-slots, returning the started.
@@ -50,3 +50,13 @@ def contend_now(mac: Mac, channel: Any, intents: list[Intent], step: int) -> lis
             next(gen)
     except StopIteration as done:
         return list(done.value or [])
+
+
+def start_together(channel: Any, started: list[Intent]) -> Contention:
+    """Start ``started`` all in one mini-slot (slot 0, yielded only if there is any), no carrier
+    sense: the tail of every MAC that picks its senders without sensing (ALOHA, TDMA)."""
+    if started:
+        yield 0
+    for snd, tgt, _ in started:
+        channel.start(snd, tgt)
+    return started

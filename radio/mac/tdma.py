@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from radio.mac.base import Contention, Intent
+from radio.mac.base import Contention, Intent, start_together
 
 __all__ = ["Tdma", "tdma_from"]
 
@@ -30,11 +30,7 @@ class Tdma:
     def contend(self, channel: Any, intents: list[Intent], step: int) -> Contention:
         slot = step % self.frame
         started = [it for it in intents if it[0] % self.frame == slot]
-        if started:
-            yield 0
-        for snd, tgt, _ in started:
-            channel.start(snd, tgt)
-        return started
+        return (yield from start_together(channel, started))
 
 
 def tdma_from(mac: Mapping[str, Any], radio: Mapping[str, Any], *, rng: np.random.Generator,
