@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import zlib
 from typing import Any
 
 import numpy as np
@@ -56,13 +57,19 @@ class FixedController:
 
 
 class RandomController(FixedController):
-    """Rand(MB): one MB drawn for the whole swarm at the start (behaviour stream), kept.
+    """Rand(MB): one MB drawn for the whole swarm at the start, kept.
 
     The draw is uniform over every registered behaviour, in order of behaviour number (with the
-    built-in three, ``integers(0, 3)`` picks MB-1, MB-2 or MB-3; an installed MB-4 joins them)."""
+    built-in three, ``integers(0, 3)`` picks MB-1, MB-2 or MB-3; an installed MB-4 joins them).
+    It comes from a generator seeded by a word of the run's behaviour stream and the CRC-32 of
+    the scenario's name, so scenarios that share their seeds (the generated environments all
+    have scenario seed 0, and a study runs them on the same run seeds) still draw independently,
+    as the paper's Rand(MB) does per environment; the same scenario and seeds draw the same MB."""
 
     def __init__(self, ctx: ControllerContext) -> None:
         numbers = behaviour_numbers()
         order = sorted(numbers)
-        choice = order[int(ctx.rng.integers(0, len(order)))]
+        word = int(ctx.rng.integers(0, 2**63))
+        rng = np.random.default_rng([word, zlib.crc32(ctx.scenario_name.encode())])
+        choice = order[int(rng.integers(0, len(order)))]
         super().__init__(ctx, numbers[choice], name="rand")

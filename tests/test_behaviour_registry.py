@@ -116,3 +116,23 @@ def test_rand_draws_over_every_registered_behaviour(monkeypatch: pytest.MonkeyPa
     monkeypatch.setitem(registry_api._CONTROLLERS, "mb4", lambda ctx: FixedController(ctx, "mb4"))
     result = desim.run(parse_scenario({**data, "steps": 200}, "e.yaml"), "mb4", 0)
     assert result.summary["p_s"] == 0 and (result.traces["agents"]["behaviour"] == 4).all()
+
+
+def test_rand_draws_independently_in_scenarios_that_share_their_seeds() -> None:
+    """Scenarios with the same scenario seed run on the same run seed (the generated
+    environments of a study) no longer all draw one MB: over 300 names the three MBs are
+    drawn uniformly (chi-square with 2 degrees of freedom below 13.8, p = 0.001), and one
+    scenario with one seed always draws the same MB."""
+    from scipy import stats
+
+    data = {**_env("env-2.2"), "steps": 2}
+    picks = []
+    for i in range(300):
+        sc = parse_scenario({**data, "name": f"gen-{i:03d}"}, "e.yaml")
+        picks.append(int(desim.Simulation(sc, "rand", 0).controller.behaviour.number))
+    counts = np.bincount(picks, minlength=4)[1:]
+    assert counts.sum() == 300
+    assert stats.chisquare(counts).statistic < 13.8
+    sc = parse_scenario({**data, "name": "gen-007"}, "e.yaml")
+    again = {int(desim.Simulation(sc, "rand", 0).controller.behaviour.number) for _ in range(3)}
+    assert again == {picks[7]}

@@ -68,6 +68,7 @@ class ControllerContext:
     dt: float = 0.1                   # step length, s
     # the scenario's ``behaviours`` section: {behaviour name: {parameter: value}}
     behaviour_params: dict[str, dict[str, Any]] = field(default_factory=dict)
+    scenario_name: str = ""           # the scenario's ``name`` (Rand(MB) keys its draw on it)
 
 
 @dataclass(frozen=True)

@@ -187,7 +187,8 @@ class Simulation:
             options = sc.rhgn.model_dump() if hasattr(sc.rhgn, "model_dump") else dict(sc.rhgn)
         ctx = ControllerContext(n_agents=A, rng=self.streams.behaviour, options=options,
                                 labels=labels, scenario_dir=scenario_dir, dt=self.dt,
-                                behaviour_params={k: dict(v) for k, v in sc.behaviours.items()})
+                                behaviour_params={k: dict(v) for k, v in sc.behaviours.items()},
+                                scenario_name=str(sc.name))
         self.controller = make_controller(controller, ctx)
 
         # -- outputs ----------------------------------------------------------------------------
