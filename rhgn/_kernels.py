@@ -9,7 +9,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["compose", "exact_ids", "find_rows", "nearest_walk", "quantise_rows"]
+__all__ = ["compose", "exact_ids", "find_rows", "nearest_walk", "quantise_rows", "snap_rows"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -180,6 +180,31 @@ def quantise_rows(x, codes):
                 return False
             codes[r, c] = np.int64(q)
     return True
+
+
+@_jit
+def snap_rows(codes, cols, vals, voff):
+    """In place: codes[r, cols[j]] becomes the value of vals[voff[j]:voff[j+1]] (ascending, not
+    empty) nearest to it; of two equally near, the lower."""
+    for j in range(cols.shape[0]):
+        a, b = voff[j], voff[j + 1]
+        c = cols[j]
+        for r in range(codes.shape[0]):
+            v = codes[r, c]
+            lo, hi = a, b
+            while lo < hi:                 # first index with vals[i] >= v
+                mid = (lo + hi) // 2
+                if vals[mid] < v:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            if lo == b:
+                codes[r, c] = vals[b - 1]
+            elif vals[lo] != v:
+                if lo > a and v - vals[lo - 1] <= vals[lo] - v:
+                    codes[r, c] = vals[lo - 1]
+                else:
+                    codes[r, c] = vals[lo]
 
 
 @_jit

@@ -14,7 +14,11 @@ Modes: "exact" recalls parts the paper's way (any value or entry never stored fa
 "nearest" recalls parts with `HGN.recall_nearest`, which always answers, so a prediction always
 exists; "fallback" recalls each part exactly and only a part whose exact recall fails nearest (a
 stored sub-pattern keeps its exact tuple; an unseen one, such as a source-to-sink distance never
-met in training, still gives the closest stored one's). The upper HGN is recalled exactly in both modes: its components are labels, for which
+met in training, still gives the closest stored one's); "snap" replaces each component's value
+that was never seen in training by the nearest value that component took in training (of two
+equally near, the lower), then recalls every part exactly (a source-to-sink distance of 56 m
+reads as the nearest trained one, a jamming level fainter than any in training as the faintest
+trained one; a pattern whose values were all seen but never together still fails). The upper HGN is recalled exactly in both modes: its components are labels, for which
 "the nearest value" means nothing, and a failed upper recall has a defined fallback.
 
 Recall is a pure function of the pattern once trained. `predict_proba_many` recalls a batch with
@@ -41,7 +45,7 @@ from rhgn.tables import (
 )
 
 from . import _kernels
-from .hgn import HGN, HGNStats, _smallest, quantise
+from .hgn import HGN, QUANTUM, HGNStats, _smallest, quantise
 from .modelfile import ModelFileError, read_model, write_model
 
 __all__ = ["DEFAULT_PARTS", "MODES", "RHGN", "RHGNStats"]
@@ -56,7 +60,7 @@ DEFAULT_PARTS: tuple[tuple[int, ...], ...] = (
 """Parts of the 49-component observation (DESIGN 4.9): network 0-20, packets 21-33, distance
 34-48."""
 
-MODES = ("exact", "nearest", "fallback")
+MODES = ("exact", "nearest", "fallback", "snap")
 #: How the parts' recalls become one prediction: "upper" (the DHGN upper HGN over the parts'
 #: most probable labels, falling back to the mean) or "mean" (the mean of the parts' tuples).
 COMPOSE = ("upper", "mean")
@@ -83,7 +87,7 @@ class RHGN:
     labels: the environment labels, in the order of the tuples' entries (k of them).
     parts: component indices of each part (each non-empty, no repeats); `n_components` is the
         largest index + 1 and every pattern has exactly that many components.
-    mode: "exact", "nearest" or "fallback" (see the module docstring).
+    mode: "exact", "nearest", "fallback" or "snap" (see the module docstring).
     compose: "upper" (the paper's DHGN: an upper HGN over the parts' most probable labels) or
         "mean" (the mean of the parts' tuples: a part whose tuple is nearly flat, such as one
         that sees the same state in every environment, then weighs in as the near-flat tuple
@@ -91,10 +95,17 @@ class RHGN:
     cache_size: predictions `predict_proba` keeps for repeated patterns (0 disables the
         cache; `predict_proba_many` does not use it). The cache is emptied when full: recall is
         exact, so clearing costs time, never correctness.
+    quanta: per component, the width of the bins its values are compared in: a positive
+        multiple of 0.1 (None: 0.1 everywhere, the observation's own resolution). A component
+        of quantum q = k·0.1 compares ``floor(round(10·v) / k)``, the bins [b·q, (b+1)·q), so
+        that neighbour distances of 12.3 m and 12.9 m are one value at q = 1. The no-referent
+        sentinel −1 stays a bin of its own for any q where the component's real values are
+        ≥ 0 (distances, counts) or ≤ −q (signal strengths in dBm). Kept in the model file.
     """
 
     def __init__(self, labels: Sequence[Label], parts: Sequence[Sequence[int]] = DEFAULT_PARTS,
-                 mode: str = "exact", cache_size: int = 1 << 17, compose: str = "upper") -> None:
+                 mode: str = "exact", cache_size: int = 1 << 17, compose: str = "upper",
+                 quanta: Sequence[float] | None = None) -> None:
         self._labels = _check_labels(labels)
         self._parts = _check_parts(parts)
         if compose not in COMPOSE:
@@ -110,6 +121,8 @@ class RHGN:
         # Contiguous parts are sliced, others gathered: slicing a list is the faster of the two.
         self._slices = [slice(p[0], p[-1] + 1) if p == tuple(range(p[0], p[-1] + 1)) else None
                         for p in self._parts]
+        self._steps = _check_quanta(quanta, self._width)
+        self._coarse = bool((self._steps > 1).any())
         self._reset()
 
     def _reset(self) -> None:
@@ -153,6 +166,18 @@ class RHGN:
     def n_components(self) -> int:
         """Components per pattern."""
         return self._width
+
+    @property
+    def quanta(self) -> tuple[float, ...]:
+        """Each component's bin width (0.1: the observation's resolution)."""
+        return tuple(round(int(k) * QUANTUM, 10) for k in self._steps)
+
+    def _coarsen(self, codes: np.ndarray, cols: slice | list[int] | None = None) -> np.ndarray:
+        """Codes of the columns ``cols`` (all by default) in their quanta's bins, in place."""
+        if self._coarse:
+            steps = self._steps if cols is None else self._steps[cols]
+            np.floor_divide(codes, steps, out=codes)
+        return codes
 
     # -- training ---------------------------------------------------------------------------
 
@@ -204,7 +229,8 @@ class RHGN:
             self._weights = w / w.max()
         part_ids = []
         for i, part in enumerate(self._parts):
-            codes = quantise(x[:, self._slices[i]] if self._slices[i] else x[:, list(part)])
+            cols = self._slices[i] if self._slices[i] else list(part)
+            codes = self._coarsen(quantise(x[:, cols]), cols)
             ids = self._hgns[i]._store_codes(codes)
             part_ids.append(ids)
             self._counts[i] = _smallest(_count(ids, y, len(self._hgns[i]), k, g, cap))
@@ -243,6 +269,10 @@ class RHGN:
             self._tuples.append(self._flat_tuples[a:b])
             self._argmax.append(self._flat_argmax[a:b])
         self._upper_flat = np.ascontiguousarray(self._upper._table()).ravel()
+        # Per component, the ascending codes it took in training ("snap" mode's values).
+        values = [np.unique(t[:, j]) for t in tables for j in range(t.shape[1])]
+        self._snap_vals = np.concatenate(values).astype(np.int64)
+        self._snap_off = _offsets([len(v) for v in values])
         self._fitted = True
         self._cache = {}
 
@@ -276,7 +306,7 @@ class RHGN:
         hit = self._cache.get(key, _MISS)
         if hit is not _MISS:
             return hit  # type: ignore[return-value]
-        proba, failed = self._predict_codes(quantise(x)[None, :])
+        proba, failed = self._predict_codes(self._coarsen(quantise(x)[None, :]))
         result = None if failed[0] else proba[0]
         if result is not None:
             result.flags.writeable = False
@@ -306,7 +336,7 @@ class RHGN:
         codes = np.empty(x.shape, dtype=np.int64)
         if not _kernels.quantise_rows(x, codes):
             quantise(x)  # raises, naming the value
-        return self._predict_codes(codes, memo)
+        return self._predict_codes(self._coarsen(codes), memo)
 
     def _predict_codes(self, codes: np.ndarray,
                        memo: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -322,7 +352,10 @@ class RHGN:
         last_ids = memo.get("ids", _NO_CODES) if memo is not None else _NO_CODES
         if last.shape != codes.shape or last_ids.shape != ids.shape:
             last, last_ids = _NO_CODES, _NO_CODES
-        if self._mode == "exact":
+        if self._mode == "snap":
+            codes = codes.copy() if codes.base is not None or not codes.flags.writeable else codes
+            _kernels.snap_rows(codes, self._cols, self._snap_vals, self._snap_off)
+        if self._mode in ("exact", "snap"):
             _kernels.exact_ids(codes, self._cols, self._coff, self._flat_table, self._toff,
                                self._flat_order, self._ooff, last, last_ids, ids)
         else:
@@ -393,6 +426,8 @@ class RHGN:
             header["compose"] = self._compose
         if not (self._weights == 1.0).all():
             header["label_weights"] = [float(v) for v in self._weights]
+        if self._coarse:
+            header["quanta"] = list(self.quanta)
         arrays = {}
         for i, (hgn, counts) in enumerate(zip(self._hgns, self._counts)):
             arrays[f"part{i}_patterns"] = hgn._table()
@@ -413,7 +448,7 @@ class RHGN:
         name = os.fspath(path)
         try:
             model = cls(header["labels"], header["parts"], header["mode"] if mode is None else mode,
-                        cache_size, header.get("compose", "upper"))
+                        cache_size, header.get("compose", "upper"), header.get("quanta"))
         except KeyError as err:
             raise ModelFileError(f"{name}: header: missing {err}") from None
         except (ValueError, TypeError) as err:
@@ -467,3 +502,18 @@ class RHGN:
         return model
 
 
+def _check_quanta(quanta: Sequence[float] | None, width: int) -> np.ndarray:
+    """(width,) int64 bin widths in units of 0.1 from ``quanta`` (None: all 1)."""
+    if quanta is None:
+        return np.ones(width, np.int64)
+    if isinstance(quanta, (str, bytes)) or not hasattr(quanta, "__len__") or len(quanta) != width:
+        raise ValueError(f"quanta must be {width} numbers, one per component")
+    steps = np.ones(width, np.int64)
+    for j, q in enumerate(quanta):
+        ok = (not isinstance(q, bool) and isinstance(q, (int, float, np.integer, np.floating))
+              and bool(np.isfinite(q)) and 0 < q <= 1e6)
+        k = round(float(q) / QUANTUM) if ok else 0
+        if k < 1 or abs(k * QUANTUM - float(q)) > 1e-9 * max(1.0, float(q)):
+            raise ValueError(f"quanta[{j}]: {q!r} must be a positive multiple of 0.1 up to 1e6")
+        steps[j] = k
+    return steps

@@ -274,3 +274,87 @@ def test_mean_composition_is_the_mean_of_the_parts_even_where_the_upper_recalls(
     np.testing.assert_allclose(again.predict_proba(q), [0, 2 / 3, 1 / 3])
     with pytest.raises(ValueError, match="compose"):
         RHGN(LABELS, parts=PARTS, compose="vote")
+
+
+# -- per-component quanta ---------------------------------------------------------------------
+
+def test_quanta_of_0_1_are_the_default_model() -> None:
+    """quanta all 0.1 is the model without quanta: the same tuples for every training row and
+    for unseen rows, and no ``quanta`` key in the saved header."""
+    plain = RHGN(LABELS, parts=PARTS).fit(TRAIN, TRAIN_LABELS)
+    same = RHGN(LABELS, parts=PARTS, quanta=[0.1] * 4).fit(TRAIN, TRAIN_LABELS)
+    probe = np.vstack([TRAIN, [[1, 1, 2, 2], [9, 9, 9, 9]]])
+    for a, b in zip(plain.predict_proba_many(probe), same.predict_proba_many(probe)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_coarse_quantum_bins_values_by_floor() -> None:
+    """With quantum 1.0 on component 0, values in [12.0, 13.0) are one value and 13.0 is the
+    next bin; the sentinel −1 is a bin of its own, apart from [0, 1); component 1 keeps 0.1."""
+    x = np.array([[12.0, 5.0], [-1.0, 5.0], [0.0, 5.0]])
+    m = RHGN(["near", "none", "zero"], parts=[[0, 1]], quanta=[1.0, 0.1], compose="mean")
+    m.fit(x, ["near", "none", "zero"])
+    def label(v0: float, v1: float = 5.0) -> str | None:
+        p = m.predict_proba(np.array([v0, v1]))
+        return None if p is None else m.labels[int(np.argmax(p))]
+    assert label(12.9) == "near" and label(12.0) == "near"
+    assert label(13.0) is None and label(11.9) is None
+    assert label(-1.0) == "none" and label(0.9) == "zero" and label(-0.9) == "none"
+    assert label(12.3, 5.1) is None           # component 1 still compares at 0.1
+
+
+def test_quanta_are_kept_in_the_model_file(tmp_path) -> None:
+    """A saved model with quanta loads with them and predicts as before; a header with a bad
+    quantum is refused with one line naming it."""
+    from rhgn import ModelFileError
+    from rhgn.modelfile import read_model, write_model
+
+    m = RHGN(LABELS, parts=PARTS, quanta=[1.0, 0.1, 0.5, 0.1]).fit(TRAIN, TRAIN_LABELS)
+    path = tmp_path / "m.npz"
+    m.save(path)
+    back = RHGN.load(path)
+    assert back.quanta == (1.0, 0.1, 0.5, 0.1)
+    probe = np.array([[1.5, 1, 1.4, 1], [2.2, 2, 2.9, 3], [1, 1, 3.0, 3]])
+    for a, b in zip(m.predict_proba_many(probe), back.predict_proba_many(probe)):
+        np.testing.assert_array_equal(a, b)
+    header, arrays = read_model(path, widen=False)
+    fields = {k: v for k, v in header.items()
+              if k not in ("format", "version", "sha256", "arrays")}
+    for bad in ([1.0, 0.1, 0.15, 0.1], [1.0, 0.1, -0.5, 0.1], [1.0, 0.1], "0.1"):
+        write_model(tmp_path / "bad.npz", {**fields, "quanta": bad}, arrays)
+        with pytest.raises(ModelFileError, match="quanta") as err:
+            RHGN.load(tmp_path / "bad.npz")
+        assert "\n" not in str(err.value)
+
+
+# -- snap mode ----------------------------------------------------------------------------------
+
+def test_snap_reads_an_unseen_value_as_the_nearest_trained_one() -> None:
+    """Component 0 took 60 and 100 in training: 56 and 79.9 read as 60, 80.1 as 100, 80 (as
+    near to both) as 60, the lower; a value below or above every trained one reads as the
+    extreme. Exact mode fails all of them."""
+    x = np.array([[60.0, 1.0], [100.0, 1.0]])
+    snap = RHGN(["near", "far"], parts=[[0, 1]], mode="snap", compose="mean").fit(x, ["near", "far"])
+    exact = RHGN(["near", "far"], parts=[[0, 1]], compose="mean").fit(x, ["near", "far"])
+    probe = np.array([[56.0, 1.0], [79.9, 1.0], [80.0, 1.0], [80.1, 1.0], [3.0, 1.0], [900.0, 1.0]])
+    proba, failed = snap.predict_proba_many(probe)
+    assert not failed.any()
+    assert [snap.labels[i] for i in np.argmax(proba, axis=1)] == \
+        ["near", "near", "near", "far", "near", "far"]
+    assert exact.predict_proba_many(probe)[1].all()
+    for row, got in zip(probe, proba):                # the one-pattern path agrees
+        np.testing.assert_array_equal(snap.predict_proba(row), got)
+
+
+def test_snap_is_exact_on_trained_values_and_still_fails_unseen_combinations() -> None:
+    """On patterns whose every value was seen in training, snap gives exact mode's tuples,
+    failures included: in (1, 2, 2, 2) every value was seen, but part 0's (1, 2) was never
+    stored, so part 0 fails and the prediction is part 1's tuple for (2, 2), (0, 0, 1)."""
+    exact = RHGN(LABELS, parts=PARTS).fit(TRAIN, TRAIN_LABELS)
+    snap = RHGN(LABELS, parts=PARTS, mode="snap").fit(TRAIN, TRAIN_LABELS)
+    probe = np.vstack([TRAIN, [[1, 2, 2, 2], [2, 1, 3, 3], [1, 1, 3, 2]]])
+    pe, fe = exact.predict_proba_many(probe)
+    ps, fs = snap.predict_proba_many(probe)
+    np.testing.assert_array_equal(fe, fs)
+    np.testing.assert_array_equal(pe[~fe], ps[~fs])
+    np.testing.assert_array_equal(ps[len(TRAIN)], [0.0, 0.0, 1.0])

@@ -68,3 +68,32 @@ def test_behaviour_map_best_and_robust():
     # 6 % below the best is outside the leniency: 1.1 with MB-3 at 0.61 stays MB-1.
     t.loc[(t.env == "1.1") & (t.controller == "mb3"), "median"] = 0.61
     assert derive_map(t, "robust")["1.1"] == 1
+
+
+def test_quanta_come_from_component_names_and_globs():
+    """``--quantum`` keys are component names or globs; later keys win; the rest keep 0.1."""
+    from desim.experiments.training import quanta_for
+    from desim.sensing.patterns import PATTERN_COMPONENTS
+
+    names = [n for n, _ in PATTERN_COMPONENTS]
+    w = quanta_for({"*_distance": 1.0, "wall_distance": 0.5, "*_rx": 2.0})
+    for name, width in zip(names, w):
+        want = 0.5 if name == "wall_distance" else 1.0 if name.endswith("_distance") else \
+            2.0 if name.endswith("_rx") else 0.1
+        assert width == want, name
+    assert sum(v != 0.1 for v in w) == 15      # the distance part: 8 distances, 7 powers
+
+
+def test_train_refuses_a_bad_quantum_before_any_run(tmp_path, capsys):
+    """A glob that matches nothing, or a width that is not a multiple of 0.1, is one line and
+    exit 2, before a single training run (the work directory stays empty)."""
+    from desim.cli.main import main
+
+    work = tmp_path / "w"
+    for bad, words in (("nosuch_*=1", "matches no pattern component"),
+                       ("*_distance=0.15", "multiple of 0.1"), ("*_distance", "COMPONENT=WIDTH")):
+        code = main(["train", "--quantum", bad, "--work", str(work),
+                     "--model", str(tmp_path / "m.npz")])
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and words in err and "\n" not in err, err
+    assert not work.exists() or not any(work.iterdir())

@@ -171,7 +171,7 @@ def _add_train(p: argparse.ArgumentParser) -> None:
                    help="directory of the designed environments (default: the shipped ones)")
     p.add_argument("--work", default="results/training", metavar="DIR",
                    help="experiment directory of the pattern-recording runs (resumable)")
-    p.add_argument("--mode", choices=["exact", "nearest", "fallback"], default="exact",
+    p.add_argument("--mode", choices=["exact", "nearest", "fallback", "snap"], default="exact",
                    help="the model's recall mode (default exact; docs/rhgn.md)")
     p.add_argument("--counting", choices=["frequency", "presence"], default="frequency",
                    help="tuples from every occurrence of a pattern (frequency, the default) or "
@@ -181,6 +181,10 @@ def _add_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-balance", action="store_true",
                    help="priors in proportion to each environment's training patterns instead "
                         "of equal priors (the default balances)")
+    p.add_argument("--quantum", action="append", default=[], metavar="COMPONENT=WIDTH",
+                   help="compare a pattern component (a name or glob of docs/observation.md, "
+                        "e.g. '*_distance') in bins of WIDTH, a multiple of 0.1 (default 0.1 "
+                        "everywhere); may be repeated, kept in the model file")
     p.add_argument("--compose", choices=["upper", "mean"], default="upper",
                    help="the parts' composition: the upper HGN (default) or their mean")
     p.add_argument("--map", choices=["robust", "best"], default="robust", dest="map_rule",
@@ -213,15 +217,36 @@ def _cmd_train(args: argparse.Namespace) -> int:
         raise DesimError(f"--model: {args.model} is the model that ships with desim; give "
                          "--replace-shipped to overwrite it, or another path")
     check_out_file(args.model, "--model")
+    quanta = _quanta(args.quantum)
     client = _client(args.scheduler) if args.scheduler else None
     _on_sigterm()
     rep = train(args.seeds, _designed_dir(args.scenarios), args.model, args.work, workers=args.workers, stale=args.stale,
                 every=args.every, mode=args.mode, client=client, progress=_show_progress(args),
                 counting=args.counting, cap=args.cap, balance=not args.no_balance,
-                compose=args.compose, map_rule=args.map_rule)
+                compose=args.compose, map_rule=args.map_rule, quanta=quanta)
     print(f"{args.model}: trained on {rep['patterns']} patterns from {rep['runs']} runs; "
           f"behaviour map {rep['map']}")
     return 0
+
+
+def _quanta(items: list[str]) -> dict[str, float]:
+    """{component glob: width} from ``--quantum NAME=WIDTH`` items (checked here, one line each)."""
+    from desim.experiments.training import quanta_for
+
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            width = float(value)
+        except ValueError:
+            width = float("nan")
+        k = round(width * 10) if width == width and 0 < width <= 1e6 else 0
+        if not sep or not name or k < 1 or abs(k / 10 - width) > 1e-9 * max(1.0, width):
+            raise DesimError(f"--quantum: {item!r} must be COMPONENT=WIDTH with WIDTH a positive "
+                             "multiple of 0.1 up to 1e6 (e.g. '*_distance=1')")
+        out[name] = width
+    quanta_for(out)  # every name must match a component
+    return out
 
 
 def _add_report(p: argparse.ArgumentParser) -> None:

@@ -11,7 +11,9 @@ import numpy as np
 
 from desim.errors import DesimError
 
-__all__ = ["TRAINING_ENVIRONMENTS", "derive_map", "train", "training_patterns"]
+__all__ = ["TRAINING_ENVIRONMENTS", "derive_map", "quanta_for", "train", "training_patterns"]
+
+QUANTUM = 0.1  # the observation's resolution (rhgn.QUANTUM), without importing rhgn here
 
 #: The environments R-HGN is trained on (the paper's six; 3.1 and 3.2 stay unseen).
 TRAINING_ENVIRONMENTS = ("1.1", "1.2", "1.3", "2.1", "2.2", "2.3")
@@ -64,6 +66,25 @@ def derive_map(table: Any, rule: str = "robust", tolerance: float = 0.05) -> dic
     return out
 
 
+def quanta_for(spec: dict[str, float]) -> list[float]:
+    """The 49 components' bin widths from {component name or fnmatch glob: width} (the names of
+    `desim.sensing.patterns.PATTERN_COMPONENTS`, e.g. ``*_distance``); later keys win, every
+    other component keeps 0.1. A key that matches no component is a DesimError."""
+    import fnmatch
+
+    from desim.sensing.patterns import PATTERN_COMPONENTS
+
+    widths = [QUANTUM] * len(PATTERN_COMPONENTS)
+    for key, width in spec.items():
+        hit = [i for i, (name, _) in enumerate(PATTERN_COMPONENTS) if fnmatch.fnmatchcase(name, key)]
+        if not hit:
+            raise DesimError(f"--quantum: {key!r} matches no pattern component "
+                             "(docs/observation.md lists them)")
+        for i in hit:
+            widths[i] = float(width)
+    return widths
+
+
 def training_patterns(runs: list[Path], every: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(patterns, labels, run index) of every ``every``-th step of the labelled training runs'
     pattern files (run directories ``runs``, sorted)."""
@@ -83,7 +104,8 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
           workers: int | None = None, every: int = 10, mode: str = "exact",
           client: Any = None, progress: bool = False,
           counting: str = "frequency", cap: int = 1, balance: bool = True,
-          compose: str = "upper", map_rule: str = "robust", stale: str = "refuse") -> dict[str, Any]:
+          compose: str = "upper", map_rule: str = "robust", stale: str = "refuse",
+          quanta: dict[str, float] | None = None) -> dict[str, Any]:
     """Run MB-1..MB-3 on the six labelled designed environments over ``seeds`` seeds with
     pattern recording (through the experiment runner, so it resumes), fit an `rhgn.RHGN` on
     every ``every``-th step's patterns of every agent, and save it to ``model_path`` with the
@@ -92,8 +114,9 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     ``presence`` up to ``cap`` times per run that produced it (`rhgn.RHGN.fit`'s ``groups``
     and ``cap``); ``balance`` gives every environment the same prior (``fit``'s ``balance``);
     ``compose`` is the model's composition (``upper`` or ``mean``); ``map_rule`` how the
-    behaviour map is derived (`derive_map`). Returns a small report (patterns used, map,
-    model stats)."""
+    behaviour map is derived (`derive_map`); ``quanta`` {component name or glob: bin width}
+    the components compared in coarser bins than 0.1 (`quanta_for`). Returns a small report
+    (patterns used, map, model stats)."""
     if counting not in ("frequency", "presence"):
         raise DesimError(f"--counting: {counting!r} must be 'frequency' or 'presence'")
     import rhgn
@@ -118,7 +141,9 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
         raise DesimError(f"train: {len(report.failed)} runs failed, e.g. {first[0]}: {first[1]}")
     runs = sorted(p.parent for p in Path(work_dir, "runs").glob("*/patterns.npz"))
     X, y, groups = training_patterns(runs, every)
-    model = rhgn.RHGN(list(TRAINING_ENVIRONMENTS), mode=mode, compose=compose).fit(
+    widths = quanta_for(quanta or {})
+    model = rhgn.RHGN(list(TRAINING_ENVIRONMENTS), mode=mode, compose=compose,
+                      quanta=widths if any(w != QUANTUM for w in widths) else None).fit(
         X, y, groups if counting == "presence" else None, balance=balance, cap=cap)
     Path(model_path).parent.mkdir(parents=True, exist_ok=True)
     model.save(model_path)
@@ -130,5 +155,6 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     write_atomic_text(Path(side), json.dumps(
         {"map": bmap, "seeds": seeds, "every": every, "counting": counting, "cap": cap,
          "balance": balance, "compose": compose, "mode": mode,
-         "map_rule": map_rule, "note": MAP_NOTES[map_rule]}, indent=2) + "\n")
+         "map_rule": map_rule, "quanta": dict(quanta or {}), "note": MAP_NOTES[map_rule]},
+        indent=2) + "\n")
     return {"patterns": int(len(X)), "runs": len(runs), "map": bmap, "stats": model.stats()}

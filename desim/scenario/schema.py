@@ -280,7 +280,7 @@ class RhgnSettings(_Frozen):
     """
 
     model: Annotated[str, Field(min_length=1)] | None = None
-    mode: Literal["exact", "nearest", "fallback"] | None = None   # None: the model file's
+    mode: Literal["exact", "nearest", "fallback", "snap"] | None = None   # None: the model file's
     initial_behaviour: Literal["mb1", "mb2", "mb3"] = "mb1"
     share_every: Annotated[_Int, Field(ge=1)] = 10  # steps
     # beacon: the belief rides on the agent's beacon (no data slot, DESIGN §4.12); frame: a
