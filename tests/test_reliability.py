@@ -469,6 +469,63 @@ def test_packets_walls_and_grids_above_the_limits_are_refused(tmp_path: Path) ->
         load_study(_study(tmp_path, grid=grid))
 
 
+@pytest.mark.parametrize(("walls", "where", "limit"), [
+    (", ".join(["{start: [1, 1], end: [2, 1], attenuation_db: 5}"] * 80_000), "walls", "10,000"),
+    ("{polyline: [" + ", ".join(f"[{1 + i % 2}, {1 + i % 3}]" for i in range(80_001)) + "], attenuation_db: 5}",
+     "walls[0].polyline", "10,001"),
+], ids=["80,000 walls", "80,001-point polyline"])
+def test_an_over_long_list_is_refused_while_the_file_is_read(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        walls: str, where: str, limit: str) -> None:
+    """A file under the byte limit with 80,000 walls stops at the 10,001st, before anything is
+    composed (the parser's events are counted), with the usual one limit line."""
+    import desim.scenario.loading as loading
+
+    path = _write(tmp_path / "walls.yaml", f"{BASE_TEXT}walls: [{walls}]\n")
+    assert path.stat().st_size < loading.MAX_YAML_BYTES
+    events = [0]
+
+    class Counting(loading._Parser):  # type: ignore[misc, valid-type]
+        def get_event(self) -> Any:
+            events[0] += 1
+            return super().get_event()
+
+    def no_composing(*args: Any, **kwargs: Any) -> Any:
+        raise AssertionError("the file was composed")
+
+    monkeypatch.setattr(loading, "_Parser", Counting)
+    monkeypatch.setattr(loading._UniqueKeyLoader, "get_single_node", no_composing)
+    err = _one_line_exit_2(["validate", str(path)], capsys)
+    line = len(BASE_TEXT.splitlines()) + 1
+    assert err == f"{path}: line {line}: {where}: more than {limit} entries (limit; docs/scenario-reference.md#limits)"
+    # The whole file is some 1,000,000 events (80,000 walls of 13); 10,001 walls are 130,000.
+    assert 0 < events[0] < 150_000
+
+
+def test_list_limits_while_reading_follow_the_schema_and_keep_good_files(tmp_path: Path) -> None:
+    """The limits read while parsing are the schema's (nodes, jammers, waypoints ...) and a file
+    at the limits loads as before; libyaml reads it where PyYAML has it."""
+    import desim.scenario.loading as loading
+
+    if yaml.__with_libyaml__:
+        assert issubclass(loading._UniqueKeyLoader, yaml.CSafeLoader)
+    data = copy.deepcopy(BASE)
+    data["walls"] = [{"start": [1 + i * 1e-3, 1], "end": [1 + i * 1e-3, 2], "attenuation_db": 5}
+                     for i in range(10_000)]
+    data["stages"][0]["waypoints"] = {"sink": [[80, 50 + i % 2] for i in range(10_000)]}
+    sc = load_scenario(_write(tmp_path / "ok.yaml", data))
+    assert len(sc.walls) == 10_000
+    data["stages"][0]["waypoints"]["sink"].append([80, 50])
+    with pytest.raises(ScenarioError, match=r"line \d+: stages\[0\].waypoints.sink: more than 10,000 entries"):
+        load_scenario(_write(tmp_path / "wp.yaml", data))
+    nodes = {**BASE, "nodes": [{"id": f"n{i}", "position": [1, 1]} for i in range(1001)]}
+    with pytest.raises(ScenarioError, match=r"line \d+: nodes: more than 1,000 entries \(limit"):
+        load_scenario(_write(tmp_path / "nodes.yaml", nodes))
+    # Where the schema sets no bound (an unknown key), MAX_YAML_ITEMS does.
+    with pytest.raises(ScenarioError, match=r"line \d+: extra: more than 100,000 entries"):
+        read_mapping(_write(tmp_path / "x.yaml", BASE_TEXT + "extra: [" + "1," * 100_001 + "]\n"))
+
+
 def test_a_run_that_cannot_fit_in_memory_is_refused_before_it_starts(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     import desim.core.compose as compose

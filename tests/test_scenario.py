@@ -113,7 +113,9 @@ BAD: list[tuple[str, str | None, str]] = [
     ("no-stages", _with(_set("stages", [])), "stages: must have at least 1 entry, got 0"),
     ("stage-not-mapping", _with(_set("stages", [None])), "stages[0]: must be a mapping, got null"),
     ("nan", _with(_set("step_seconds", float("nan"))), "step_seconds: must be a finite number, got nan"),
-    ("yaml-syntax", "name: x\nradio: {tx_power_dbm: 3\n", "line 3: YAML syntax error: expected ',' or '}'"),
+    # libyaml's wording (desim reads with it where PyYAML has it), else the pure Python parser's
+    ("yaml-syntax", "name: x\nradio: {tx_power_dbm: 3\n",
+     f"line 3: YAML syntax error: {'did not find ' if yaml.__with_libyaml__ else ''}expected ',' or '}}'"),
     ("yaml-duplicate-key", "name: x\nname: y\n", "line 2: YAML syntax error: duplicate key 'name'"),
     ("not-a-mapping", "- name: x\n- name: y\n", "top level must be a mapping of keys, got a list"),
     ("empty-file", "", "file is empty (expected a mapping of keys)"),

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from annotated_types import MaxLen
 from pydantic import (
     ValidationError,
 )
@@ -17,18 +18,21 @@ from pydantic import (
 from desim.scenario.errors import (
     ScenarioError,
     _from_validation_error,
+    _key_piece,
+    _schema_child,
     _show,
     _type_word,
 )
 from desim.scenario.schema import Scenario
 
-__all__ = ['MAX_YAML_ALIASES', 'MAX_YAML_BYTES', 'MAX_YAML_DEPTH', 'MAX_YAML_VALUES', 'dump_scenario', 'load_scenario', 'parse_scenario', 'read_mapping', 'scenario_hash', 'scenario_to_dict']
+__all__ = ['MAX_YAML_ALIASES', 'MAX_YAML_BYTES', 'MAX_YAML_DEPTH', 'MAX_YAML_ITEMS', 'MAX_YAML_VALUES', 'dump_scenario', 'load_scenario', 'parse_scenario', 'read_mapping', 'scenario_hash', 'scenario_to_dict']
 
 
 #: Limits on a YAML input file (docs/scenario-reference.md, "Limits"): far above any real
-#: scenario or study, low enough that a hostile file is refused in milliseconds. An alias bomb
-#: (nine anchors of nine aliases each: 9**9 values from 600 bytes) is caught by MAX_YAML_VALUES,
-#: which counts values as the aliases expand them, before anything is built.
+#: scenario or study, low enough that a hostile file is refused within about a second. All but
+#: the byte limit are checked by `_scan` while the parser reads, before anything is composed;
+#: an alias bomb (nine anchors of nine aliases each: 9**9 values from 600 bytes) is caught by
+#: MAX_YAML_VALUES counted again as the aliases expand them, before any value is built.
 MAX_YAML_BYTES = 4 * 1024 * 1024
 
 MAX_YAML_DEPTH = 32
@@ -38,35 +42,28 @@ MAX_YAML_ALIASES = 1000
 MAX_YAML_VALUES = 1_000_000
 
 
+#: The most entries of one list or mapping where the scenario schema sets no tighter bound: a
+#: study's explicit list of seeds (docs/experiments.md#limits) is the longest a file may hold.
+MAX_YAML_ITEMS = 100_000
+
+#: libyaml's parser and composer where PyYAML was built with it (several times faster than the
+#: pure Python ones); the limits and the line numbers do not depend on which is used.
+if getattr(yaml, "__with_libyaml__", False):
+    _Parser: Any = yaml.cyaml.CParser
+    _SafeBase: Any = yaml.CSafeLoader
+else:  # pragma: no cover - PyYAML without libyaml
+    _Parser = _SafeBase = yaml.SafeLoader
+
+
 class _YamlLimit(yaml.YAMLError):
     """A file breaks one of the limits above; the message is the rule."""
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """yaml.SafeLoader (same safety as yaml.safe_load) that rejects duplicate keys, which
-    PyYAML would otherwise silently resolve to the last one, and files beyond the limits above
-    (nesting depth and alias uses while composing; the expanded size and depth, counted over the
-    node graph, before any Python object is constructed)."""
-
-    def __init__(self, stream: Any) -> None:
-        super().__init__(stream)
-        self._depth = 0
-        self._aliases = 0
-
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        mark = self.peek_event().start_mark
-        if self.check_event(yaml.AliasEvent):
-            self._aliases += 1
-            if self._aliases > MAX_YAML_ALIASES:
-                raise _YamlLimit(f"line {mark.line + 1}: more than {MAX_YAML_ALIASES} alias uses (*name)")
-            return super().compose_node(parent, index)
-        self._depth += 1
-        try:
-            if self._depth > MAX_YAML_DEPTH:
-                raise _YamlLimit(f"line {mark.line + 1}: nested more than {MAX_YAML_DEPTH} levels deep")
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
+class _UniqueKeyLoader(_SafeBase):  # type: ignore[misc, valid-type]
+    """yaml.SafeLoader (same safety as yaml.safe_load; libyaml's when available) that rejects
+    duplicate keys, which PyYAML would otherwise silently resolve to the last one, and files
+    whose aliases expand beyond the limits above (counted over the node graph, before any
+    Python object is constructed). The other limits are checked before composing, by `_scan`."""
 
     def construct_document(self, node: yaml.Node) -> Any:
         _check_expanded(node)
@@ -88,6 +85,99 @@ class _UniqueKeyLoader(yaml.SafeLoader):
                 )
             seen.add(key)
         return super().construct_mapping(node, deep=deep)
+
+
+class _Open:
+    """A list or mapping being read by `_scan`: where it is, its schema and how full it is."""
+
+    __slots__ = ("mapping", "where", "ann", "limit", "line", "count", "key_next", "key")
+
+    def __init__(self, mapping: bool, where: str, ann: Any, limit: int, line: int) -> None:
+        self.mapping, self.where, self.ann, self.limit, self.line = mapping, where, ann, limit, line
+        self.count = 0
+        self.key_next = True   # a mapping's next node is a key
+        self.key: Any = None   # the key whose value comes next
+
+
+_KEY = object()  # `_scan`'s token for a node that is a mapping key
+_NODE_START = (yaml.ScalarEvent, yaml.SequenceStartEvent, yaml.MappingStartEvent)
+_COLLECTION_START = (yaml.SequenceStartEvent, yaml.MappingStartEvent)
+
+
+def _scan(text: str) -> None:
+    """Refuse a file beyond the limits while its parser events stream by, before anything is
+    composed: nesting depth, alias uses, values, and the entries of each list and mapping.
+
+    A list the scenario schema bounds (``walls``, a wall's ``polyline``, ``nodes``, ``jammers``,
+    ``stages``, waypoints) may hold the schema's ``max_length`` entries; any other list or mapping
+    MAX_YAML_ITEMS. So a file of 80,000 walls stops at its 10,001st, however small its
+    bytes. Syntax errors surface here as they would when loading. Cost: one pass of the parser,
+    no node or Python value kept."""
+    def child(ann: Any, token: Any) -> tuple[Any, int, str]:
+        key = (id(ann), token)
+        hit = memo.get(key)
+        if hit is None:
+            inner, constraints, piece = _schema_child(ann, token) if ann is not None else \
+                (None, [], f"[{token}]" if isinstance(token, int) else _key_piece(token))
+            bound = min([c.max_length for c in constraints if isinstance(c, MaxLen)], default=MAX_YAML_ITEMS)
+            hit = memo[key] = (inner, min(bound, MAX_YAML_ITEMS), piece)
+        return hit
+
+    memo: dict[tuple[int, Any], tuple[Any, int, str]] = {}
+    stack: list[_Open] = []
+    values = aliases = 0
+    parser = _Parser(text)
+    try:
+        while parser.check_event():
+            event = parser.get_event()
+            if isinstance(event, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
+                stack.pop()
+                continue
+            line = event.start_mark.line + 1
+            alias = isinstance(event, yaml.AliasEvent)
+            if alias:
+                aliases += 1
+                if aliases > MAX_YAML_ALIASES:
+                    raise _YamlLimit(f"line {line}: more than {MAX_YAML_ALIASES} alias uses (*name)")
+            elif isinstance(event, _NODE_START):
+                values += 1
+                if values > MAX_YAML_VALUES:
+                    raise _YamlLimit(f"line {line}: more than {MAX_YAML_VALUES:,} values")
+                if len(stack) >= MAX_YAML_DEPTH:
+                    raise _YamlLimit(f"line {line}: nested more than {MAX_YAML_DEPTH} levels deep")
+            else:
+                continue  # stream and document events
+            collection = isinstance(event, _COLLECTION_START)
+            if not stack:
+                if collection:
+                    stack.append(_Open(isinstance(event, yaml.MappingStartEvent), "", Scenario,
+                                       MAX_YAML_ITEMS, line))
+                continue
+            top = stack[-1]
+            if top.mapping and top.key_next:   # a key: one more entry of its mapping
+                top.key_next = False
+                top.key = event.value if isinstance(event, yaml.ScalarEvent) else None
+                token: Any = _KEY
+            elif top.mapping:                  # the value of that key
+                top.key_next = True
+                token = top.key
+            else:                              # an item of a list
+                token = top.count
+            if token is _KEY or not top.mapping:
+                top.count += 1
+                if top.count > top.limit:
+                    what = top.where or "the top level"
+                    raise _YamlLimit(f"line {top.line}: {what}: more than {top.limit:,} entries")
+            if not collection:
+                continue
+            if token is _KEY or token is None:   # a list or mapping as a key, or its value
+                ann, limit, where = None, MAX_YAML_ITEMS, f"{top.where}[...]"
+            else:
+                ann, limit, piece = child(top.ann, token)
+                where = f"{top.where}{piece}".lstrip(".")
+            stack.append(_Open(isinstance(event, yaml.MappingStartEvent), where, ann, limit, line))
+    finally:
+        parser.dispose()
 
 
 def _check_expanded(root: yaml.Node) -> None:
@@ -151,6 +241,7 @@ def read_mapping(path: str | os.PathLike[str]) -> dict[str, Any]:
     except OSError as exc:
         raise ScenarioError(source, None, f"cannot read file: {exc.strerror or exc}") from None
     try:
+        _scan(text)
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
     except _YamlLimit as exc:
         raise ScenarioError(source, None, f"{exc} (limit; docs/scenario-reference.md#limits)") from None
