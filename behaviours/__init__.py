@@ -28,4 +28,13 @@ def rhgn_controller(ctx):
     return RHGNController(ctx)
 
 
+def _check_rhgn_inputs(options: dict, scenario_dir: str | None) -> None:
+    """What a run of rhgn reads before it starts: the model file exists and the behaviour map
+    beside it is valid (the model itself is not loaded). See check_controller_inputs."""
+    from .rhgn_model import check_model
+
+    check_model(options, scenario_dir)
+
+
+rhgn_controller.check_inputs = _check_rhgn_inputs  # type: ignore[attr-defined]
 register_controller("rhgn", rhgn_controller)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from typing import Any
@@ -22,11 +21,10 @@ from desim.sensing.observation import Observation
 from desim.sensing.patterns import PatternBuilder
 
 from .controllers import BEHAVIOUR_NAMES
+from .rhgn_model import PAPER_MAP, check_model, default_model_path, model_path, read_behaviour_map
 
-__all__ = ["PAPER_MAP", "RHGNController", "default_model_path", "read_behaviour_map"]
-
-#: The paper's environment → behaviour map (Table 2), used when a model has no map beside it.
-PAPER_MAP = {"1.1": 1, "1.2": 2, "1.3": 1, "2.1": 1, "2.2": 1, "2.3": 3}
+__all__ = ["PAPER_MAP", "RHGNController", "check_model", "default_model_path", "model_path",
+           "read_behaviour_map"]
 
 _NUMBER = {v: k for k, v in BEHAVIOUR_NAMES.items()}
 
@@ -47,41 +45,6 @@ def _load_model(path: str, mode: str | None):
         _LOADED.clear()
         _LOADED[key] = model
     return model
-
-
-def default_model_path() -> str:
-    """The model trained on the designed environments that ships with desim."""
-    return os.path.join(os.path.dirname(__file__), "models", "rhgn-designed.npz")
-
-
-def read_behaviour_map(model_path: str) -> dict[str, int]:
-    """The environment → behaviour map beside a model (``<model>.map.json``), else the paper's.
-
-    The file must hold ``{"map": {label: n}}`` with each n a behaviour number of
-    a registered behaviour (`desim.core.behaviour.behaviour_numbers`); anything else is a one-line DesimError naming the file and the key.
-    """
-    side = os.path.splitext(model_path)[0] + ".map.json"
-    if not os.path.exists(side):
-        return dict(PAPER_MAP)
-    try:
-        with open(side, encoding="utf-8") as fh:
-            data = json.load(fh)
-    except (OSError, ValueError) as err:
-        raise DesimError(f"{side}: not a behaviour map ({' '.join(str(err).split())})") from None
-    numbers = behaviour_numbers()
-    known = ", ".join(str(n) for n in sorted(numbers))
-    if not isinstance(data, dict) or not isinstance(data.get("map"), dict) or not data["map"]:
-        got = "no map key" if not isinstance(data, dict) or "map" not in data else \
-            f"got {json.dumps(data['map'])[:40]}"
-        raise DesimError(f"{side}: map: must be a mapping of environment label to behaviour "
-                         f"number ({known}), {got}")
-    out: dict[str, int] = {}
-    for label, number in data["map"].items():
-        if isinstance(number, bool) or not isinstance(number, int) or number not in numbers:
-            raise DesimError(f"{side}: map.{label}: must be a behaviour number ({known}), "
-                             f"got {json.dumps(number)[:40]}")
-        out[str(label)] = number
-    return out
 
 
 class RHGNController:
@@ -107,12 +70,7 @@ class RHGNController:
         from rhgn import ModelFileError
 
         opts = ctx.options or {}
-        path = opts.get("model") or default_model_path()
-        if not os.path.isabs(path) and ctx.scenario_dir and opts.get("model"):
-            path = os.path.join(ctx.scenario_dir, path)
-        if not os.path.exists(path):
-            raise DesimError(f"rhgn.model: {path}: model file not found "
-                             "(train one with `python -m desim train`)")
+        path = check_model(opts, ctx.scenario_dir)
         try:
             self.model = _load_model(path, opts.get("mode") or None)
         except ModelFileError as err:

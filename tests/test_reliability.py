@@ -8,6 +8,7 @@ import copy
 import io
 import json
 import os
+import re
 import signal
 import struct
 import subprocess
@@ -431,6 +432,63 @@ def test_a_good_behaviour_map_is_read(tmp_path: Path) -> None:
 
     (tmp_path / "m.map.json").write_text(json.dumps({"map": {"1.1": 3, "2.3": 1}}))
     assert read_behaviour_map(str(tmp_path / "m.npz")) == {"1.1": 3, "2.3": 1}
+
+
+def _rhgn_scenario(tmp_path: Path, model: str = "m.npz", body: Any = None) -> Path:
+    """A scenario run by rhgn with ``rhgn.model`` relative to it; the model file is a stand-in
+    (validate and sweep check that it exists, never load it), with ``body`` as its map."""
+    (tmp_path / "models").mkdir(exist_ok=True)
+    (tmp_path / "models" / "m.npz").write_bytes(b"not loaded")
+    if body is not None:
+        (tmp_path / "models" / "m.map.json").write_text(json.dumps(body))
+    return _write(tmp_path / "env.yaml", {**BASE, "controller": "rhgn", "rhgn": {"model": f"models/{model}"}})
+
+
+@pytest.mark.parametrize(("model", "body", "rule"), [
+    ("m.npz", {"map": {"1.1": 9}}, "m.map.json: map.1.1: must be a behaviour number (1, 2, 3), got 9"),
+    ("m.npz", {"map": None}, "m.map.json: map: must be a mapping of environment label"),
+    ("gone.npz", None, "rhgn.model: {dir}/models/gone.npz: model file not found"),
+], ids=["map 9", "map null", "missing model"])
+def test_validate_checks_the_rhgn_model_and_its_behaviour_map(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+        model: str, body: Any, rule: str) -> None:
+    """`validate` gives the one line `run` would give, for a scenario run by rhgn and for a
+    study with rhgn among its controllers; the relative model path is the scenario file's."""
+    scen = _rhgn_scenario(tmp_path, model, body)
+    study = _write(tmp_path / "s.yaml", {"study": "s", "scenario": "env.yaml", "controllers": ["mb1", "rhgn"],
+                                         "seeds": 2})
+    monkeypatch.chdir(tmp_path / "models")   # paths resolve against the files, not the cwd
+    rule = rule.format(dir=tmp_path)
+    for path in (scen, study):
+        assert rule in _one_line_exit_2(["validate", str(path)], capsys)
+    # The scenario as it is, under rhgn's own reading: the same line, not a traceback.
+    with pytest.raises(DesimError, match=re.escape(rule)):
+        runner.run(str(scen), steps=2)
+
+
+def test_validate_accepts_a_good_behaviour_map_without_loading_the_model(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    scen = _rhgn_scenario(tmp_path, body={"map": {"1.1": 3}})
+    study = _write(tmp_path / "s.yaml", {"study": "s", "scenario": "env.yaml", "controllers": ["rhgn"], "seeds": 1})
+    assert main(["validate", str(scen), str(study)]) == 0   # the stand-in model is never read
+    assert capsys.readouterr().out.splitlines() == [f"{scen}: ok", f"{study}: ok"]
+    # mb1 reads no model: a scenario naming a missing one is fine for a study of mb1 only.
+    _rhgn_scenario(tmp_path, "gone.npz")
+    assert main(["validate", str(_write(tmp_path / "s1.yaml", {"study": "s1", "scenario": "env.yaml",
+                                                               "controllers": ["mb1"], "seeds": 1}))]) == 0
+
+
+def test_a_sweep_with_a_bad_behaviour_map_runs_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Exit 2 before any run starts (item 7's rule), instead of every rhgn run failing."""
+    _rhgn_scenario(tmp_path, body={"map": {"1.1": 0}})
+    study = _write(tmp_path / "s.yaml", {"study": "s", "scenario": "env.yaml", "controllers": ["mb1", "rhgn"],
+                                         "seeds": 2})
+    err = _one_line_exit_2(["sweep", str(study), "--out", str(tmp_path / "E"), "--workers", "1"], capsys)
+    assert err == f"{tmp_path}/models/m.map.json: map.1.1: must be a behaviour number (1, 2, 3), got 0"
+    assert not (tmp_path / "E").exists()
+    with pytest.raises(DesimError, match="got 0"):   # the library entry point too
+        run_specs(load_study(study).expand(), tmp_path / "E2", workers=1)
+    assert not (tmp_path / "E2").exists()
 
 
 # ------------------------------------------------------------------------------ 11: limits

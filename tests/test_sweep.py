@@ -225,8 +225,10 @@ def test_killed_worker_and_failing_run(tmp_path: Path, capsys: pytest.CaptureFix
     """A worker killed with -9 loses nothing (its runs start again); a run that raises writes
     error.json while the others complete; the exit status is 1; a re-run skips the complete runs
     and retries the failed ones."""
-    # The rhgn runs fail in the worker: their model file does not exist (known only at run time).
-    failing = {**_slow(1000), "rhgn": {"model": "no-such-model.npz"}}
+    # The rhgn runs fail in the worker: their model file exists (so the sweep starts) but is not
+    # a model, which only reading it shows.
+    (tmp_path / "not-a-model.npz").write_text("junk\n")
+    failing = {**_slow(1000), "rhgn": {"model": "not-a-model.npz"}}
     study = _study(tmp_path, failing, controllers=["mb1", "rhgn"], seeds=3)
     out = tmp_path / "out"
     proc = _sweep_process(study, out, "--workers", "2")
@@ -235,7 +237,7 @@ def test_killed_worker_and_failing_run(tmp_path: Path, capsys: pytest.CaptureFix
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 1, stderr
     assert "6 runs: 3 done, 3 failed, 0 skipped" in stdout
-    assert stderr.count("failed: ") == 3 and "model file not found" in stderr
+    assert stderr.count("failed: ") == 3 and "not an R-HGN model file" in stderr
 
     names = _run_dirs(out)
     assert len(names) == 6 and not any(n.startswith(".") for n in names)
@@ -244,7 +246,7 @@ def test_killed_worker_and_failing_run(tmp_path: Path, capsys: pytest.CaptureFix
         if "-rhgn-" in name:
             assert files == ["error.json"]
             record = json.loads((out / "runs" / name / "error.json").read_text())
-            assert "model file not found" in record["error"] and "Traceback" in record["traceback"]
+            assert "not an R-HGN model file" in record["error"] and "Traceback" in record["traceback"]
         else:
             assert "summary.json" in files and "error.json" not in files
     table = pd.read_parquet(out / "summary.parquet")

@@ -58,7 +58,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     lost, 2 for bad input, 130 if interrupted. Progress on stderr, the final line on stdout."""
     from desim.experiments.sweep import SweepInterrupted, default_out, run_specs
     from desim.experiments.tasks import RunOptions
-    from desim.scenario.study import load_study
+    from desim.scenario.study import check_run_inputs, load_study
 
     if args.workers is not None and args.scheduler:
         raise DesimError("--workers: the local pool is not used with --scheduler; give one of them")
@@ -77,6 +77,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         specs = [sp for sp in specs if sp.seed in keep]
     if args.steps is not None:
         specs = _with_steps(specs, args.steps)
+    check_run_inputs(specs)   # before compiling kernels or starting workers
     out = args.out or str(default_out(study))
     client = _client(args.scheduler) if args.scheduler else None
     options = RunOptions(debug=args.debug, trace_every=args.trace_every, record_patterns=args.record_patterns,

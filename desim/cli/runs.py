@@ -19,18 +19,24 @@ def _add_validate(p: argparse.ArgumentParser) -> None:
 
 
 def _validate_file(path: str) -> None:
-    """Validate one file; a top-level ``study`` key makes it a study (expanded in full)."""
+    """Validate one file; a top-level ``study`` key makes it a study (expanded in full). What
+    the runs' controllers read before they start is checked too: the rhgn model file exists
+    and its behaviour map is valid (check_controller_inputs; the model is not loaded)."""
     from desim.scenario.loading import parse_scenario, read_mapping
+
+    import os
 
     data = read_mapping(path)
     if "study" in data:
-        import os
+        from desim.scenario.study import check_run_inputs, parse_study
 
-        from desim.scenario.study import parse_study
-
-        parse_study(data, source=path, base_dir=os.path.dirname(path) or ".").expand()
+        check_run_inputs(parse_study(data, source=path, base_dir=os.path.dirname(path) or ".").expand())
     else:
-        parse_scenario(data, source=path)
+        from desim.core.behaviour import check_controller_inputs, controller_options
+
+        scenario = parse_scenario(data, source=path)
+        check_controller_inputs(scenario.controller, controller_options(scenario),
+                                os.path.dirname(os.path.abspath(path)))
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:

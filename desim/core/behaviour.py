@@ -16,7 +16,7 @@ if TYPE_CHECKING:
 __all__ = [
     "NO_TX", "Activity", "Behaviour", "Controller", "ControllerContext", "Decision",
     "behaviour_class", "behaviour_names", "behaviour_numbers", "behaviour_parameters",
-    "check_controller", "controller_activities", "controller_names", "known_controllers", "make_behaviour",
+    "check_controller", "check_controller_inputs", "controller_activities", "controller_options", "controller_names", "known_controllers", "make_behaviour",
     "make_controller", "parameter_objects", "register_behaviour", "register_controller",
 ]
 
@@ -249,6 +249,34 @@ def check_controller(name: str) -> str | None:
     close = difflib.get_close_matches(name, known, n=1)
     hint = f" (did you mean {close[0]!r}?)" if close else ""
     return f"{name!r} is not a known controller{hint}; known: {', '.join(known)}"
+
+
+def controller_options(scenario: Any) -> dict[str, Any]:
+    """The options a run builds its controller with (`ControllerContext.options`): the
+    scenario's ``rhgn`` section as plain data, {} when it has none."""
+    section = getattr(scenario, "rhgn", None)
+    if section is None:
+        return {}
+    return section.model_dump() if hasattr(section, "model_dump") else dict(section)
+
+
+def check_controller_inputs(name: str, options: dict[str, Any], scenario_dir: str | None) -> None:
+    """Raise the one-line DesimError a run of controller ``name`` would raise on what it reads
+    before it starts (for rhgn: the model file exists and its behaviour map is valid), without
+    building the controller; nothing for a controller that reads nothing.
+
+    A controller factory (a registered one or an entry point of desim.controllers) opts in with
+    a ``check_inputs(options, scenario_dir)`` attribute, a staticmethod of a class for example;
+    it must be cheap. `python -m desim validate` and every sweep call this before any run starts,
+    so a study whose runs would all fail on a missing model fails at once with exit status 2.
+    ``scenario_dir`` resolves relative paths as a run does (the scenario file's directory).
+    """
+    if name not in _CONTROLLERS and name in behaviour_names():
+        return  # a behaviour run as a fixed controller reads nothing; no import needed
+    _load_builtin()
+    check = getattr(_CONTROLLERS.get(name), "check_inputs", None)
+    if callable(check):
+        check(dict(options), scenario_dir)
 
 
 def controller_names() -> list[str]:

@@ -14,6 +14,7 @@ from desim.core.behaviour import (
     NO_TX,
     ControllerContext,
     controller_activities,
+    controller_options,
     make_controller,
 )
 from desim.core.compose import (
@@ -182,10 +183,7 @@ class Simulation:
 
         # -- controller -------------------------------------------------------------------------
         labels = list(getattr(sc, "_labels", []) or [])
-        options = {}
-        if getattr(sc, "rhgn", None) is not None:
-            options = sc.rhgn.model_dump() if hasattr(sc.rhgn, "model_dump") else dict(sc.rhgn)
-        ctx = ControllerContext(n_agents=A, rng=self.streams.behaviour, options=options,
+        ctx = ControllerContext(n_agents=A, rng=self.streams.behaviour, options=controller_options(sc),
                                 labels=labels, scenario_dir=scenario_dir, dt=self.dt,
                                 behaviour_params={k: dict(v) for k, v in sc.behaviours.items()},
                                 scenario_name=str(sc.name))

@@ -201,14 +201,16 @@ def run_specs(
         ``version`` is not `desim.core.runner.version()`): ``refuse`` (DesimError naming how many),
         ``keep`` them as they are, or ``rerun`` them.
 
-    Raises DesimError for bad arguments, a directory another sweep holds, another study or stale
-    runs; SweepInterrupted (a KeyboardInterrupt) on Ctrl-C or SIGTERM, after stopping the
+    Raises DesimError for bad arguments, inputs a run's controller would fail on (a missing rhgn
+    model or a bad behaviour map, `check_run_inputs`), a directory another sweep holds, another
+    study or stale runs; SweepInterrupted (a KeyboardInterrupt) on Ctrl-C or SIGTERM, after stopping the
     workers and rebuilding the summary (further signals are ignored until it is rebuilt).
     Cost in the parent: O(runs) small records; traces never leave the workers.
     """
     from desim.core.runner import version
     from desim.experiments.directory import check_study, record_study, study_digest
     from desim.record.results import check_out_dir
+    from desim.scenario.study import check_run_inputs
 
     if client is None:
         workers = default_workers() if workers is None else workers
@@ -217,6 +219,7 @@ def run_specs(
     if stale not in ("refuse", "keep", "rerun"):
         raise DesimError(f"stale: {stale!r} must be refuse, keep or rerun")
     options = options or RunOptions()
+    check_run_inputs(specs)   # a missing rhgn model fails here, not in every run
     out = Path(out).absolute()
     if out.exists() and not out.is_dir():
         raise DesimError(f"{out}: exists and is not a directory; choose another --out")

@@ -43,7 +43,8 @@ from desim.scenario.loading import (
 )
 from desim.scenario.schema import Scenario
 
-__all__ = ["RunSpec", "Study", "StudyError", "apply_overrides", "load_study", "parse_study"]
+__all__ = ["RunSpec", "Study", "StudyError", "apply_overrides", "check_run_inputs", "load_study",
+           "parse_study"]
 
 
 class StudyError(ScenarioError):
@@ -206,6 +207,28 @@ class RunSpec:
     controller: str
     seed: int
     grid: dict[str, Any] = field(default_factory=dict)  # this run's override values, {} if none
+
+
+def check_run_inputs(specs: typing.Iterable[RunSpec]) -> None:
+    """Raise the one-line DesimError the first of ``specs`` to fail on its controller's inputs
+    would raise (`desim.core.behaviour.check_controller_inputs`: for rhgn, a missing model file
+    or a bad behaviour map), before anything runs. Each distinct controller, options and
+    scenario directory is checked once; runs of one grid point share their scenario's options."""
+    import json
+
+    from desim.core.behaviour import check_controller_inputs, controller_options
+
+    options: dict[int, tuple[dict[str, Any], str]] = {}
+    seen: set[tuple[str, str, str | None]] = set()
+    for spec in specs:
+        if id(spec.scenario) not in options:
+            opts = controller_options(spec.scenario)
+            options[id(spec.scenario)] = (opts, json.dumps(opts, sort_keys=True, default=str))
+        opts, text = options[id(spec.scenario)]
+        where = os.path.dirname(os.path.abspath(spec.scenario_path)) if spec.scenario_path else None
+        if (spec.controller, text, where) not in seen:
+            seen.add((spec.controller, text, where))
+            check_controller_inputs(spec.controller, opts, where)
 
 
 #: Limits of a study (docs/experiments.md, "Limits"): seeds per study, grid points, and runs.

@@ -1,0 +1,72 @@
+"""Where the R-HGN controller's model file is and the behaviour map beside it: what a run of
+rhgn reads before it starts, checked without loading the model (validate, sweep)."""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any
+
+from desim.core.behaviour import behaviour_numbers
+from desim.errors import DesimError
+
+__all__ = ["PAPER_MAP", "check_model", "default_model_path", "model_path", "read_behaviour_map"]
+
+#: The paper's environment → behaviour map (Table 2), used when a model has no map beside it.
+PAPER_MAP = {"1.1": 1, "1.2": 2, "1.3": 1, "2.1": 1, "2.2": 1, "2.3": 3}
+
+
+def default_model_path() -> str:
+    """The model trained on the designed environments that ships with desim."""
+    return os.path.join(os.path.dirname(__file__), "models", "rhgn-designed.npz")
+
+
+def model_path(options: dict[str, Any], scenario_dir: str | None) -> str:
+    """The model file a run of rhgn reads: the scenario's ``rhgn.model``, a relative path taken
+    from the scenario file's directory (``scenario_dir``), else the shipped model."""
+    path = options.get("model") or default_model_path()
+    if not os.path.isabs(path) and scenario_dir and options.get("model"):
+        path = os.path.join(scenario_dir, path)
+    return path
+
+
+def check_model(options: dict[str, Any], scenario_dir: str | None) -> str:
+    """The model path (`model_path`) once it is known to exist and its behaviour map to be
+    valid; else the one-line DesimError a run would raise. Reads the map, never the model, so
+    `python -m desim validate` and a sweep make this check before anything runs."""
+    path = model_path(options, scenario_dir)
+    if not os.path.isfile(path):
+        what = "not a file" if os.path.exists(path) else "model file not found"
+        raise DesimError(f"rhgn.model: {path}: {what} (train one with `python -m desim train`)")
+    read_behaviour_map(path)
+    return path
+
+
+def read_behaviour_map(model_path: str) -> dict[str, int]:
+    """The environment → behaviour map beside a model (``<model>.map.json``), else the paper's.
+
+    The file must hold ``{"map": {label: n}}`` with each n a behaviour number of
+    a registered behaviour (`desim.core.behaviour.behaviour_numbers`); anything else is a one-line DesimError naming the file and the key.
+    """
+    side = os.path.splitext(model_path)[0] + ".map.json"
+    if not os.path.exists(side):
+        return dict(PAPER_MAP)
+    try:
+        with open(side, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (OSError, ValueError) as err:
+        raise DesimError(f"{side}: not a behaviour map ({' '.join(str(err).split())})") from None
+    numbers = behaviour_numbers()
+    known = ", ".join(str(n) for n in sorted(numbers))
+    if not isinstance(data, dict) or not isinstance(data.get("map"), dict) or not data["map"]:
+        got = "no map key" if not isinstance(data, dict) or "map" not in data else \
+            f"got {json.dumps(data['map'])[:40]}"
+        raise DesimError(f"{side}: map: must be a mapping of environment label to behaviour "
+                         f"number ({known}), {got}")
+    out: dict[str, int] = {}
+    for label, number in data["map"].items():
+        if isinstance(number, bool) or not isinstance(number, int) or number not in numbers:
+            raise DesimError(f"{side}: map.{label}: must be a behaviour number ({known}), "
+                             f"got {json.dumps(number)[:40]}")
+        out[str(label)] = number
+    return out
