@@ -135,6 +135,45 @@ def _read_json(path: Path) -> dict[str, Any]:
                             f"re-run the sweep") from exc
 
 
+def _json_or_problem(path: Path) -> tuple[dict[str, Any], str | None]:
+    """A run's summary.json or error.json as a dict, and why it cannot be used (None if it can):
+    a damaged file is a failed run with a reason, never an error that stops the report."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        return {}, f"{path.name}: unreadable ({' '.join(str(exc).split())[:60]})"
+    if not isinstance(data, dict):
+        return {}, f"{path.name}: not a mapping"
+    return data, None
+
+
+#: The summary keys a parquet row must share with its run's summary.json to be used as it is.
+_IDENTITY = ("scenario", "scenario_hash", "controller", "seed", "fitness", "version", "T_s")
+
+
+def _same_run(row: dict[str, Any], run_dir: Path) -> bool:
+    """Whether a summary.parquet row still says what its run's summary.json says (the keys of
+    _IDENTITY both have). False when the json was damaged or rewritten after the parquet."""
+    data, problem = _json_or_problem(run_dir / "summary.json")
+    if problem is not None:
+        return False
+    for key in _IDENTITY:
+        if key not in data and _is_null(row.get(key)):
+            continue
+        a, b = row.get(key), data.get(key)
+        if _is_null(a) or b is None:
+            return False
+        if isinstance(b, (int, float)) and not isinstance(b, bool):
+            try:
+                if float(a) != float(b):
+                    return False
+            except (TypeError, ValueError):
+                return False
+        elif str(a) != str(b):
+            return False
+    return True
+
+
 def _run_dirs(root: Path) -> dict[str, Path]:
     """Run directories by run id: `root/runs/*`, else `root/*`, else `root` itself."""
     base = root / "runs" if (root / "runs").is_dir() else root
@@ -187,8 +226,11 @@ def load_experiment(results_dir: str | Path) -> Experiment:
     """Load the run table of an experiment directory (or of a directory of run directories).
 
     Reads `summary.parquet` when present (adding runs on disk that it misses), else rebuilds the
-    table from every `runs/*/summary.json`. Runs with `error.json`, or a non-null `error`, go to
-    `failed`. Cost: one stat per run directory, one JSON read per run absent from the parquet.
+    table from every `runs/*/summary.json`. A parquet row is used only while the run's
+    summary.json still says the same (`_same_run`): a summary.json damaged since (`{}`, not
+    JSON) or rewritten is read instead, so a stale row never passes for a good run. Runs with
+    `error.json`, a non-null `error`, or a summary.json or trace that cannot be read go to
+    `failed` with the reason. Cost: one stat and one small JSON read per run directory.
     """
     root = Path(results_dir)
     if not root.is_dir():
@@ -199,6 +241,7 @@ def load_experiment(results_dir: str | Path) -> Experiment:
     rows: list[dict[str, Any]] = []
     failed: list[dict[str, Any]] = []
     known: set[str] = set()
+    stale: dict[str, dict[str, Any]] = {}   # parquet rows their summary.json no longer matches
     source = "summary.json files"
     if parquet.is_file():
         table = pd.read_parquet(parquet)
@@ -210,14 +253,17 @@ def load_experiment(results_dir: str | Path) -> Experiment:
                 row.update(_grid_columns(row))
             rid = str(row["run_id"]) if not _is_null(row.get("run_id")) else _run_id(row)
             row["run_id"] = rid
-            known.add(rid)
             err = row.get("error")
             run_dir = dirs.get(rid)
+            if run_dir is not None and (run_dir / "summary.json").is_file() and not _same_run(row, run_dir):
+                stale[rid] = row   # read from its summary.json below, as a run the parquet misses
+                continue
+            known.add(rid)
             if not _is_null(err) or (
                     run_dir is not None and not (run_dir / "summary.json").is_file()):
-                detail = _read_json(run_dir / "error.json") if run_dir is not None and (
-                    run_dir / "error.json").is_file() else row
-                failed.append({**row, "error": detail.get("error")})
+                detail, problem = _json_or_problem(run_dir / "error.json") if run_dir is not None and (
+                    run_dir / "error.json").is_file() else (row, None)
+                failed.append({**row, "error": problem or detail.get("error")})
                 continue
             problem = _row_problem(row, run_dir)
             if problem is not None:
@@ -229,18 +275,19 @@ def load_experiment(results_dir: str | Path) -> Experiment:
         if rid in known:
             continue
         if (run_dir / "summary.json").is_file():
-            row = _read_json(run_dir / "summary.json")
-            problem = _row_problem(row, run_dir) if isinstance(row, dict) else "summary.json: not a mapping"
+            row, problem = _json_or_problem(run_dir / "summary.json")
+            if problem is None:
+                problem = _row_problem(row, run_dir)
             if problem is not None:
-                failed.append({**(row if isinstance(row, dict) else {}), "run_id": rid,
-                               "error": problem})
+                # A damaged summary names no environment or seed; the stale row still does.
+                failed.append({**stale.get(rid, {}), **row, "run_id": rid, "error": problem})
                 continue
             row.update(_grid_columns(row))
             row["run_id"], row["run_dir"] = rid, str(run_dir)
             rows.append(row)
         else:
-            err = _read_json(run_dir / "error.json")
-            failed.append({**(err if isinstance(err, dict) else {}), "run_id": rid})
+            err, problem = _json_or_problem(run_dir / "error.json")
+            failed.append({**err, "run_id": rid, **({"error": problem} if problem else {})})
     if not rows and not failed:
         raise AnalysisError(f"{root}: no runs found; expected runs/<run_id>/summary.json (an "
                             f"experiment directory) or <run_id>/summary.json; run a sweep first")

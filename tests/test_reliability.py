@@ -686,6 +686,79 @@ def test_report_lists_a_run_with_a_truncated_trace_as_failed(tmp_path: Path) -> 
     assert len(report(out, tmp_path / "rep").failed) == 1
 
 
+def _damage(run: Path, how: str) -> None:
+    """Damage a complete run directory after the fact, as a hand edit or a full disk would."""
+    if how == "{}":
+        (run / "summary.json").write_text("{}")
+    elif how == "not json":
+        (run / "summary.json").write_text('{"scenario": "t", "seed"')
+    else:
+        steps = run / "steps.parquet"
+        steps.write_bytes(steps.read_bytes()[: steps.stat().st_size // 2])
+
+
+@pytest.mark.parametrize("how", ["{}", "not json"])
+def test_report_does_not_trust_a_summary_row_its_damaged_summary_json_contradicts(
+        tmp_path: Path, how: str) -> None:
+    """summary.parquet written before the damage still holds a good row for the run; the
+    report lists the run under failed runs with the reason (and the row's environment)."""
+    from analysis.loading import load_experiment
+    from analysis.report import report
+
+    sc = parse_scenario({**BASE, "steps": 50}, "t.yaml")
+    out = tmp_path / "exp"
+    a = write_run(desim.run(sc, "mb1", 0), out / "runs")
+    b = write_run(desim.run(sc, "mb1", 1), out / "runs")
+    rebuild_summary(out)
+    _damage(b, how)
+    exp = load_experiment(out)
+    assert list(exp.runs["run_id"]) == [a.name]
+    assert list(exp.failed["run_id"]) == [b.name]
+    reason = exp.failed.iloc[0]["error"]
+    assert reason == "summary.json: no 'scenario'" if how == "{}" else reason.startswith("summary.json: unreadable")
+    assert exp.failed.iloc[0]["seed"] == 1 and exp.failed.iloc[0]["controller"] == "mb1"
+    rep = report(out, tmp_path / "rep")
+    assert len(rep.failed) == 1
+    # A parquet row that still matches its summary.json is used as it is.
+    assert exp.source == "summary.parquet"
+
+
+def test_a_resumed_sweep_runs_damaged_runs_again_whatever_stale_says(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A {} summary.json is damaged, not 'another desim version (None)'; with --stale keep it
+    is not counted complete; a truncated trace likewise. Both are run again and repaired."""
+    study = _study(tmp_path, {**BASE, "steps": 50}, seeds=3)
+    out = tmp_path / "out"
+    sweep = ["sweep", str(study), "--out", str(out), "--workers", "1", "--no-progress"]
+    assert main(sweep) == 0
+    runs = sorted((out / "runs").iterdir())
+    _damage(runs[1], "{}")
+    _damage(runs[2], "trace")
+    capsys.readouterr()
+    assert main([*sweep, "--stale", "keep"]) == 0
+    captured = capsys.readouterr()
+    assert "3 runs: 2 done, 0 failed, 1 skipped" in captured.out
+    assert "another desim version" not in captured.err
+    assert f"damaged: {runs[1].name}: summary.json: no 'scenario' (not kept: the sweep runs it again)" in captured.err
+    assert f"damaged: {runs[2].name}: steps.parquet: truncated" in captured.err
+    table = pd.read_parquet(out / "summary.parquet")
+    assert table["error"].isna().all() and list(table["seed"]) == [0, 1, 2]
+    # The default (--stale refuse) says damaged too, never 'another desim version (None)'.
+    _damage(runs[0], "not json")
+    assert main(sweep) == 0
+    assert "1 done, 0 failed, 2 skipped" in capsys.readouterr().out
+
+    from desim.experiments.directory import run_damage
+
+    assert [run_damage(r) for r in runs] == [None, None, None]
+    _damage(runs[1], "{}")
+    _damage(runs[2], "trace")
+    assert run_damage(runs[1]) == "summary.json: no 'scenario'"
+    assert run_damage(runs[2]) == "steps.parquet: truncated or not Parquet (no header or footer)"
+    (runs[0] / "agents.parquet").unlink()
+    assert run_damage(runs[0]) == "agents.parquet: missing"
+
+
 # --------------------------------------------------------- 15: signals and orphaned writes
 
 

@@ -98,6 +98,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     finally:
         if client is not None:
             client.close()
+    for rid, why in sorted(report.damaged.items())[:10]:
+        print(f"damaged: {rid}: {why} (not kept: the sweep runs it again)", file=sys.stderr)
+    if len(report.damaged) > 10:
+        print(f"damaged: ... and {len(report.damaged) - 10} more", file=sys.stderr)
     shown = sorted(report.failed.items())[:10]
     for rid, error in shown:
         print(f"failed: {rid}: {error}", file=sys.stderr)

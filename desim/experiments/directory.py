@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     import pandas as pd
 
 __all__ = ["check_study", "locked", "read_json", "rebuild_summary", "record_study", "remove_stale",
-           "studies", "study_digest", "summary_table"]
+           "run_damage", "studies", "study_digest", "summary_table"]
 
 #: Summary columns in docs/results.md order; grid columns follow, then anything unknown.
 _SUMMARY_COLUMNS = (
@@ -103,6 +103,49 @@ def read_json(path: Path) -> dict[str, Any]:
         return json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise DesimError(f"{path}: unreadable ({exc}); remove that run directory and sweep again") from None
+
+
+#: The traces every run writes (docs/results.md); a complete run directory without one is damaged.
+_TRACES = ("agents", "steps")
+_PARQUET_MAGIC = b"PAR1"
+
+
+def run_damage(run_dir: Path) -> str | None:
+    """Why a run directory with a summary.json is not a complete run after all, or None.
+
+    Damaged means changed after it was written (runs are written whole, atomically): a
+    summary.json that is not JSON, not a mapping or without the keys of a run (``{}``), a trace
+    missing, or a ``.parquet`` file without its Parquet header and footer (truncated). A resumed
+    sweep runs such a run again instead of keeping it. Cost: one small JSON read and, per trace,
+    one stat and two 4-byte reads.
+    """
+    try:
+        summary = json.loads((run_dir / "summary.json").read_text())
+    except (OSError, ValueError) as exc:
+        return f"summary.json: unreadable ({' '.join(str(exc).split())[:80]})"
+    if not isinstance(summary, dict):
+        return "summary.json: not a mapping"
+    for key in ("scenario", "scenario_hash", "controller", "version"):
+        if not isinstance(summary.get(key), str) or not summary.get(key):
+            return f"summary.json: no {key!r}"
+    for key, kinds in (("seed", (int,)), ("fitness", (int, float))):
+        if isinstance(summary.get(key), bool) or not isinstance(summary.get(key), kinds):
+            return f"summary.json: no {key!r} number"
+    for name in _TRACES:
+        if not (run_dir / f"{name}.parquet").is_file():
+            return f"{name}.parquet: missing"
+    for trace in sorted(run_dir.glob("*.parquet")):
+        try:
+            with open(trace, "rb") as fh:
+                head = fh.read(4)
+                size = fh.seek(0, os.SEEK_END)
+                fh.seek(max(size - 4, 0))
+                tail = fh.read(4)
+        except OSError as exc:
+            return f"{trace.name}: unreadable ({exc.strerror or exc})"
+        if size < 12 or head != _PARQUET_MAGIC or tail != _PARQUET_MAGIC:
+            return f"{trace.name}: truncated or not Parquet (no header or footer)"
+    return None
 
 
 def remove_stale(out: Path) -> None:
@@ -194,15 +237,17 @@ def summary_table(out: str | os.PathLike[str]) -> pd.DataFrame:
         for d in sorted(runs.iterdir()):
             if d.name.startswith(".") or not d.is_dir():
                 continue
-            if (d / "summary.json").is_file():
-                rec = read_json(d / "summary.json")
-                rec.setdefault("error", None)
-            elif (d / "error.json").is_file():
-                rec = read_json(d / "error.json")
-            else:
+            name = "summary.json" if (d / "summary.json").is_file() else "error.json"
+            if not (d / name).is_file():
                 continue
+            try:
+                rec = read_json(d / name)
+            except DesimError:   # damaged by hand or by the disk: a row that says so
+                rec = {"error": f"{name}: unreadable (not JSON)"}
             if not isinstance(rec, dict):
-                rec = {"error": "summary.json: not a mapping"}
+                rec = {"error": f"{name}: not a mapping"}
+            if name == "summary.json":
+                rec.setdefault("error", None)
             row = {"run_id": d.name, **{k: v for k, v in rec.items() if k not in _NOT_COLUMNS}}
             problem = _record_problem(row)
             if problem is not None and row.get("error") is None:

@@ -26,6 +26,7 @@ from desim.errors import DesimError
 from desim.experiments.directory import (
     locked,
     read_json,
+    run_damage,
     rebuild_summary,
     remove_stale,
     summary_table,
@@ -79,7 +80,9 @@ _RETRIES_AFTER_WORKER_DEATH = 1
 class SweepReport:
     """The result of `run_specs`: what happened to every run, and the rebuilt summary table.
 
-    ``runs`` counts the distinct runs asked for; ``failed`` maps run id to the one-line error. ``summary`` is the experiment directory's table
+    ``runs`` counts the distinct runs asked for; ``failed`` maps run id to the one-line error;
+    ``damaged`` the complete runs found damaged, which were run again (they count among done or
+    failed). ``summary`` is the experiment directory's table
     (every run on disk, docs/results.md), as written to ``summary.parquet``.
     """
 
@@ -92,6 +95,8 @@ class SweepReport:
     seconds: float
     summary: pd.DataFrame = field(repr=False, compare=False)
     interrupted: bool = False
+    #: complete runs found damaged (`run_damage`) and so run again: run id -> why
+    damaged: Mapping[RunId, str] = field(default_factory=dict)
 
     @property
     def not_run(self) -> int:
@@ -184,6 +189,8 @@ def run_specs(
     A run is identified by (scenario content hash, controller, seed): its directory
     ``<out>/runs/<run_id>/`` is written atomically by the worker that ran it; a directory with a
     summary.json is complete and skipped, so calling this again resumes an interrupted sweep.
+    One changed since it was written (`run_damage`: a summary.json emptied, a trace truncated) is
+    damaged and run again, whatever ``stale`` says; ``SweepReport.damaged`` lists them.
     A run that raises writes error.json and the others go on (a later call retries it). A run
     whose worker process died is started once more on a fresh pool, then reported as lost.
 
@@ -233,6 +240,10 @@ def run_specs(
         if study is not None:
             check_study(out, study, digest, add)
         complete = {t.run_id for t in tasks if (runs_dir / t.run_id / "summary.json").is_file()}
+        # A complete run changed since (a summary.json emptied, a trace truncated) is run again,
+        # whatever --stale says: it is no run of any version.
+        damaged = {rid: why for rid in sorted(complete) if (why := run_damage(runs_dir / rid))}
+        complete -= set(damaged)
         current = version()
         old = {rid: v for rid in complete
                if (v := read_json(runs_dir / rid / "summary.json").get("version")) != current}
@@ -242,15 +253,17 @@ def run_specs(
                 f"{out}: {len(old)} of the {len(complete)} complete runs were made by another "
                 f"desim version ({made}; this is {current}); --stale rerun runs them again, "
                 f"--stale keep keeps them as they are")
-        if stale == "rerun":
-            complete -= set(old)
-            tasks = [dataclasses.replace(t, replace=True) if t.run_id in old else t for t in tasks]
+        again = set(damaged) | (set(old) if stale == "rerun" else set())
+        complete -= again
+        tasks = [dataclasses.replace(t, replace=True) if t.run_id in again else t for t in tasks]
+        for rid, why in damaged.items():
+            _log.info("%s: damaged (%s); running it again", rid, why)
         if study is not None:
             record_study(out, study, digest, len(tasks))
         skipped = [t.run_id for t in tasks if t.run_id in complete]
         todo = [t for t in tasks if t.run_id not in complete]
-        _log.info("%s: %d runs asked for, %d complete (skipped), %d to run", out, len(tasks),
-                  len(skipped), len(todo))
+        _log.info("%s: %d runs asked for, %d complete (skipped), %d damaged, %d to run", out,
+                  len(tasks), len(skipped), len(damaged), len(todo))
         state = _State(skipped=list(skipped))
         callback = progress if callable(progress) else None
         bar = _bar(progress is True, len(todo), desc, len(skipped))
@@ -288,7 +301,7 @@ def run_specs(
                 if previous is not None:
                     _restore_signals(previous)
     report = SweepReport(out, len(tasks), tuple(state.done), dict(state.failed), tuple(state.skipped),
-                         tuple(state.lost), time.perf_counter() - t0, table, interrupted)
+                         tuple(state.lost), time.perf_counter() - t0, table, interrupted, damaged)
     if interrupted:
         raise SweepInterrupted(report) from signal_exc
     return report
