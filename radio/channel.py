@@ -222,7 +222,7 @@ class Channel:
         if self.walls is not None:
             # Sides once per device (n·k), gathered per pair: the pair test needs no more.
             self._S = self.walls._sides(p)
-            v[c] -= self.walls._loss_pairs(a, b, self._S[ic], self._S[jc])
+            v[c] -= self.walls._loss_pairs(a, b, self._S, self._S, ic, jc)
         self._pi, self._pj, self._pkey, self._pv = i, j, key, v
         self._recomputed = int(c.size)
         lo, hi = p.min(axis=0), p.max(axis=0)

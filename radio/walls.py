@@ -224,12 +224,16 @@ class Walls:
         return out
 
     def _loss_pairs(self, a: np.ndarray, b: np.ndarray, sa: np.ndarray | None = None,
-                    sb: np.ndarray | None = None) -> np.ndarray:
+                    sb: np.ndarray | None = None, ia: np.ndarray | None = None,
+                    ib: np.ndarray | None = None) -> np.ndarray:
         """(p,) summed wall loss in dB of links a[i]→b[i] (validated, same length).
 
-        sa, sb: the ends' `_sides` (p, k) when the caller has them (gathered per device). Only
-        link-wall combinations whose ends are not strictly on one side of the wall's line get
-        the full test: for short links that is a few percent of them. O(p·k) + O(candidates).
+        sa, sb: the ends' `_sides` (p, k) when the caller has them; or, with ``ia``/``ib``, the
+        sides of every device (n, k) and each link end's row in them, gathered one chunk at a
+        time, so the links' (p, k) sides are never held whole (a swarm of 1,000 in one clump
+        and 200 walls: 0.6 GB). Only link-wall combinations whose ends are not strictly on one
+        side of the wall's line get the full test: for short links that is a few percent of
+        them. O(p·k) time + O(candidates); memory bounded by the chunk (_CHUNK elements).
         """
         p, k = a.shape[0], len(self)
         if k == 0 or p == 0:
@@ -238,8 +242,8 @@ class Walls:
         step = max(1, _CHUNK // k)
         for s in range(0, p, step):
             aa, bb = a[s:s + step], b[s:s + step]
-            s_a = self._sides(aa) if sa is None else sa[s:s + step]
-            s_b = self._sides(bb) if sb is None else sb[s:s + step]
+            s_a = self._sides(aa) if sa is None else sa[s:s + step] if ia is None else sa[ia[s:s + step]]
+            s_b = self._sides(bb) if sb is None else sb[s:s + step] if ib is None else sb[ib[s:s + step]]
             # Both ends strictly on one side of a wall's line: that wall is not crossed.
             li, wi = np.nonzero(s_a * s_b <= 0)
             hit = _segments_cross(aa[li, 0], aa[li, 1], bb[li, 0], bb[li, 1],

@@ -603,6 +603,55 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_before_it_starts(
     compose.check_memory(sc, sc.steps)  # fits: no error
 
 
+_MEASURE = """
+import gc, json, sys
+import desim
+from desim.core.compose import memory_estimate
+from desim.scenario.loading import parse_scenario
+
+def status(key):
+    with open("/proc/self/status") as fh:
+        return next(int(line.split()[1]) * 1024 for line in fh if line.startswith(key + ":"))
+
+data = json.loads(sys.argv[1])
+# Imports and compiled kernels first, the sparse channel's too (more than 40 devices).
+desim.run(parse_scenario({**data, "swarm": {**data["swarm"], "size": 60}}), "mb1", 0)
+gc.collect()
+with open("/proc/self/clear_refs", "w") as fh:
+    fh.write("5")   # the peak RSS starts again from here: a kernel compiled above is not counted
+before = status("VmRSS")
+sc = parse_scenario(data)
+desim.run(sc, "mb1", 0)
+print(json.dumps({"measured": status("VmHWM") - before, "estimate": memory_estimate(sc, sc.steps)}))
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/clear_refs").exists(), reason="reads the peak RSS from /proc")
+def test_the_memory_estimate_bounds_what_a_large_swarm_holds() -> None:
+    """500 agents in one clump (every pair in link range, the worst case), 20 walls through
+    the clump (half of all link-wall combinations are tested in full) and 10 jammers, 2 steps:
+    the estimate is at least the run's peak RSS growth in a fresh process, and its pairwise part
+    within 3x of it (an honest bound, not a refusal of everything)."""
+    import math
+
+    import desim.core.compose as compose
+
+    spokes = [(10 * math.cos(math.pi * i / 20), 10 * math.sin(math.pi * i / 20)) for i in range(20)]
+    data = {**BASE, "steps": 2, "swarm": {"size": 500, "start": {"center": [15, 50], "radius": 5}},
+            "walls": [{"start": [15 + dx, 50 + dy], "end": [15 - dx, 50 - dy], "attenuation_db": 3}
+                      for dx, dy in spokes],
+            "jammers": [{"id": f"j{i}", "position": [5 + 9 * i, 90], "power_dbm": -20} for i in range(10)]}
+    proc = subprocess.run([sys.executable, "-c", _MEASURE, json.dumps(data)], capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got["estimate"] >= got["measured"], got
+    assert compose._BYTES_PER_PAIR * 502**2 <= 3 * got["measured"], got
+    import radio.walls
+
+    assert compose._WALL_TEST_CHUNK == radio.walls._CHUNK   # the chunk the estimate assumes
+
+
 # -------------------------------------------------------------------------- 12: zip bomb
 
 

@@ -43,13 +43,42 @@ def served_pairs(out_pct: np.ndarray, in_pct: np.ndarray) -> list[tuple[int, int
             pairs.append((o, d))
     return pairs or [primary_pair(out_pct, in_pct)]
 
-#: Bytes a run holds per pair of devices (the dense received-power, link and neighbour
-#: matrices of a step, measured: 2,000 agents take about 330 MB above the interpreter's own).
-_BYTES_PER_PAIR = 100
+# What a run holds at its peak beyond the interpreter and libraries, as bytes per unit, each an
+# upper bound on what was measured (peak RSS of the run less the process's RSS before it; 300 to
+# 2,000 agents, all in link range of each other, the worst case for the pairwise terms).
 
-#: Bytes per agent per recorded trace step (behaviour, prediction, selected, x, y), times three
-#: for the growing arrays and the frame and file built from them at the end.
-_BYTES_PER_TRACE_CELL = 12 * 3
+#: Per pair of devices (n², n = agents + nodes). The sparse channel's pair lists (i, j, key,
+#: budget) and their rebuild each step, the directed beacon links, the observation's (A, n)
+#: neighbour, received-power and distance arrays, the (n, n) mean link budget and the link
+#: statistics' masks, per-link shadowing draws and the link log (edges.parquet: 13 bytes a link
+#: made or broken, then its frame and file). Measured 150-192 bytes.
+_BYTES_PER_PAIR = 256
+
+#: Per device and wall segment: the devices' sides of every wall and a transmission's (n, k)
+#: wall-crossing test. Measured 65-110 bytes.
+_BYTES_PER_DEVICE_WALL = 160
+
+#: Per (link, wall) combination of one chunk of the links' wall test, at most
+#: radio.walls._CHUNK (2**20) of them: their gathered sides and the candidates' crossing test,
+#: counted from the code (~176 MB at most; 20 MB measured for 500 agents and 20 walls).
+_BYTES_PER_WALL_TEST = 176
+_WALL_TEST_CHUNK = 1 << 20
+
+#: Per device and jammer: the jammers' power at every device and its noise sums. Measured 64.
+_BYTES_PER_DEVICE_JAMMER = 96
+
+#: Per agent per recorded trace step (behaviour, prediction, selected, x, y: 12 bytes), with
+#: the frame and the Parquet file built from them at the end. Measured 54.
+_BYTES_PER_TRACE_CELL = 64
+
+#: Per packet: the packet table's columns as they grow, and packets.parquet. Measured 257.
+_BYTES_PER_PACKET = 400
+
+#: Per step: the link-statistics row (steps.parquet) and its frame.
+_BYTES_PER_STEP = 200
+
+#: Whatever a run holds that grows with none of the above (small arrays, allocator slack).
+_BYTES_FIXED = 32 * 2**20
 
 
 def make_path_loss(settings: Any) -> "radio.PathLoss":
@@ -83,14 +112,21 @@ def make_mac(sc: Any, rng: np.random.Generator, n_devices: int) -> Any:
 
 def memory_estimate(sc: Any, steps: int, trace_every: int = 1) -> int:
     """Bytes a run of scenario ``sc`` for ``steps`` steps may hold at its peak, beyond the
-    interpreter and libraries (~300 MB): the pairwise matrices, the traces, the buffers and the
-    packet table. An upper estimate: early stop usually ends a run sooner."""
+    interpreter and libraries (~300 MB; an R-HGN model adds its own, ~40 MB for the shipped
+    one): the pairwise arrays, the walls and jammers seen by every device, the traces, the
+    buffers and the packet table. An upper bound on what a run holds at the start, whatever
+    the controller (the terms above; tests/test_reliability.py measures it). Early stop
+    usually ends a run sooner; links made and broken later add 40 bytes each to the link log."""
     n = sc.swarm.size + len(sc.nodes)
+    segments = sum(len(w.points) - 1 for w in sc.walls)
     pairs = _BYTES_PER_PAIR * n * n
+    walls = _BYTES_PER_DEVICE_WALL * n * segments + \
+        _BYTES_PER_WALL_TEST * min(n * (n - 1) // 2 * segments, _WALL_TEST_CHUNK)
+    jammers = _BYTES_PER_DEVICE_JAMMER * n * len(sc.jammers)
     traces = _BYTES_PER_TRACE_CELL * sc.swarm.size * (steps // max(1, trace_every) + 1)
     buffers = 16 * n * sc.swarm.buffer
-    packets = 100 * sc.total_packets
-    return int(pairs + traces + buffers + packets)
+    packets = _BYTES_PER_PACKET * sc.total_packets
+    return int(_BYTES_FIXED + pairs + walls + jammers + traces + buffers + packets + _BYTES_PER_STEP * steps)
 
 
 def available_bytes() -> int | None:

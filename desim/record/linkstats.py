@@ -26,7 +26,10 @@ class LinkStats:
         self.rows: list[tuple] = []
         # The usable links' changes (edges.parquet): (step, i, j, added, rx_dbm at the change).
         self._adj: np.ndarray | None = None   # upper triangle of the links last recorded
-        self.edge_rows: list[tuple[int, int, int, bool, float]] = []
+        # One (step, i, j, added, rx_dbm) block of arrays per batch of changes, in the frame's
+        # dtypes: 13 bytes a change instead of a Python tuple's ~170 (a clumped swarm of 2,000
+        # starts with some 2,000,000 links).
+        self._edge_blocks: list[tuple[np.ndarray, ...]] = []
 
     def record(self, step: int, stage: int, rx_dbm, pair: tuple[int, int],
                delivered: int, transmissions: int, version: int = -1) -> None:
@@ -45,7 +48,7 @@ class LinkStats:
     def _edge_changes(self, step: int, m: np.ndarray) -> None:
         """Record the links (usable both ways, `radio.link_graph`'s rule) made and broken since
         the last recomputation: the upper triangle compared with the previous one, O(n²) numpy
-        and O(changes) Python (no per-step set of every link)."""
+        and O(changes) memory (no per-step set of every link)."""
         weaker = np.minimum(m, m.T)
         now = np.triu(weaker >= self.sensitivity, 1)
         prev = self._adj
@@ -54,20 +57,25 @@ class LinkStats:
         changed = now ^ prev
         if changed.any():
             i, j = np.nonzero(changed & now)       # row-major: sorted by (i, j)
-            for a, b, v in zip(i.tolist(), j.tolist(), weaker[i, j].tolist()):
-                self.edge_rows.append((step, a, b, True, v))
+            self._edge_block(step, i, j, True, weaker[i, j])
             i, j = np.nonzero(changed & prev)
-            for a, b in zip(i.tolist(), j.tolist()):
-                self.edge_rows.append((step, a, b, False, float("nan")))
+            self._edge_block(step, i, j, False, np.full(i.size, np.nan))
         self._adj = now
+
+    def _edge_block(self, step: int, i: np.ndarray, j: np.ndarray, added: bool, rx: np.ndarray) -> None:
+        if i.size:
+            self._edge_blocks.append((np.full(i.size, step, np.int32), i.astype(np.int16),
+                                      j.astype(np.int16), np.full(i.size, added),
+                                      rx.astype(np.float32)))
 
     def edge_frame(self) -> pd.DataFrame:
         """edges.parquet: one row per link made (``added``, with its ``rx_dbm`` then, the weaker
         direction) or broken, at the step of the change; the graph at step t is the replay of
         the rows with step <= t."""
-        df = pd.DataFrame(self.edge_rows, columns=["step", "i", "j", "added", "rx_dbm"])
-        return df.astype({"step": "int32", "i": "int16", "j": "int16", "added": "bool",
-                          "rx_dbm": "float32"})
+        columns = {"step": np.int32, "i": np.int16, "j": np.int16, "added": np.bool_, "rx_dbm": np.float32}
+        blocks = self._edge_blocks
+        return pd.DataFrame({name: np.concatenate([b[k] for b in blocks]) if blocks else np.empty(0, dtype)
+                             for k, (name, dtype) in enumerate(columns.items())})
 
     def frame(self) -> pd.DataFrame:
         cols = ["step", "stage", "connected", "hops", "components", "largest", "delivered",
