@@ -8,6 +8,7 @@ import copy
 import io
 import json
 import os
+import re
 import signal
 import struct
 import subprocess
@@ -433,6 +434,63 @@ def test_a_good_behaviour_map_is_read(tmp_path: Path) -> None:
     assert read_behaviour_map(str(tmp_path / "m.npz")) == {"1.1": 3, "2.3": 1}
 
 
+def _rhgn_scenario(tmp_path: Path, model: str = "m.npz", body: Any = None) -> Path:
+    """A scenario run by rhgn with ``rhgn.model`` relative to it; the model file is a stand-in
+    (validate and sweep check that it exists, never load it), with ``body`` as its map."""
+    (tmp_path / "models").mkdir(exist_ok=True)
+    (tmp_path / "models" / "m.npz").write_bytes(b"not loaded")
+    if body is not None:
+        (tmp_path / "models" / "m.map.json").write_text(json.dumps(body))
+    return _write(tmp_path / "env.yaml", {**BASE, "controller": "rhgn", "rhgn": {"model": f"models/{model}"}})
+
+
+@pytest.mark.parametrize(("model", "body", "rule"), [
+    ("m.npz", {"map": {"1.1": 9}}, "m.map.json: map.1.1: must be a behaviour number (1, 2, 3), got 9"),
+    ("m.npz", {"map": None}, "m.map.json: map: must be a mapping of environment label"),
+    ("gone.npz", None, "rhgn.model: {dir}/models/gone.npz: model file not found"),
+], ids=["map 9", "map null", "missing model"])
+def test_validate_checks_the_rhgn_model_and_its_behaviour_map(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+        model: str, body: Any, rule: str) -> None:
+    """`validate` gives the one line `run` would give, for a scenario run by rhgn and for a
+    study with rhgn among its controllers; the relative model path is the scenario file's."""
+    scen = _rhgn_scenario(tmp_path, model, body)
+    study = _write(tmp_path / "s.yaml", {"study": "s", "scenario": "env.yaml", "controllers": ["mb1", "rhgn"],
+                                         "seeds": 2})
+    monkeypatch.chdir(tmp_path / "models")   # paths resolve against the files, not the cwd
+    rule = rule.format(dir=tmp_path)
+    for path in (scen, study):
+        assert rule in _one_line_exit_2(["validate", str(path)], capsys)
+    # The scenario as it is, under rhgn's own reading: the same line, not a traceback.
+    with pytest.raises(DesimError, match=re.escape(rule)):
+        runner.run(str(scen), steps=2)
+
+
+def test_validate_accepts_a_good_behaviour_map_without_loading_the_model(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    scen = _rhgn_scenario(tmp_path, body={"map": {"1.1": 3}})
+    study = _write(tmp_path / "s.yaml", {"study": "s", "scenario": "env.yaml", "controllers": ["rhgn"], "seeds": 1})
+    assert main(["validate", str(scen), str(study)]) == 0   # the stand-in model is never read
+    assert capsys.readouterr().out.splitlines() == [f"{scen}: ok", f"{study}: ok"]
+    # mb1 reads no model: a scenario naming a missing one is fine for a study of mb1 only.
+    _rhgn_scenario(tmp_path, "gone.npz")
+    assert main(["validate", str(_write(tmp_path / "s1.yaml", {"study": "s1", "scenario": "env.yaml",
+                                                               "controllers": ["mb1"], "seeds": 1}))]) == 0
+
+
+def test_a_sweep_with_a_bad_behaviour_map_runs_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Exit 2 before any run starts (item 7's rule), instead of every rhgn run failing."""
+    _rhgn_scenario(tmp_path, body={"map": {"1.1": 0}})
+    study = _write(tmp_path / "s.yaml", {"study": "s", "scenario": "env.yaml", "controllers": ["mb1", "rhgn"],
+                                         "seeds": 2})
+    err = _one_line_exit_2(["sweep", str(study), "--out", str(tmp_path / "E"), "--workers", "1"], capsys)
+    assert err == f"{tmp_path}/models/m.map.json: map.1.1: must be a behaviour number (1, 2, 3), got 0"
+    assert not (tmp_path / "E").exists()
+    with pytest.raises(DesimError, match="got 0"):   # the library entry point too
+        run_specs(load_study(study).expand(), tmp_path / "E2", workers=1)
+    assert not (tmp_path / "E2").exists()
+
+
 # ------------------------------------------------------------------------------ 11: limits
 
 
@@ -469,6 +527,63 @@ def test_packets_walls_and_grids_above_the_limits_are_refused(tmp_path: Path) ->
         load_study(_study(tmp_path, grid=grid))
 
 
+@pytest.mark.parametrize(("walls", "where", "limit"), [
+    (", ".join(["{start: [1, 1], end: [2, 1], attenuation_db: 5}"] * 80_000), "walls", "10,000"),
+    ("{polyline: [" + ", ".join(f"[{1 + i % 2}, {1 + i % 3}]" for i in range(80_001)) + "], attenuation_db: 5}",
+     "walls[0].polyline", "10,001"),
+], ids=["80,000 walls", "80,001-point polyline"])
+def test_an_over_long_list_is_refused_while_the_file_is_read(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        walls: str, where: str, limit: str) -> None:
+    """A file under the byte limit with 80,000 walls stops at the 10,001st, before anything is
+    composed (the parser's events are counted), with the usual one limit line."""
+    import desim.scenario.loading as loading
+
+    path = _write(tmp_path / "walls.yaml", f"{BASE_TEXT}walls: [{walls}]\n")
+    assert path.stat().st_size < loading.MAX_YAML_BYTES
+    events = [0]
+
+    class Counting(loading._Parser):  # type: ignore[misc, valid-type]
+        def get_event(self) -> Any:
+            events[0] += 1
+            return super().get_event()
+
+    def no_composing(*args: Any, **kwargs: Any) -> Any:
+        raise AssertionError("the file was composed")
+
+    monkeypatch.setattr(loading, "_Parser", Counting)
+    monkeypatch.setattr(loading._UniqueKeyLoader, "get_single_node", no_composing)
+    err = _one_line_exit_2(["validate", str(path)], capsys)
+    line = len(BASE_TEXT.splitlines()) + 1
+    assert err == f"{path}: line {line}: {where}: more than {limit} entries (limit; docs/scenario-reference.md#limits)"
+    # The whole file is some 1,000,000 events (80,000 walls of 13); 10,001 walls are 130,000.
+    assert 0 < events[0] < 150_000
+
+
+def test_list_limits_while_reading_follow_the_schema_and_keep_good_files(tmp_path: Path) -> None:
+    """The limits read while parsing are the schema's (nodes, jammers, waypoints ...) and a file
+    at the limits loads as before; libyaml reads it where PyYAML has it."""
+    import desim.scenario.loading as loading
+
+    if yaml.__with_libyaml__:
+        assert issubclass(loading._UniqueKeyLoader, yaml.CSafeLoader)
+    data = copy.deepcopy(BASE)
+    data["walls"] = [{"start": [1 + i * 1e-3, 1], "end": [1 + i * 1e-3, 2], "attenuation_db": 5}
+                     for i in range(10_000)]
+    data["stages"][0]["waypoints"] = {"sink": [[80, 50 + i % 2] for i in range(10_000)]}
+    sc = load_scenario(_write(tmp_path / "ok.yaml", data))
+    assert len(sc.walls) == 10_000
+    data["stages"][0]["waypoints"]["sink"].append([80, 50])
+    with pytest.raises(ScenarioError, match=r"line \d+: stages\[0\].waypoints.sink: more than 10,000 entries"):
+        load_scenario(_write(tmp_path / "wp.yaml", data))
+    nodes = {**BASE, "nodes": [{"id": f"n{i}", "position": [1, 1]} for i in range(1001)]}
+    with pytest.raises(ScenarioError, match=r"line \d+: nodes: more than 1,000 entries \(limit"):
+        load_scenario(_write(tmp_path / "nodes.yaml", nodes))
+    # Where the schema sets no bound (an unknown key), MAX_YAML_ITEMS does.
+    with pytest.raises(ScenarioError, match=r"line \d+: extra: more than 100,000 entries"):
+        read_mapping(_write(tmp_path / "x.yaml", BASE_TEXT + "extra: [" + "1," * 100_001 + "]\n"))
+
+
 def test_a_run_that_cannot_fit_in_memory_is_refused_before_it_starts(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     import desim.core.compose as compose
@@ -486,6 +601,55 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_before_it_starts(
     assert err.startswith(f"{scen}: swarm.size: a run of 5,000 agents")
     monkeypatch.setattr(compose, "available_bytes", lambda: need + 1)
     compose.check_memory(sc, sc.steps)  # fits: no error
+
+
+_MEASURE = """
+import gc, json, sys
+import desim
+from desim.core.compose import memory_estimate
+from desim.scenario.loading import parse_scenario
+
+def status(key):
+    with open("/proc/self/status") as fh:
+        return next(int(line.split()[1]) * 1024 for line in fh if line.startswith(key + ":"))
+
+data = json.loads(sys.argv[1])
+# Imports and compiled kernels first, the sparse channel's too (more than 40 devices).
+desim.run(parse_scenario({**data, "swarm": {**data["swarm"], "size": 60}}), "mb1", 0)
+gc.collect()
+with open("/proc/self/clear_refs", "w") as fh:
+    fh.write("5")   # the peak RSS starts again from here: a kernel compiled above is not counted
+before = status("VmRSS")
+sc = parse_scenario(data)
+desim.run(sc, "mb1", 0)
+print(json.dumps({"measured": status("VmHWM") - before, "estimate": memory_estimate(sc, sc.steps)}))
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/clear_refs").exists(), reason="reads the peak RSS from /proc")
+def test_the_memory_estimate_bounds_what_a_large_swarm_holds() -> None:
+    """500 agents in one clump (every pair in link range, the worst case), 20 walls through
+    the clump (half of all link-wall combinations are tested in full) and 10 jammers, 2 steps:
+    the estimate is at least the run's peak RSS growth in a fresh process, and its pairwise part
+    within 3x of it (an honest bound, not a refusal of everything)."""
+    import math
+
+    import desim.core.compose as compose
+
+    spokes = [(10 * math.cos(math.pi * i / 20), 10 * math.sin(math.pi * i / 20)) for i in range(20)]
+    data = {**BASE, "steps": 2, "swarm": {"size": 500, "start": {"center": [15, 50], "radius": 5}},
+            "walls": [{"start": [15 + dx, 50 + dy], "end": [15 - dx, 50 - dy], "attenuation_db": 3}
+                      for dx, dy in spokes],
+            "jammers": [{"id": f"j{i}", "position": [5 + 9 * i, 90], "power_dbm": -20} for i in range(10)]}
+    proc = subprocess.run([sys.executable, "-c", _MEASURE, json.dumps(data)], capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert got["estimate"] >= got["measured"], got
+    assert compose._BYTES_PER_PAIR * 502**2 <= 3 * got["measured"], got
+    import radio.walls
+
+    assert compose._WALL_TEST_CHUNK == radio.walls._CHUNK   # the chunk the estimate assumes
 
 
 # -------------------------------------------------------------------------- 12: zip bomb
@@ -569,6 +733,79 @@ def test_report_lists_a_run_with_a_truncated_trace_as_failed(tmp_path: Path) -> 
     assert exp.failed.iloc[0]["run_id"] == b.name
     assert exp.failed.iloc[0]["error"].startswith("steps.parquet: unreadable")
     assert len(report(out, tmp_path / "rep").failed) == 1
+
+
+def _damage(run: Path, how: str) -> None:
+    """Damage a complete run directory after the fact, as a hand edit or a full disk would."""
+    if how == "{}":
+        (run / "summary.json").write_text("{}")
+    elif how == "not json":
+        (run / "summary.json").write_text('{"scenario": "t", "seed"')
+    else:
+        steps = run / "steps.parquet"
+        steps.write_bytes(steps.read_bytes()[: steps.stat().st_size // 2])
+
+
+@pytest.mark.parametrize("how", ["{}", "not json"])
+def test_report_does_not_trust_a_summary_row_its_damaged_summary_json_contradicts(
+        tmp_path: Path, how: str) -> None:
+    """summary.parquet written before the damage still holds a good row for the run; the
+    report lists the run under failed runs with the reason (and the row's environment)."""
+    from analysis.loading import load_experiment
+    from analysis.report import report
+
+    sc = parse_scenario({**BASE, "steps": 50}, "t.yaml")
+    out = tmp_path / "exp"
+    a = write_run(desim.run(sc, "mb1", 0), out / "runs")
+    b = write_run(desim.run(sc, "mb1", 1), out / "runs")
+    rebuild_summary(out)
+    _damage(b, how)
+    exp = load_experiment(out)
+    assert list(exp.runs["run_id"]) == [a.name]
+    assert list(exp.failed["run_id"]) == [b.name]
+    reason = exp.failed.iloc[0]["error"]
+    assert reason == "summary.json: no 'scenario'" if how == "{}" else reason.startswith("summary.json: unreadable")
+    assert exp.failed.iloc[0]["seed"] == 1 and exp.failed.iloc[0]["controller"] == "mb1"
+    rep = report(out, tmp_path / "rep")
+    assert len(rep.failed) == 1
+    # A parquet row that still matches its summary.json is used as it is.
+    assert exp.source == "summary.parquet"
+
+
+def test_a_resumed_sweep_runs_damaged_runs_again_whatever_stale_says(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A {} summary.json is damaged, not 'another desim version (None)'; with --stale keep it
+    is not counted complete; a truncated trace likewise. Both are run again and repaired."""
+    study = _study(tmp_path, {**BASE, "steps": 50}, seeds=3)
+    out = tmp_path / "out"
+    sweep = ["sweep", str(study), "--out", str(out), "--workers", "1", "--no-progress"]
+    assert main(sweep) == 0
+    runs = sorted((out / "runs").iterdir())
+    _damage(runs[1], "{}")
+    _damage(runs[2], "trace")
+    capsys.readouterr()
+    assert main([*sweep, "--stale", "keep"]) == 0
+    captured = capsys.readouterr()
+    assert "3 runs: 2 done, 0 failed, 1 skipped" in captured.out
+    assert "another desim version" not in captured.err
+    assert f"damaged: {runs[1].name}: summary.json: no 'scenario' (not kept: the sweep runs it again)" in captured.err
+    assert f"damaged: {runs[2].name}: steps.parquet: truncated" in captured.err
+    table = pd.read_parquet(out / "summary.parquet")
+    assert table["error"].isna().all() and list(table["seed"]) == [0, 1, 2]
+    # The default (--stale refuse) says damaged too, never 'another desim version (None)'.
+    _damage(runs[0], "not json")
+    assert main(sweep) == 0
+    assert "1 done, 0 failed, 2 skipped" in capsys.readouterr().out
+
+    from desim.experiments.directory import run_damage
+
+    assert [run_damage(r) for r in runs] == [None, None, None]
+    _damage(runs[1], "{}")
+    _damage(runs[2], "trace")
+    assert run_damage(runs[1]) == "summary.json: no 'scenario'"
+    assert run_damage(runs[2]) == "steps.parquet: truncated or not Parquet (no header or footer)"
+    (runs[0] / "agents.parquet").unlink()
+    assert run_damage(runs[0]) == "agents.parquet: missing"
 
 
 # --------------------------------------------------------- 15: signals and orphaned writes
