@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import typing
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable, Protocol
@@ -137,6 +138,7 @@ def register_controller(name: str, factory: Callable[[ControllerContext], Contro
 
 
 _LOADED: list[bool] = []
+_LOAD_LOCK = threading.RLock()
 
 
 def _load_builtin() -> None:
@@ -145,21 +147,27 @@ def _load_builtin() -> None:
     on first use, never at import time: desim does not depend on behaviours."""
     if _LOADED:
         return
-    _LOADED.append(True)
-    import behaviours  # noqa: F401 - registers mb1..mb3, rand and rhgn
-    from desim.core import registry
+    # Threads of one process (a Dask LocalCluster with processes=False) may come here at once:
+    # the lock makes the others wait, and the flag is set only once everything is registered,
+    # so no thread ever sees a half-filled registry.
+    with _LOAD_LOCK:
+        if _LOADED:
+            return
+        import behaviours  # noqa: F401 - registers mb1..mb3, rand and rhgn
+        from desim.core import registry
 
-    for name in registry.names("desim.behaviours"):
-        if name not in _BEHAVIOURS:
-            cls = registry.load("desim.behaviours", name)
-            register_behaviour(name, cls)
+        for name in registry.names("desim.behaviours"):
+            if name not in _BEHAVIOURS:
+                cls = registry.load("desim.behaviours", name)
+                register_behaviour(name, cls)
+                if name not in _CONTROLLERS:
+                    from behaviours.controllers import FixedController
+
+                    register_controller(name, lambda ctx, _n=name: FixedController(ctx, _n))
+        for name in registry.names("desim.controllers"):
             if name not in _CONTROLLERS:
-                from behaviours.controllers import FixedController
-
-                register_controller(name, lambda ctx, _n=name: FixedController(ctx, _n))
-    for name in registry.names("desim.controllers"):
-        if name not in _CONTROLLERS:
-            register_controller(name, registry.load("desim.controllers", name))
+                register_controller(name, registry.load("desim.controllers", name))
+        _LOADED.append(True)
 
 
 def behaviour_class(name: str) -> Callable[..., Behaviour]:
