@@ -15,10 +15,8 @@ Modes: "exact" recalls parts the paper's way (any value or entry never stored fa
 exists; "fallback" recalls each part exactly and only a part whose exact recall fails nearest (a
 stored sub-pattern keeps its exact tuple; an unseen one, such as a source-to-sink distance never
 met in training, still gives the closest stored one's); "snap" replaces each component's value
-that was never seen in training by the nearest value that component took in training (of two
-equally near, the lower), then recalls every part exactly (a source-to-sink distance of 56 m
-reads as the nearest trained one, a jamming level fainter than any in training as the faintest
-trained one; a pattern whose values were all seen but never together still fails). The upper HGN is recalled exactly in both modes: its components are labels, for which
+never seen in training by the nearest value that component took in training (of two equally
+near, the lower), then recalls every part exactly. The upper HGN is recalled exactly in both modes: its components are labels, for which
 "the nearest value" means nothing, and a failed upper recall has a defined fallback.
 
 Recall is a pure function of the pattern once trained. `predict_proba_many` recalls a batch with
@@ -39,6 +37,7 @@ from numpy.typing import ArrayLike
 from rhgn.tables import (
     _check_labels,
     _check_parts,
+    _check_quanta,
     _count,
     _normalise,
     _offsets,
@@ -95,12 +94,9 @@ class RHGN:
     cache_size: predictions `predict_proba` keeps for repeated patterns (0 disables the
         cache; `predict_proba_many` does not use it). The cache is emptied when full: recall is
         exact, so clearing costs time, never correctness.
-    quanta: per component, the width of the bins its values are compared in: a positive
-        multiple of 0.1 (None: 0.1 everywhere, the observation's own resolution). A component
-        of quantum q = k·0.1 compares ``floor(round(10·v) / k)``, the bins [b·q, (b+1)·q), so
-        that neighbour distances of 12.3 m and 12.9 m are one value at q = 1. The no-referent
-        sentinel −1 stays a bin of its own for any q where the component's real values are
-        ≥ 0 (distances, counts) or ≤ −q (signal strengths in dBm). Kept in the model file.
+    quanta: per component, the width of its comparison bins, a positive multiple of 0.1 (None:
+        0.1 everywhere). Width q = k·0.1 compares ``floor(round(10·v) / k)``, the bins
+        [b·q, (b+1)·q); the sentinel −1 stays its own bin (docs/rhgn.md). Kept in the model file.
     """
 
     def __init__(self, labels: Sequence[Label], parts: Sequence[Sequence[int]] = DEFAULT_PARTS,
@@ -501,19 +497,3 @@ class RHGN:
         model._finish()
         return model
 
-
-def _check_quanta(quanta: Sequence[float] | None, width: int) -> np.ndarray:
-    """(width,) int64 bin widths in units of 0.1 from ``quanta`` (None: all 1)."""
-    if quanta is None:
-        return np.ones(width, np.int64)
-    if isinstance(quanta, (str, bytes)) or not hasattr(quanta, "__len__") or len(quanta) != width:
-        raise ValueError(f"quanta must be {width} numbers, one per component")
-    steps = np.ones(width, np.int64)
-    for j, q in enumerate(quanta):
-        ok = (not isinstance(q, bool) and isinstance(q, (int, float, np.integer, np.floating))
-              and bool(np.isfinite(q)) and 0 < q <= 1e6)
-        k = round(float(q) / QUANTUM) if ok else 0
-        if k < 1 or abs(k * QUANTUM - float(q)) > 1e-9 * max(1.0, float(q)):
-            raise ValueError(f"quanta[{j}]: {q!r} must be a positive multiple of 0.1 up to 1e6")
-        steps[j] = k
-    return steps

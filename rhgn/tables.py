@@ -64,3 +64,20 @@ def _check_parts(parts: Sequence[Sequence[int]]) -> tuple[tuple[int, ...], ...]:
         if any(int(i) != i for i in parts[n]):
             raise ValueError(f"parts[{n}] must hold integers")
     return out
+
+
+def _check_quanta(quanta: Sequence[float] | None, width: int) -> np.ndarray:
+    """(width,) int64 bin widths in units of 0.1 from ``quanta`` (None: all 1)."""
+    if quanta is None:
+        return np.ones(width, np.int64)
+    if isinstance(quanta, (str, bytes)) or not hasattr(quanta, "__len__") or len(quanta) != width:
+        raise ValueError(f"quanta must be {width} numbers, one per component")
+    steps = np.ones(width, np.int64)
+    for j, q in enumerate(quanta):
+        ok = (not isinstance(q, bool) and isinstance(q, (int, float, np.integer, np.floating))
+              and bool(np.isfinite(q)) and 0 < q <= 1e6)
+        k = round(float(q) / 0.1) if ok else 0
+        if k < 1 or abs(k * 0.1 - float(q)) > 1e-9 * max(1.0, float(q)):
+            raise ValueError(f"quanta[{j}]: {q!r} must be a positive multiple of 0.1 up to 1e6")
+        steps[j] = k
+    return steps
