@@ -562,17 +562,20 @@ def test_an_over_long_list_is_refused_while_the_file_is_read(
 
 def test_list_limits_while_reading_follow_the_schema_and_keep_good_files(tmp_path: Path) -> None:
     """The limits read while parsing are the schema's (nodes, jammers, waypoints ...) and a file
-    at the limits loads as before; libyaml reads it where PyYAML has it."""
+    at the waypoint limit, with 200 walls, loads as before; libyaml reads it where PyYAML has
+    it. (200 walls, not the 10,000 limit: validating 10,000 walls takes minutes and gigabytes
+    in the start-region check, `Scenario.free_start_region`, a known cost listed in
+    docs/scenario-reference.md, not what this test is about.)"""
     import desim.scenario.loading as loading
 
     if yaml.__with_libyaml__:
         assert issubclass(loading._UniqueKeyLoader, yaml.CSafeLoader)
     data = copy.deepcopy(BASE)
     data["walls"] = [{"start": [1 + i * 1e-3, 1], "end": [1 + i * 1e-3, 2], "attenuation_db": 5}
-                     for i in range(10_000)]
+                     for i in range(200)]
     data["stages"][0]["waypoints"] = {"sink": [[80, 50 + i % 2] for i in range(10_000)]}
     sc = load_scenario(_write(tmp_path / "ok.yaml", data))
-    assert len(sc.walls) == 10_000
+    assert len(sc.walls) == 200 and len(sc.stages[0].waypoints["sink"]) == 10_000
     data["stages"][0]["waypoints"]["sink"].append([80, 50])
     with pytest.raises(ScenarioError, match=r"line \d+: stages\[0\].waypoints.sink: more than 10,000 entries"):
         load_scenario(_write(tmp_path / "wp.yaml", data))

@@ -170,8 +170,11 @@ def test_summary_identical_with_1_and_2_workers_and_dask(tmp_path: Path) -> None
     assert not stale.exists()  # an interrupted run's temporary directory is removed
     assert sorted(o.status for o in seen) == ["done"] * 8
     two = desim.sweep(study, workers=2, out=tmp_path / "two")
+    # memory_limit=0: the workers are threads of this test process, whose RSS earlier tests may
+    # have grown; Dask's memory monitor would otherwise pause them and the sweep would wait.
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+                                  dashboard_address=None, memory_limit=0) as cluster, \
+            distributed.Client(cluster) as client:
         dask = desim.sweep(study, client=client, out=tmp_path / "dask")
 
     assert len(one) == 2 * 2 * 2 and one["run_id"].is_unique and one["run_id"].is_monotonic_increasing
