@@ -338,6 +338,9 @@ class RHGN:
                        memo: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
         """`predict_proba_many` on integer codes (n, n_components) int64 (no cache).
 
+        ``codes`` is the caller's own array (both callers quantise into a fresh one): snap mode
+        overwrites it in place with the snapped codes, which the memo then keeps.
+
         Exact mode recalls every part of every row in one compiled call; the tuples are then
         composed in another (`_kernels.compose`: the mean of the found tuples is what np.mean
         over them gives, to the bit; tests/test_rhgn_kernels.py checks it).
@@ -349,7 +352,6 @@ class RHGN:
         if last.shape != codes.shape or last_ids.shape != ids.shape:
             last, last_ids = _NO_CODES, _NO_CODES
         if self._mode == "snap":
-            codes = codes.copy() if codes.base is not None or not codes.flags.writeable else codes
             _kernels.snap_rows(codes, self._cols, self._snap_vals, self._snap_off)
         if self._mode in ("exact", "snap"):
             _kernels.exact_ids(codes, self._cols, self._coff, self._flat_table, self._toff,

@@ -66,6 +66,17 @@ def _check_parts(parts: Sequence[Sequence[int]]) -> tuple[tuple[int, ...], ...]:
     return out
 
 
+def quantum_steps(q: object) -> int:
+    """The bin width ``q`` (a positive multiple of 0.1 up to 1e6) in units of 0.1; ValueError
+    naming the rule otherwise. The one check of a width, for the model and for ``desim train``."""
+    ok = (not isinstance(q, bool) and isinstance(q, (int, float, np.integer, np.floating))
+          and bool(np.isfinite(q)) and 0 < q <= 1e6)
+    k = round(float(q) / 0.1) if ok else 0
+    if k < 1 or abs(k * 0.1 - float(q)) > 1e-9 * max(1.0, float(q)):
+        raise ValueError(f"{q!r} must be a positive multiple of 0.1 up to 1e6")
+    return k
+
+
 def _check_quanta(quanta: Sequence[float] | None, width: int) -> np.ndarray:
     """(width,) int64 bin widths in units of 0.1 from ``quanta`` (None: all 1)."""
     if quanta is None:
@@ -74,10 +85,8 @@ def _check_quanta(quanta: Sequence[float] | None, width: int) -> np.ndarray:
         raise ValueError(f"quanta must be {width} numbers, one per component")
     steps = np.ones(width, np.int64)
     for j, q in enumerate(quanta):
-        ok = (not isinstance(q, bool) and isinstance(q, (int, float, np.integer, np.floating))
-              and bool(np.isfinite(q)) and 0 < q <= 1e6)
-        k = round(float(q) / 0.1) if ok else 0
-        if k < 1 or abs(k * 0.1 - float(q)) > 1e-9 * max(1.0, float(q)):
-            raise ValueError(f"quanta[{j}]: {q!r} must be a positive multiple of 0.1 up to 1e6")
-        steps[j] = k
+        try:
+            steps[j] = quantum_steps(q)
+        except ValueError as err:
+            raise ValueError(f"quanta[{j}]: {err}") from None
     return steps

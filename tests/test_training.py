@@ -5,11 +5,12 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 import yaml
 
 import desim
-from desim.scenario.loading import parse_scenario
 from desim.experiments.training import TRAINING_ENVIRONMENTS, train
+from desim.scenario.loading import parse_scenario
 
 
 def _tiny_envs(tmp_path, small_dict):
@@ -97,3 +98,26 @@ def test_train_refuses_a_bad_quantum_before_any_run(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert code == 2 and words in err and "\n" not in err, err
     assert not work.exists() or not any(work.iterdir())
+
+
+@pytest.mark.parametrize("width", [0.1, 0.2, 1, 2.5, 1e6, 0.15, 0, -1, 1e6 + 0.1, float("nan"),
+                                   float("inf")])
+def test_train_and_the_model_accept_the_same_widths(width):
+    """``desim train --quantum`` accepts a width exactly when the model does (one shared check),
+    so a width the command passes never fails later inside the fit."""
+    from desim.cli.experiments import _quanta
+    from desim.errors import DesimError
+    from rhgn import RHGN
+
+    try:
+        RHGN(["a", "b"], parts=[[0]], quanta=[width])
+        model_ok = True
+    except ValueError:
+        model_ok = False
+    try:
+        _quanta([f"wall_distance={width}"])
+        cli_ok = True
+    except DesimError:
+        cli_ok = False
+    assert cli_ok == model_ok
+    assert model_ok == (width in (0.1, 0.2, 1, 2.5, 1e6))

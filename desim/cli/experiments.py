@@ -237,16 +237,17 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _quanta(items: list[str]) -> dict[str, float]:
     """{component glob: width} from ``--quantum NAME=WIDTH`` items (checked here, one line each)."""
     from desim.experiments.training import quanta_for
+    from rhgn.tables import quantum_steps
 
     out: dict[str, float] = {}
     for item in items:
         name, sep, value = item.partition("=")
         try:
             width = float(value)
+            quantum_steps(width)
         except ValueError:
-            width = float("nan")
-        k = round(width * 10) if width == width and 0 < width <= 1e6 else 0
-        if not sep or not name or k < 1 or abs(k / 10 - width) > 1e-9 * max(1.0, width):
+            sep = ""
+        if not sep or not name:
             raise DesimError(f"--quantum: {item!r} must be COMPONENT=WIDTH with WIDTH a positive "
                              "multiple of 0.1 up to 1e6 (e.g. '*_distance=1')")
         out[name] = width

@@ -22,9 +22,9 @@ def _validate_file(path: str) -> None:
     """Validate one file; a top-level ``study`` key makes it a study (expanded in full). What
     the runs' controllers read before they start is checked too: the rhgn model file exists
     and its behaviour map is valid (check_controller_inputs; the model is not loaded)."""
-    from desim.scenario.loading import parse_scenario, read_mapping
-
     import os
+
+    from desim.scenario.loading import parse_scenario, read_mapping
 
     data = read_mapping(path)
     if "study" in data:
