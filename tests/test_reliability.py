@@ -563,9 +563,7 @@ def test_an_over_long_list_is_refused_while_the_file_is_read(
 def test_list_limits_while_reading_follow_the_schema_and_keep_good_files(tmp_path: Path) -> None:
     """The limits read while parsing are the schema's (nodes, jammers, waypoints ...) and a file
     at the waypoint limit, with 200 walls, loads as before; libyaml reads it where PyYAML has
-    it. (200 walls, not the 10,000 limit: validating 10,000 densely overlapping walls takes
-    minutes and gigabytes in the start-region check, `Scenario.free_start_region`, a known cost listed in
-    docs/scenario-reference.md, not what this test is about.)"""
+    it. (200 walls keep the test quick; reading 10,000 takes about 3 s.)"""
     import desim.scenario.loading as loading
 
     if yaml.__with_libyaml__:

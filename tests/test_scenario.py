@@ -282,6 +282,32 @@ def test_start_inside_closed_room_is_fine() -> None:
     assert sc.free_start_region().area > 0.9 * sc.start_region().area
 
 
+def test_start_region_check_grows_only_the_walls_near_the_start(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The free start region is the start disc less a 2r band around each wall near it, and walls
+    far from the start are never grown (so hundreds of crossing walls elsewhere cost nothing)."""
+    import math
+
+    import shapely
+
+    d = _valid()
+    d["swarm"] = {"start": {"center": [15, 50], "radius": 5}, "collision_radius": 0.2}
+    d["walls"] = [{"start": [15, 40], "end": [15, 60], "attenuation_db": 5}]
+    one = parse_scenario(copy.deepcopy(d)).free_start_region()
+    # A 0.4 m band along a 10 m diameter leaves the disc less 4 m^2 (within the polygon
+    # approximation of the circle).
+    assert one.area == pytest.approx(math.pi * 25 - 0.4 * 10, rel=5e-3)
+    rng = np.random.default_rng(1)
+    d["walls"] += [{"start": rng.uniform(60, 100, 2).tolist(), "end": rng.uniform(60, 100, 2).tolist(),
+                    "attenuation_db": 5} for _ in range(300)]
+    grown: list[int] = []
+    real = shapely.buffer
+    monkeypatch.setattr(shapely, "buffer", lambda g, r, **kw: (
+        grown.append(len(g)) if isinstance(g, np.ndarray) else None) or real(g, r, **kw))
+    many = parse_scenario(d).free_start_region()
+    assert grown and max(grown) == 1          # only the wall through the start was grown
+    assert many.equals_exact(one, 0.0)
+
+
 def test_round_trip_and_dump(tmp_path: Path) -> None:
     """dict -> model -> dict is stable, the dict is plain data, and dump/load gives an equal model."""
     d = _valid()

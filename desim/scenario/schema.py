@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Annotated, Any, Literal
 
 import numpy as np
+import shapely
 from pydantic import (
     AfterValidator,
     BeforeValidator,
@@ -387,8 +388,15 @@ class Scenario(_Frozen):
         # but harmless, so the floating-point warning is not shown to the user.
         with np.errstate(all="ignore"):
             region = region.intersection(box(r, r, w - r, h - r))
-            if self.walls:
-                region = region.difference(union_all([LineString(x.points) for x in self.walls]).buffer(r))
+            if self.walls and not region.is_empty:
+                # Only walls within 2r of the region can reach it once grown by r; the rest are
+                # skipped before any overlay, so crossing walls far from the start cost nothing.
+                # Each wall is grown on its own and the discs unioned (the same set as growing
+                # their union, without noding every crossing of every pair of walls).
+                lines = np.array([LineString(x.points) for x in self.walls], dtype=object)
+                near = lines[shapely.dwithin(lines, region, 2 * r)]
+                if len(near):
+                    region = region.difference(union_all(shapely.buffer(near, r)))
         return region
 
 
