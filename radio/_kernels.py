@@ -12,8 +12,8 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["beacon_rows", "budget_rows", "capture", "moved_rows", "nearest_wall_points",
-           "point_ratios", "row_distances", "rx_from_log", "two_way_metrics", "within_reach"]
+__all__ = ["beacon_rows", "budget_rows", "capture", "motion_distances", "moved_rows",
+           "nearest_wall_points", "point_ratios", "row_distances", "rx_from_log", "two_way_metrics", "within_reach"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -49,6 +49,58 @@ def nearest_wall_points(p, cx, cy, wx, wy, ww):
             unit[i, 0] = (bx - px) / d
             unit[i, 1] = (by - py) / d
     return dist, unit
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _point_segment_sq(px, py, cx, cy, wx, wy, ww):
+    """Squared distance from a point to the segment c + t·w (radio.walls._point_segment_sq_py)."""
+    num = (px - cx) * wx + (py - cy) * wy
+    t = num / ww if ww != 0 else 0.0
+    if not np.isfinite(t):
+        t = 0.0
+    t = min(max(t, 0.0), 1.0)
+    dx = (cx + t * wx) - px
+    dy = (cy + t * wy) - py
+    return dx * dx + dy * dy
+
+
+@numba.njit(cache=True, nogil=True)
+def motion_distances(s, e, cx, cy, ex, ey, wx, wy, ww):
+    """Distance (n,) from each motion segment s[i]→e[i] to the nearest wall (0 where it
+    crosses or touches one): radio.walls.Walls._segment_distance_py per segment, the same
+    operations in the same order."""
+    n = s.shape[0]
+    k = cx.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        sx, sy, qx, qy = s[i, 0], s[i, 1], e[i, 0], e[i, 1]
+        mx, my = qx - sx, qy - sy
+        mm = mx * mx + my * my
+        best = np.inf
+        for w in range(k):
+            sa = (wx[w] * (sy - cy[w])) - (wy[w] * (sx - cx[w]))
+            sb = (wx[w] * (qy - cy[w])) - (wy[w] * (qx - cx[w]))
+            o1 = mx * (cy[w] - sy) - my * (cx[w] - sx)
+            o2 = mx * (ey[w] - sy) - my * (ex[w] - sx)
+            if o1 * o2 <= 0 and sa * sb <= 0:
+                if not (o1 == 0 and o2 == 0 and sa == 0 and sb == 0):
+                    best = 0.0
+                    break
+                # Collinear: the bounding boxes decide.
+                lo_x = max(min(sx, qx), min(cx[w], ex[w]))
+                hi_x = min(max(sx, qx), max(cx[w], ex[w]))
+                lo_y = max(min(sy, qy), min(cy[w], ey[w]))
+                hi_y = min(max(sy, qy), max(cy[w], ey[w]))
+                if lo_x <= hi_x and lo_y <= hi_y:
+                    best = 0.0
+                    break
+            d2 = min(_point_segment_sq(sx, sy, cx[w], cy[w], wx[w], wy[w], ww[w]),
+                     _point_segment_sq(qx, qy, cx[w], cy[w], wx[w], wy[w], ww[w]))
+            d2 = min(d2, _point_segment_sq(cx[w], cy[w], sx, sy, mx, my, mm))
+            d2 = min(d2, _point_segment_sq(ex[w], ey[w], sx, sy, mx, my, mm))
+            best = min(best, math.sqrt(d2))
+        out[i] = best
+    return out
 
 
 @numba.njit(cache=True, nogil=True)

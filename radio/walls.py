@@ -2,19 +2,16 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiLineString
 
-from radio._kernels import nearest_wall_points
+from radio._kernels import motion_distances, nearest_wall_points
 from radio.propagation import Metres
 
 __all__ = ["Walls"]
 
 _CHUNK = 1 << 20  # max (links × walls) elements per vectorised pass: bounds temporaries to ~8 MB
-_SCALAR_PAIRS = 24  # motion tests of at most this many (segment, wall) pairs run in plain Python
 _ROT = np.array([1.0, -1.0])  # (x, y)[::-1] * _ROT = (y, −x), the rotation used by _rows
 
 
@@ -28,33 +25,6 @@ def _points(name: str, value, allow_empty: bool = True) -> np.ndarray:
     if not np.isfinite(p).all():
         raise ValueError(f"{name}: every coordinate must be finite")
     return p
-
-
-def _segment_point_sq(px, py, cx, cy, wx, wy, ww):
-    """Squared distance from points (px, py) to segments c + t·w, t in [0, 1]; broadcasts.
-
-    Also returns the nearest point (qx, qy). `ww` = |w|²; zero-length segments are points.
-    """
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = ((px - cx) * wx + (py - cy) * wy) / ww
-    t = np.clip(np.nan_to_num(t, nan=0.0, posinf=0.0, neginf=0.0), 0.0, 1.0)
-    qx = cx + t * wx
-    qy = cy + t * wy
-    return (qx - px) ** 2 + (qy - py) ** 2, qx, qy
-
-
-def _point_segment_sq_py(px: float, py: float, cx: float, cy: float, wx: float, wy: float,
-                         ww: float) -> float:
-    """`_segment_point_sq`'s squared distance for one point and one segment, in Python floats
-    (the same operations in the same order, so the same bits)."""
-    num = (px - cx) * wx + (py - cy) * wy
-    t = num / ww if ww != 0 else 0.0
-    if not math.isfinite(t):
-        t = 0.0
-    t = min(max(t, 0.0), 1.0)
-    dx = (cx + t * wx) - px
-    dy = (cy + t * wy) - py
-    return dx * dx + dy * dy
 
 
 def _segments_cross(ax, ay, bx, by, cx, cy, ex, ey, sa, sb) -> np.ndarray:
@@ -101,7 +71,7 @@ class Walls:
     """
 
     __slots__ = ("_seg", "_att", "_cx", "_cy", "_ex", "_ey", "_wx", "_wy", "_ww", "_ends_rot",
-                 "_nw", "_geometry", "_py")
+                 "_nw", "_geometry")
 
     def __init__(self, segments, attenuation_db) -> None:
         seg = np.array(segments, dtype=float)  # a private copy: it is frozen below
@@ -131,7 +101,6 @@ class Walls:
         self._ends_rot = np.stack([ends[:, 1], -ends[:, 0]])  # (2, 2k): (y, −x) per wall end
         self._nw = np.stack([-self._wx, -self._wy])  # (2, k): −w, for _rows' side test
         self._geometry = None
-        self._py = None
 
     def __len__(self) -> int:
         return self._seg.shape[0]
@@ -316,7 +285,8 @@ class Walls:
         """Whether a disc of `radius` swept from start[i] to end[i] touches no wall: (n,) bool.
 
         True iff the distance from the motion segment to every wall is > radius (a disc that
-        just touches a wall is not clear). start, end: (n, 2) metres. O(n·k) vectorised.
+        just touches a wall is not clear). start, end: (n, 2) metres. O(n·k), compiled
+        (radio._kernels.motion_distances).
         """
         s, e = _points("start", start), _points("end", end)
         if s.shape != e.shape:
@@ -326,63 +296,13 @@ class Walls:
             raise ValueError(f"radius: {radius} must be finite and >= 0 metres")
         if len(self) == 0:
             return np.ones(s.shape[0], dtype=bool)
-        if s.shape[0] * len(self) <= _SCALAR_PAIRS:
-            # A few agents by a few walls (every step of a swarm at a wall): the same arithmetic
-            # in plain Python floats, in the same order, costs a fraction of ~40 numpy passes.
-            return np.array([self._segment_distance_py(*a, *b) > r
-                             for a, b in zip(s.tolist(), e.tolist())], dtype=bool)
-        return self._segment_distance(s, e) > r
+        return self.motion_clear_unchecked(np.ascontiguousarray(s), np.ascontiguousarray(e), r)
 
-    def _segment_distance_py(self, sx: float, sy: float, ex: float, ey: float) -> float:
-        """`_segment_distance` of one motion segment, in Python floats: bit-identical to it
-        (same operations in the same order; x ** 2 of a float64 array is x·x)."""
-        mx, my = ex - sx, ey - sy
-        mm = mx * mx + my * my
-        best = math.inf
-        for cx, cy, wex, wey, wx, wy, ww in self._flat():
-            sa = (wx * (sy - cy)) - (wy * (sx - cx))
-            sb = (wx * (ey - cy)) - (wy * (ex - cx))
-            o1 = mx * (cy - sy) - my * (cx - sx)
-            o2 = mx * (wey - sy) - my * (wex - sx)
-            p12 = o1 * o2
-            if p12 <= 0 and sa * sb <= 0:
-                if not (o1 == 0 and o2 == 0 and sa == 0 and sb == 0):
-                    return 0.0
-                # Collinear: the bounding boxes decide.
-                lo_x = max(min(sx, ex), min(cx, wex))
-                hi_x = min(max(sx, ex), max(cx, wex))
-                lo_y = max(min(sy, ey), min(cy, wey))
-                hi_y = min(max(sy, ey), max(cy, wey))
-                if lo_x <= hi_x and lo_y <= hi_y:
-                    return 0.0
-            d2 = min(_point_segment_sq_py(sx, sy, cx, cy, wx, wy, ww),
-                     _point_segment_sq_py(ex, ey, cx, cy, wx, wy, ww))
-            d2 = min(d2, _point_segment_sq_py(cx, cy, sx, sy, mx, my, mm))
-            d2 = min(d2, _point_segment_sq_py(wex, wey, sx, sy, mx, my, mm))
-            best = min(best, math.sqrt(d2))
-        return best
-
-    def _flat(self) -> list[tuple[float, ...]]:
-        """Per wall (cx, cy, ex, ey, wx, wy, |w|²) as Python floats, built once."""
-        if self._py is None:
-            self._py = list(zip(self._cx.tolist(), self._cy.tolist(), self._ex.tolist(),
-                                self._ey.tolist(), self._wx.tolist(), self._wy.tolist(),
-                                self._ww.tolist()))
-        return self._py
-
-    def _segment_distance(self, s: np.ndarray, e: np.ndarray) -> np.ndarray:
-        """Min distance from each segment s[i]→e[i] to the walls: (n,) metres."""
-        sx, sy, ex, ey = s[:, 0:1], s[:, 1:2], e[:, 0:1], e[:, 1:2]
-        hit = self._crossed(sx, sy, ex, ey, self._sides(s), self._sides(e))
-        # Disjoint segments are nearest at an end point of one of them: four point-segment tests.
-        d2 = np.minimum(
-            _segment_point_sq(sx, sy, self._cx, self._cy, self._wx, self._wy, self._ww)[0],
-            _segment_point_sq(ex, ey, self._cx, self._cy, self._wx, self._wy, self._ww)[0])
-        mx, my = ex - sx, ey - sy
-        mm = mx ** 2 + my ** 2
-        d2 = np.minimum(d2, _segment_point_sq(self._cx, self._cy, sx, sy, mx, my, mm)[0])
-        d2 = np.minimum(d2, _segment_point_sq(self._ex, self._ey, sx, sy, mx, my, mm)[0])
-        return np.sqrt(np.where(hit, 0.0, d2)).min(axis=1)
+    def motion_clear_unchecked(self, s: np.ndarray, e: np.ndarray, r: float) -> np.ndarray:
+        """`motion_clear` of validated C-contiguous (n, 2) float64 points, k >= 1 walls and a
+        valid radius (the agents' move, every step an agent is at a wall, skips the checks)."""
+        return motion_distances(s, e, self._cx, self._cy, self._ex, self._ey, self._wx,
+                                self._wy, self._ww) > r
 
     def buffered(self, radius: Metres):
         """The walls grown by `radius` as one shapely geometry (e.g. to draw collision zones)."""

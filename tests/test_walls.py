@@ -185,12 +185,41 @@ def test_bad_walls():
         _two_walls().motion_clear([[0, 0]], [[1, 0]], -1.0)
 
 
-def test_scalar_motion_distance_is_bit_identical_to_the_vectorised_one():
-    """The plain-Python motion test (a few segments by a few walls) returns exactly the numpy
-    distances, on random floats and on an integer grid full of touches and collinear cases."""
+def _segment_point_sq(px, py, cx, cy, wx, wy, ww):
+    """Squared distance from points (px, py) to segments c + t·w, t in [0, 1]; broadcasts.
+
+    Also returns the nearest point (qx, qy). `ww` = |w|²; zero-length segments are points.
+    """
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = ((px - cx) * wx + (py - cy) * wy) / ww
+    t = np.clip(np.nan_to_num(t, nan=0.0, posinf=0.0, neginf=0.0), 0.0, 1.0)
+    qx = cx + t * wx
+    qy = cy + t * wy
+    return (qx - px) ** 2 + (qy - py) ** 2, qx, qy
+
+
+def _motion_distance_reference(w: Walls, s: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """Min distance from each segment s[i]→e[i] to the walls, as numpy arrays over (n, k): the
+    vectorised form the compiled motion test replaced (the same formula, kept as the reference)."""
+    sx, sy, ex, ey = s[:, 0:1], s[:, 1:2], e[:, 0:1], e[:, 1:2]
+    hit = w._crossed(sx, sy, ex, ey, w._sides(s), w._sides(e))
+    d2 = np.minimum(_segment_point_sq(sx, sy, w._cx, w._cy, w._wx, w._wy, w._ww)[0],
+                    _segment_point_sq(ex, ey, w._cx, w._cy, w._wx, w._wy, w._ww)[0])
+    mx, my = ex - sx, ey - sy
+    mm = mx ** 2 + my ** 2
+    d2 = np.minimum(d2, _segment_point_sq(w._cx, w._cy, sx, sy, mx, my, mm)[0])
+    d2 = np.minimum(d2, _segment_point_sq(w._ex, w._ey, sx, sy, mx, my, mm)[0])
+    return np.sqrt(np.where(hit, 0.0, d2)).min(axis=1)
+
+
+def test_compiled_motion_distance_is_bit_identical_to_the_array_form():
+    """The compiled motion test returns exactly the numpy distances, on random floats and on an
+    integer grid full of touches and collinear cases, and motion_clear is `distance > r`."""
+    from radio._kernels import motion_distances
+
     rng = np.random.default_rng(7)
     for grid in (False, True):
-        for _ in range(40):
+        for _ in range(60):
             k = int(rng.integers(1, 9))
             if grid:
                 seg = rng.integers(0, 6, size=(k, 2, 2)).astype(float)
@@ -201,8 +230,9 @@ def test_scalar_motion_distance_is_bit_identical_to_the_vectorised_one():
                 s = rng.uniform(0, 10, size=(5, 2))
                 e = s + rng.normal(0, 0.5, size=(5, 2))
             w = Walls(seg, np.full(k, 5.0))
-            ref = w._segment_distance(s, e)
-            got = np.array([w._segment_distance_py(*a, *b) for a, b in zip(s, e)])
+            ref = _motion_distance_reference(w, s, e)
+            got = motion_distances(s, e, w._cx, w._cy, w._ex, w._ey, w._wx, w._wy, w._ww)
             assert np.array_equal(ref, got), (seg, s, e, ref, got)
             for r in (0.0, 0.2, 1.0):
-                assert np.array_equal(w.motion_clear(s[:2], e[:2], r), ref[:2] > r)
+                assert np.array_equal(w.motion_clear(s, e, r), ref > r)
+                assert np.array_equal(w.motion_clear_unchecked(s, e, r), ref > r)

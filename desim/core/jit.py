@@ -54,6 +54,10 @@ def ensure_compiled(stream: TextIO | None = None) -> bool:
     for env, controller in WARM_UP:
         scenario = load_scenario(resolve(env, ("designed",)))
         Simulation(scenario, controller, 0, steps=WARM_UP_STEPS, early_stop=False).run()
+    # The swept-disc wall test runs only once an agent reaches a wall, later than the warm-up.
+    from radio import Walls
+
+    Walls([[[0.0, 0.0], [1.0, 0.0]]], [1.0]).motion_clear([[0.5, 1.0]], [[0.5, 0.9]], 0.2)
     seconds = time.perf_counter() - t0
     logging.getLogger("desim.core.jit").info("kernels compiled in %.1f s (stamp %s)", seconds, stamp)
     try:

@@ -35,7 +35,7 @@ def move_agents(sim: Simulation) -> None:
         near = (step_len > 0) & (sim._wall_d <= r + step_len + 1e-6)
         if near.any():
             idx = np.flatnonzero(near)
-            ok = sim.walls.motion_clear(pos[idx], new[idx], r)
+            ok = sim.walls.motion_clear_unchecked(pos[idx], new[idx], r)
             blocked = idx[~ok]
             if len(blocked):
                 # Slide along the wall: drop the velocity component toward the closest wall.
@@ -46,7 +46,7 @@ def move_agents(sim: Simulation) -> None:
                 # ... and step 1 mm off it, so a slide at exactly the collision radius is
                 # not refused by the strict clearance test.
                 alt = pos[blocked] + vt * sim.dt - 1e-3 * nrm
-                ok2 = sim.walls.motion_clear(pos[blocked], alt, r)
+                ok2 = sim.walls.motion_clear_unchecked(pos[blocked], np.ascontiguousarray(alt), r)
                 new[blocked] = np.where(ok2[:, None], alt, pos[blocked])
                 moved = bool((new != pos).any())
     if moved:
