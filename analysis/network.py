@@ -88,7 +88,8 @@ def run_graph_metrics(edges: pd.DataFrame, steps: pd.DataFrame, n_agents: int,
                       scenario: dict) -> dict[str, Any]:
     """Link-graph metrics of one run, from its edge changes and its steps trace (for the stage
     of every step), with networkx. The graph is constant between two changes, so each is
-    computed once per change and weighed by the steps it lasts.
+    computed once per change and weighed by the steps it lasts; a graph met again (the same
+    links) reuses what was computed for it.
 
     churn_per_100: links made or broken per 100 steps.
     algebraic_connectivity_mean: time mean of the Fiedler value (second-smallest Laplacian
@@ -101,40 +102,65 @@ def run_graph_metrics(edges: pd.DataFrame, steps: pd.DataFrame, n_agents: int,
     import networkx as nx
 
     T = int(len(steps))
-    n_nodes = len(scenario.get("nodes", []))
+    n = n_agents + len(scenario.get("nodes", []))
     pairs = _pairs(scenario)
     stage_of = steps["stage"].to_numpy(np.int64) if "stage" in steps else np.zeros(T, np.int64)
     g = nx.Graph()
-    g.add_nodes_from(range(n_agents + n_nodes))
-    change_steps = sorted(set(edges["step"].tolist()))
-    by_step = {s: grp for s, grp in edges.groupby("step")}
+    g.add_nodes_from(range(n))
+    adj = np.zeros((n, n), np.int8)          # the same graph as g, for the Laplacian
+    # The changes as arrays, grouped by step (a stable sort keeps each step's rows in file order).
+    order = np.argsort(edges["step"].to_numpy(np.int64), kind="stable")
+    e_step = edges["step"].to_numpy(np.int64)[order]
+    e_i = edges["i"].to_numpy(np.int64)[order]
+    e_j = edges["j"].to_numpy(np.int64)[order]
+    e_add = edges["added"].to_numpy(bool)[order]
+    cuts = np.flatnonzero(np.diff(e_step)) + 1
+    firsts = np.concatenate([[0], cuts]) if len(e_step) else np.zeros(0, np.int64)
+    lasts = np.concatenate([cuts, [len(e_step)]]) if len(e_step) else np.zeros(0, np.int64)
+    change_steps = e_step[firsts].tolist()
     bounds = change_steps + [T]
     fiedler_time = 0.0
     critical_time = 0
     per_agent: dict[int, int] = {}
+    # A link graph often returns to a state it was in (a link flickering at the edge of range):
+    # its Fiedler value, articulation points and critical relays are then looked up, not
+    # recomputed. The key is the adjacency matrix itself, so a hit is the same graph.
+    seen: dict[bytes, tuple[float, list[int]]] = {}
+    critical_of: dict[tuple[bytes, int, int], list[int]] = {}
     for k, s in enumerate(change_steps):
-        for row in by_step[s].itertuples(index=False):
-            if row.added:
-                g.add_edge(int(row.i), int(row.j))
-            elif g.has_edge(int(row.i), int(row.j)):
-                g.remove_edge(int(row.i), int(row.j))
+        for r in range(firsts[k], lasts[k]):
+            i, j = int(e_i[r]), int(e_j[r])
+            if e_add[r]:
+                g.add_edge(i, j)
+                adj[i, j] = adj[j, i] = 1
+            elif g.has_edge(i, j):
+                g.remove_edge(i, j)
+                adj[i, j] = adj[j, i] = 0
         start, end = max(0, s), min(T, bounds[k + 1])
         if end <= start:
             continue
-        lap = nx.laplacian_matrix(g, nodelist=sorted(g.nodes())).toarray().astype(float)
-        fiedler = float(np.linalg.eigvalsh(lap)[1]) if len(lap) > 1 else 0.0
+        key = adj.tobytes()
+        known = seen.get(key)
+        if known is None:
+            # The Laplacian D − A of networkx.laplacian_matrix (unit weights, nodes 0..n−1).
+            # In integers, then float: every off-diagonal zero is +0.0 as networkx's toarray()
+            # gives (−0.0 would steer LAPACK's reflections and change the last bits).
+            lap = (np.diag(adj.sum(axis=1, dtype=np.int64)) - adj).astype(float)
+            fiedler = float(np.linalg.eigvalsh(lap)[1]) if n > 1 else 0.0
+            known = seen[key] = (fiedler, [v for v in nx.articulation_points(g) if v < n_agents])
+        fiedler, cut = known
         fiedler_time += max(fiedler, 0.0) * (end - start)
         # Critical relays, per stage spell inside [start, end).
         spells = np.split(np.arange(start, end), np.flatnonzero(np.diff(stage_of[start:end])) + 1)
-        cut = [v for v in nx.articulation_points(g) if v < n_agents]
         for spell in spells:
             st = int(stage_of[spell[0]]) if len(spell) else 0
             if not cut or st >= len(pairs):
                 continue
             a, b = (n_agents + pairs[st][0], n_agents + pairs[st][1])
-            if not nx.has_path(g, a, b):
-                continue
-            crit = [v for v in cut if not nx.has_path(nx.restricted_view(g, [v], []), a, b)]
+            crit = critical_of.get((key, a, b))
+            if crit is None:
+                crit = critical_of[(key, a, b)] = [] if not nx.has_path(g, a, b) else [
+                    v for v in cut if not nx.has_path(nx.restricted_view(g, [v], []), a, b)]
             if crit:
                 critical_time += len(spell)
                 for v in crit:

@@ -65,3 +65,58 @@ def test_a_link_break_splits_the_graph_and_ends_criticality() -> None:
     # networkx agrees on the articulation points of the intact chain.
     g = nx.path_graph([2, 0, 1, 3])
     assert set(nx.articulation_points(g)) == {0, 1}
+
+
+def _metrics_from_scratch(edges: pd.DataFrame, steps: pd.DataFrame, n_agents: int,
+                          scenario: dict) -> dict:
+    """The metrics by the definition, per step: networkx's Laplacian and articulation points of
+    the graph replayed up to that step (slow; the reference)."""
+    n = n_agents + len(scenario["nodes"])
+    T = len(steps)
+    g = nx.Graph()
+    g.add_nodes_from(range(n))
+    fiedler = 0.0
+    per_agent: dict[int, int] = {}
+    critical = 0
+    src, dst = n_agents, n_agents + 1
+    for t in range(T):
+        for row in edges[edges["step"] == t].itertuples():
+            if row.added:
+                g.add_edge(row.i, row.j)
+            elif g.has_edge(row.i, row.j):
+                g.remove_edge(row.i, row.j)
+        lap = nx.laplacian_matrix(g, nodelist=range(n)).toarray().astype(float)
+        fiedler += max(float(np.linalg.eigvalsh(lap)[1]), 0.0)
+        if nx.has_path(g, src, dst):
+            crit = [v for v in nx.articulation_points(g) if v < n_agents
+                    and not nx.has_path(nx.restricted_view(g, [v], []), src, dst)]
+            critical += bool(crit)
+            for v in crit:
+                per_agent[v] = per_agent.get(v, 0) + 1
+    return {"churn_per_100": len(edges) * 100 / T, "algebraic_connectivity_mean": fiedler / T,
+            "critical_fraction": critical / T, "critical_steps": per_agent}
+
+
+def test_metrics_of_flickering_links_equal_the_per_step_definition() -> None:
+    """Random link changes among 5 agents and 2 nodes, with links that come and go (so graphs
+    recur and are looked up, not recomputed): every metric equals the per-step definition,
+    the Fiedler value to a few ulps (per-step sums against per-spell products)."""
+    rng = np.random.default_rng(5)
+    n_agents, n = 5, 7
+    rows, present = [], set()
+    for t in range(0, 300, 3):
+        for _ in range(int(rng.integers(0, 3))):
+            i, j = sorted(rng.choice(n, 2, replace=False).tolist())
+            added = (i, j) not in present
+            present.symmetric_difference_update({(i, j)})
+            rows.append((t, i, j, added, -60.0 if added else np.nan))
+    edges = pd.DataFrame(rows, columns=["step", "i", "j", "added", "rx_dbm"])
+    steps = pd.DataFrame({"step": np.arange(300), "stage": np.zeros(300, int)})
+    got = run_graph_metrics(edges, steps, n_agents, _scenario())
+    want = _metrics_from_scratch(edges, steps, n_agents, _scenario())
+    assert len(set(map(tuple, edges[["i", "j"]].to_numpy()))) < len(edges)   # links do recur
+    assert got["critical_steps"] == want["critical_steps"] and want["critical_steps"]
+    assert got["critical_fraction"] == want["critical_fraction"]
+    assert got["churn_per_100"] == want["churn_per_100"]
+    assert got["algebraic_connectivity_mean"] == pytest.approx(
+        want["algebraic_connectivity_mean"], rel=1e-12, abs=1e-15)
