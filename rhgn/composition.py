@@ -63,6 +63,9 @@ MODES = ("exact", "nearest", "fallback", "snap")
 #: How the parts' recalls become one prediction: "upper" (the DHGN upper HGN over the parts'
 #: most probable labels, falling back to the mean) or "mean" (the mean of the parts' tuples).
 COMPOSE = ("upper", "mean")
+#: What a pattern predicts when some of its parts do not recall: the mean of the parts that did
+#: ("mean"), or nothing ("none": the paper's exact recall, where NONE propagates upward).
+PARTIAL = ("mean", "none")
 
 _MISS = object()  # cache sentinel: None is a cached "no prediction"
 _NO_CODES = np.zeros((0, 0), dtype=np.int64)  # no last batch (predict_proba_many's memo)
@@ -97,12 +100,18 @@ class RHGN:
     quanta: per component, the width of its comparison bins, a positive multiple of 0.1 (None:
         0.1 everywhere). Width q = k·0.1 compares ``floor(round(10·v) / k)``, the bins
         [b·q, (b+1)·q); the sentinel −1 stays its own bin (docs/rhgn.md). Kept in the model file.
+    partial: "mean" (a pattern some of whose parts fail predicts the mean of the parts that
+        recalled) or "none" (it predicts nothing, as when no part recalls: the caller keeps what
+        it had). Kept in the model file.
     """
 
     def __init__(self, labels: Sequence[Label], parts: Sequence[Sequence[int]] = DEFAULT_PARTS,
                  mode: str = "exact", cache_size: int = 1 << 17, compose: str = "upper",
-                 quanta: Sequence[float] | None = None) -> None:
+                 quanta: Sequence[float] | None = None, partial: str = "mean") -> None:
         self._labels = _check_labels(labels)
+        if partial not in PARTIAL:
+            raise ValueError(f"partial {partial!r} must be one of {', '.join(PARTIAL)}")
+        self._partial = partial
         self._parts = _check_parts(parts)
         if compose not in COMPOSE:
             raise ValueError(f"compose {compose!r} must be one of {', '.join(COMPOSE)}")
@@ -152,6 +161,11 @@ class RHGN:
     def compose(self) -> str:
         """How the parts' recalls are combined: "upper" or "mean"."""
         return self._compose
+
+    @property
+    def partial(self) -> str:
+        """What a pattern with a failed part predicts: "mean" of the others or "none"."""
+        return self._partial
 
     @property
     def mode(self) -> str:
@@ -380,6 +394,11 @@ class RHGN:
         _kernels.compose(ids, self._ooff, self._flat_tuples, self._flat_argmax,
                          self._compose == "upper", self._upper_flat, self._upper._order,
                          self._upper_tuples, proba, failed)
+        if self._partial == "none":
+            some = (ids < 0).any(axis=0) & ~failed
+            if some.any():
+                proba[some] = np.nan
+                failed |= some
         return proba, failed
 
     def _remember(self, key: bytes, result: np.ndarray | None) -> None:
@@ -422,6 +441,8 @@ class RHGN:
                   "mode": self._mode}
         if self._compose != "upper":
             header["compose"] = self._compose
+        if self._partial != "mean":
+            header["partial"] = self._partial
         if not (self._weights == 1.0).all():
             header["label_weights"] = [float(v) for v in self._weights]
         if self._coarse:
@@ -446,7 +467,8 @@ class RHGN:
         name = os.fspath(path)
         try:
             model = cls(header["labels"], header["parts"], header["mode"] if mode is None else mode,
-                        cache_size, header.get("compose", "upper"), header.get("quanta"))
+                        cache_size, header.get("compose", "upper"), header.get("quanta"),
+                        header.get("partial", "mean"))
         except KeyError as err:
             raise ModelFileError(f"{name}: header: missing {err}") from None
         except (ValueError, TypeError) as err:

@@ -276,6 +276,27 @@ def test_mean_composition_is_the_mean_of_the_parts_even_where_the_upper_recalls(
         RHGN(LABELS, parts=PARTS, compose="vote")
 
 
+def test_partial_none_predicts_nothing_when_a_part_fails(tmp_path):
+    """partial="none": a pattern one of whose parts does not recall has no prediction (the
+    caller's collection gets nothing from it); with every part recalled it is the default
+    model's prediction. Kept in the model file; the default writes no header key."""
+    mean = RHGN(LABELS, parts=PARTS).fit(TRAIN, TRAIN_LABELS)
+    none = RHGN(LABELS, parts=PARTS, partial="none").fit(TRAIN, TRAIN_LABELS)
+    q = np.array([[1.0, 1.0, 9.0, 9.0], [2.0, 2.0, 3.0, 3.0], [9.0, 9.0, 9.0, 9.0]])
+    pm, fm = mean.predict_proba_many(q)
+    pn, fn = none.predict_proba_many(q)
+    assert fm.tolist() == [False, False, True] and fn.tolist() == [True, False, True]
+    np.testing.assert_allclose(pm[0], [2 / 3, 1 / 3, 0])           # part 0 alone
+    assert np.isnan(pn[0]).all() and none.predict_proba(q[0]) is None
+    np.testing.assert_array_equal(pn[1], pm[1])
+    none.save(tmp_path / "n.npz")
+    again = RHGN.load(tmp_path / "n.npz")
+    assert again.partial == "none" and mean.partial == "mean"
+    assert again.predict_proba_many(q)[1].tolist() == [True, False, True]
+    with pytest.raises(ValueError, match="partial"):
+        RHGN(LABELS, parts=PARTS, partial="vote")
+
+
 # -- per-component quanta ---------------------------------------------------------------------
 
 def test_quanta_of_0_1_are_the_default_model() -> None:

@@ -192,6 +192,10 @@ def _add_train(p: argparse.ArgumentParser) -> None:
                         "everywhere); may be repeated, kept in the model file")
     p.add_argument("--compose", choices=["upper", "mean"], default="upper",
                    help="the parts' composition: the upper HGN (default) or their mean")
+    p.add_argument("--partial", choices=["mean", "none"], default="mean",
+                   help="what a pattern with a part that does not recall predicts: the mean of "
+                        "the parts that did (default), or nothing, so the agent's collection "
+                        "gets no tuple from it that step (none: the paper's exact recall)")
     p.add_argument("--map", choices=["robust", "best"], default="robust", dest="map_rule",
                    help="behaviour map: best median per environment (best), or of the MBs within "
                         "5%% of it the one best over all environments (robust, the default)")
@@ -228,7 +232,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     rep = train(args.seeds, _designed_dir(args.scenarios), args.model, args.work, workers=args.workers, stale=args.stale,
                 every=args.every, mode=args.mode, client=client, progress=_show_progress(args),
                 counting=args.counting, cap=args.cap, balance=not args.no_balance,
-                compose=args.compose, map_rule=args.map_rule, quanta=quanta)
+                compose=args.compose, map_rule=args.map_rule, quanta=quanta,
+                partial=args.partial)
     print(f"{args.model}: trained on {rep['patterns']} patterns from {rep['runs']} runs; "
           f"behaviour map {rep['map']}")
     return 0

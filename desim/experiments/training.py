@@ -105,7 +105,7 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
           client: Any = None, progress: bool = False,
           counting: str = "frequency", cap: int = 1, balance: bool = True,
           compose: str = "upper", map_rule: str = "robust", stale: str = "refuse",
-          quanta: dict[str, float] | None = None) -> dict[str, Any]:
+          quanta: dict[str, float] | None = None, partial: str = "mean") -> dict[str, Any]:
     """Run MB-1..MB-3 on the six labelled designed environments over ``seeds`` seeds with
     pattern recording (through the experiment runner, so it resumes), fit an `rhgn.RHGN` on
     every ``every``-th step's patterns of every agent, and save it to ``model_path`` with the
@@ -115,7 +115,8 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     and ``cap``); ``balance`` gives every environment the same prior (``fit``'s ``balance``);
     ``compose`` is the model's composition (``upper`` or ``mean``); ``map_rule`` how the
     behaviour map is derived (`derive_map`); ``quanta`` {component name or glob: bin width}
-    the components compared in coarser bins than 0.1 (`quanta_for`). Returns a small report
+    the components compared in coarser bins than 0.1 (`quanta_for`); ``partial`` what a pattern
+    with a part that does not recall predicts (``mean`` of the others, or ``none``). Returns a small report
     (patterns used, map, model stats)."""
     if counting not in ("frequency", "presence"):
         raise DesimError(f"--counting: {counting!r} must be 'frequency' or 'presence'")
@@ -142,7 +143,7 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     runs = sorted(p.parent for p in Path(work_dir, "runs").glob("*/patterns.npz"))
     X, y, groups = training_patterns(runs, every)
     widths = quanta_for(quanta or {})
-    model = rhgn.RHGN(list(TRAINING_ENVIRONMENTS), mode=mode, compose=compose,
+    model = rhgn.RHGN(list(TRAINING_ENVIRONMENTS), mode=mode, compose=compose, partial=partial,
                       quanta=widths if any(w != QUANTUM for w in widths) else None).fit(
         X, y, groups if counting == "presence" else None, balance=balance, cap=cap)
     Path(model_path).parent.mkdir(parents=True, exist_ok=True)
@@ -154,7 +155,7 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
 
     write_atomic_text(Path(side), json.dumps(
         {"map": bmap, "seeds": seeds, "every": every, "counting": counting, "cap": cap,
-         "balance": balance, "compose": compose, "mode": mode,
+         "balance": balance, "compose": compose, "partial": partial, "mode": mode,
          "map_rule": map_rule, "quanta": dict(quanta or {}), "note": MAP_NOTES[map_rule]},
         indent=2) + "\n")
     return {"patterns": int(len(X)), "runs": len(runs), "map": bmap, "stats": model.stats()}
