@@ -39,13 +39,20 @@ from rhgn.tables import (
     _check_parts,
     _check_quanta,
     _count,
+    _label_indices,
     _normalise,
     _offsets,
 )
 
 from . import _kernels
 from .hgn import HGN, QUANTUM, HGNStats, _smallest, quantise
-from .modelfile import ModelFileError, read_model, write_model
+from .modelfile import (
+    ModelFileError,
+    check_label_weights,
+    check_table,
+    read_model,
+    write_model,
+)
 
 __all__ = ["DEFAULT_PARTS", "MODES", "RHGN", "RHGNStats"]
 
@@ -221,7 +228,7 @@ class RHGN:
         x = np.asarray(patterns, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self._width:
             raise ValueError(f"patterns shape {x.shape} must be (n, {self._width})")
-        y = self._label_indices(labels, len(x))
+        y = _label_indices(self._labels, labels, len(x))
         if len(x) == 0:
             raise ValueError("fit needs at least one pattern")
         g = None
@@ -285,18 +292,6 @@ class RHGN:
         self._snap_off = _offsets([len(v) for v in values])
         self._fitted = True
         self._cache = {}
-
-    def _label_indices(self, labels: Sequence[Label] | np.ndarray, n: int) -> np.ndarray:
-        names = np.asarray(labels, dtype=object) if not isinstance(labels, np.ndarray) else labels
-        if names.shape != (n,):
-            raise ValueError(f"labels shape {names.shape} must be ({n},), one per pattern")
-        values, inverse = np.unique(names.astype(str), return_inverse=True)
-        index = {name: i for i, name in enumerate(self._labels)}
-        unknown = [v for v in values.tolist() if v not in index]
-        if unknown:
-            raise ValueError(f"label {unknown[0]!r} is not one of the model's labels "
-                             f"{list(self._labels)}")
-        return np.array([index[v] for v in values.tolist()], dtype=np.int64)[inverse.ravel()]
 
     # -- prediction -------------------------------------------------------------------------
 
@@ -474,14 +469,7 @@ class RHGN:
         except (ValueError, TypeError) as err:
             raise ModelFileError(f"{name}: header: {err}") from None
         k = len(model._labels)
-        weights = header.get("label_weights", [1.0] * k)
-        if (not isinstance(weights, list) or len(weights) != k
-                or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                           and np.isfinite(v) and v >= 0 for v in weights)
-                or not any(v > 0 for v in weights)):
-            raise ModelFileError(f"{name}: header: label_weights must be {k} numbers >= 0, "
-                                 "one of them positive")
-        model._weights = np.asarray(weights, float)
+        model._weights = check_label_weights(name, header.get("label_weights", [1.0] * k), k)
         sources = [(f"part{i}", h, len(p)) for i, (h, p) in enumerate(zip(model._hgns,
                                                                           model._parts))]
         sources.append(("upper", model._upper, len(model._parts)))
@@ -493,20 +481,7 @@ class RHGN:
         counts = []
         for prefix, hgn, size in sources:
             patterns, count = arrays[f"{prefix}_patterns"], arrays[f"{prefix}_counts"]
-            if patterns.ndim != 2 or patterns.shape[1] != size:
-                raise ModelFileError(f"{name}: {prefix}_patterns: shape {patterns.shape} must "
-                                     f"be (n, {size})")
-            if count.shape != (len(patterns), k):
-                raise ModelFileError(f"{name}: {prefix}_counts: shape {count.shape} must be "
-                                     f"({len(patterns)}, {k})")
-            if len(patterns) == 0 or (count < 0).any() or (count.sum(axis=1) < 1).any():
-                raise ModelFileError(f"{name}: {prefix}_counts: every pattern needs counts >= 0 "
-                                     f"with at least one")
-            if prefix == "upper" and ((patterns < 0) | (patterns >= k)).any():
-                raise ModelFileError(f"{name}: upper_patterns: components must be label "
-                                     f"indices in [0, {k})")
-            if np.abs(patterns).max() >= 2**53:
-                raise ModelFileError(f"{name}: {prefix}_patterns: codes must be below 2**53")
+            check_table(name, prefix, patterns, count, size, k)
             try:
                 ids = hgn._store_codes(patterns)
             except ValueError as err:

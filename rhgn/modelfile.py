@@ -187,3 +187,35 @@ def _smallest(a: np.ndarray) -> np.ndarray:
         if info.min <= lo and hi <= info.max:
             return np.ascontiguousarray(a, dtype=dtype)
     raise TypeError("model arrays must fit int64")
+
+
+def check_label_weights(name: str, weights: Any, k: int) -> np.ndarray:
+    """The header's ``label_weights`` as (k,) float64: k finite numbers >= 0, one positive."""
+    if (not isinstance(weights, list) or len(weights) != k
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                       and np.isfinite(v) and v >= 0 for v in weights)
+            or not any(v > 0 for v in weights)):
+        raise ModelFileError(f"{name}: header: label_weights must be {k} numbers >= 0, "
+                             "one of them positive")
+    return np.asarray(weights, float)
+
+
+def check_table(name: str, prefix: str, patterns: np.ndarray, count: np.ndarray, size: int,
+                k: int) -> None:
+    """One HGN's stored patterns (n, size) and label counts (n, k) as a model file holds them:
+    shapes, counts >= 0 with one at least per pattern, label indices for the upper HGN, codes
+    below 2**53. ModelFileError (one line) otherwise."""
+    if patterns.ndim != 2 or patterns.shape[1] != size:
+        raise ModelFileError(f"{name}: {prefix}_patterns: shape {patterns.shape} must "
+                             f"be (n, {size})")
+    if count.shape != (len(patterns), k):
+        raise ModelFileError(f"{name}: {prefix}_counts: shape {count.shape} must be "
+                             f"({len(patterns)}, {k})")
+    if len(patterns) == 0 or (count < 0).any() or (count.sum(axis=1) < 1).any():
+        raise ModelFileError(f"{name}: {prefix}_counts: every pattern needs counts >= 0 "
+                             f"with at least one")
+    if prefix == "upper" and ((patterns < 0) | (patterns >= k)).any():
+        raise ModelFileError(f"{name}: upper_patterns: components must be label "
+                             f"indices in [0, {k})")
+    if np.abs(patterns).max() >= 2**53:
+        raise ModelFileError(f"{name}: {prefix}_patterns: codes must be below 2**53")

@@ -43,6 +43,21 @@ def _normalise(counts: np.ndarray, in_place: bool = False) -> np.ndarray:
     return tuples
 
 
+def _label_indices(known: Sequence[Label], labels: Sequence[Label] | np.ndarray,
+                   n: int) -> np.ndarray:
+    """(n,) int64 index into ``known`` of each of the n training ``labels`` (ValueError naming a
+    label the model does not have)."""
+    names = np.asarray(labels, dtype=object) if not isinstance(labels, np.ndarray) else labels
+    if names.shape != (n,):
+        raise ValueError(f"labels shape {names.shape} must be ({n},), one per pattern")
+    values, inverse = np.unique(names.astype(str), return_inverse=True)
+    index = {name: i for i, name in enumerate(known)}
+    unknown = [v for v in values.tolist() if v not in index]
+    if unknown:
+        raise ValueError(f"label {unknown[0]!r} is not one of the model's labels {list(known)}")
+    return np.array([index[v] for v in values.tolist()], dtype=np.int64)[inverse.ravel()]
+
+
 def _check_labels(labels: Sequence[Label]) -> tuple[Label, ...]:
     if isinstance(labels, str):
         raise ValueError(f"labels {labels!r} must be a sequence of label names, not one string")

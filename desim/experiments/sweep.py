@@ -26,9 +26,9 @@ from desim.errors import DesimError
 from desim.experiments.directory import (
     locked,
     read_json,
-    run_damage,
     rebuild_summary,
     remove_stale,
+    run_damage,
     summary_table,
 )
 from desim.experiments.pool import (

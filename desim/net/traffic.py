@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 from collections import deque
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from desim.errors import DesimError
 from desim.net import kernels as net_kernels
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["ACK", "DATA", "Traffic", "draw_pairs"]
 
