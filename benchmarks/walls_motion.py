@@ -21,18 +21,11 @@ import time
 import numpy as np
 
 from radio import Walls
+from radio._kernels import _point_segment_sq as _kernel_point_segment_sq
 from radio._kernels import motion_distances
 
-
-def _point_segment_sq(px, py, cx, cy, wx, wy, ww):
-    num = (px - cx) * wx + (py - cy) * wy
-    t = num / ww if ww != 0 else 0.0
-    if not math.isfinite(t):
-        t = 0.0
-    t = min(max(t, 0.0), 1.0)
-    dx = (cx + t * wx) - px
-    dy = (cy + t * wy) - py
-    return dx * dx + dy * dy
+#: The kernels' own point-to-segment helper, uncompiled: the plain-Python loop it replaced.
+_point_segment_sq = _kernel_point_segment_sq.py_func
 
 
 def python_form(w: Walls, s: np.ndarray, e: np.ndarray, r: float) -> np.ndarray:

@@ -53,10 +53,11 @@ def nearest_wall_points(p, cx, cy, wx, wy, ww):
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _point_segment_sq(px, py, cx, cy, wx, wy, ww):
-    """Squared distance from a point to the segment c + t·w (radio.walls._point_segment_sq_py)."""
+    """Squared distance from a point to the segment c + t·w, t in [0, 1] (a zero-length segment
+    is a point). Plain-Python-valid, so ``.py_func`` is the benchmark's uncompiled baseline."""
     num = (px - cx) * wx + (py - cy) * wy
     t = num / ww if ww != 0 else 0.0
-    if not np.isfinite(t):
+    if not math.isfinite(t):
         t = 0.0
     t = min(max(t, 0.0), 1.0)
     dx = (cx + t * wx) - px
