@@ -40,3 +40,48 @@ def test_the_compile_time_is_logged(tmp_path, monkeypatch, caplog) -> None:
         jit.ensure_compiled(io.StringIO())
     assert any(r.name == "desim.core.jit" and "kernels compiled in" in r.getMessage()
                for r in caplog.records)
+
+
+#: Kernels called only from other compiled kernels: numba compiles them into their callers, so
+#: their own dispatchers record no signature.
+_INSIDE_KERNELS = {
+    "desim.net.kernels._hop", "desim.net.kernels._route", "desim.sensing.kernels._assumed",
+    "desim.sensing.pattern_kernels.pattern_network", "radio._kernels._point_segment_sq",
+    "behaviours._kernels.mb3_avoid", "behaviours._kernels._ward", "rhgn._kernels._compare",
+    "rhgn._kernels._search", "rhgn._kernels._find_flat",
+}
+#: `Observation.next_hops` is API for behaviours written by users; no shipped run calls it.
+_NOT_ON_A_RUN = {"desim.net.kernels.next_hops"}
+
+
+def _dispatchers() -> dict[str, object]:
+    import importlib
+    import pkgutil
+
+    from numba.core.registry import CPUDispatcher
+
+    import behaviours
+    import desim
+    import radio
+    import rhgn
+
+    found = {}
+    for pkg in (desim, radio, behaviours, rhgn):
+        for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
+            module = importlib.import_module(info.name)
+            for name, obj in vars(module).items():
+                if isinstance(obj, CPUDispatcher) and obj.__module__ == info.name:
+                    found[f"{info.name}.{name}"] = obj
+    return found
+
+
+def test_the_warm_up_reaches_every_kernel_a_run_calls(tmp_path, monkeypatch) -> None:
+    """No kernel is left to compile silently in the middle of some later run: after the
+    warm-up, every kernel a run can reach has a compiled signature in this process."""
+    monkeypatch.setattr(jit, "compiled_stamp", lambda: tmp_path / "stamp")
+    found = _dispatchers()
+    assert _INSIDE_KERNELS | _NOT_ON_A_RUN <= set(found)   # the lists name real kernels
+    jit.ensure_compiled(io.StringIO())
+    unreached = sorted(name for name, d in found.items()
+                       if not d.signatures and name not in _INSIDE_KERNELS | _NOT_ON_A_RUN)
+    assert unreached == []

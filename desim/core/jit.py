@@ -54,10 +54,7 @@ def ensure_compiled(stream: TextIO | None = None) -> bool:
     for env, controller in WARM_UP:
         scenario = load_scenario(resolve(env, ("designed",)))
         Simulation(scenario, controller, 0, steps=WARM_UP_STEPS, early_stop=False).run()
-    # The swept-disc wall test runs only once an agent reaches a wall, later than the warm-up.
-    from radio import Walls
-
-    Walls([[[0.0, 0.0], [1.0, 0.0]]], [1.0]).motion_clear([[0.5, 1.0]], [[0.5, 0.9]], 0.2)
+    _rare_paths()
     seconds = time.perf_counter() - t0
     logging.getLogger("desim.core.jit").info("kernels compiled in %.1f s (stamp %s)", seconds, stamp)
     try:
@@ -65,3 +62,21 @@ def ensure_compiled(stream: TextIO | None = None) -> bool:
     except OSError:
         pass   # a read-only cache: numba falls back to its own; the line shows again next time
     return True
+
+
+def _rare_paths() -> None:
+    """Kernels the warm-up runs do not reach in 60 steps: the swept-disc wall test (an agent
+    at a wall), the jammers' mean power at arbitrary points, and nearest and per-part recall
+    (``mode: nearest`` / ``fallback``) on the shipped model's own arrays, so the dtypes match a real
+    run's."""
+    import numpy as np
+
+    from behaviours.rhgn_model import default_model_path
+    from radio import Jammers, LogDistance, Walls
+    from rhgn import RHGN
+
+    Walls([[[0.0, 0.0], [1.0, 0.0]]], [1.0]).motion_clear([[0.5, 1.0]], [[0.5, 0.9]], 0.2)
+    Jammers([[0.0, 0.0]], [0.0], LogDistance()).power_dbm_at([[3.0, 4.0]], [True])
+    for mode in ("nearest", "fallback"):
+        model = RHGN.load(default_model_path(), mode=mode, cache_size=0)
+        model.predict_proba_many(np.zeros((2, model.n_components)))
