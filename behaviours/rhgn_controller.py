@@ -21,7 +21,13 @@ from desim.sensing.observation import Observation
 from desim.sensing.patterns import PatternBuilder
 
 from .controllers import BEHAVIOUR_NAMES
-from .rhgn_model import PAPER_MAP, check_model, default_model_path, model_path, read_behaviour_map
+from .rhgn_model import (
+    PAPER_MAP,
+    check_model,
+    default_model_path,
+    model_path,
+    read_behaviour_map,
+)
 
 __all__ = ["PAPER_MAP", "RHGNController", "check_model", "default_model_path", "model_path",
            "read_behaviour_map"]
@@ -90,6 +96,8 @@ class RHGNController:
         self._selected = np.zeros(n, bool)       # the agents that selected at _selected_at
         self._no_selection = np.zeros(n, bool)
         self._no_selection.setflags(write=False)
+        self._quiet = np.zeros(n, bool)          # no agent broadcasts (share: beacon)
+        self._quiet.setflags(write=False)
         self._selected_at = -1
         self.behaviours = {num: make_behaviour(name, ctx)
                            for num, name in sorted(behaviour_numbers().items())}
@@ -109,8 +117,12 @@ class RHGNController:
         pattern = self.builder.update(obs)
         proba, failed = self.model.predict_proba_many(pattern, self._memo)
         _accumulate(self.sum, self.count, proba, failed)
+        groups = self._behaviour_groups()
+        if len(groups) == 1:   # one behaviour for the whole swarm: its decision, as an MB's
+            beh, agents = groups[0]
+            return beh.decide(obs, agents)
         out = Decision.idle(self.n)
-        for beh, agents in self._behaviour_groups():
+        for beh, agents in groups:
             d = beh.decide(obs, agents)
             out.velocity[agents] = d.velocity
             out.target[agents] = d.target
@@ -134,7 +146,7 @@ class RHGNController:
     def broadcasting(self, step: int) -> np.ndarray:
         """Agents whose transmission this step is a belief frame (``share: frame`` only)."""
         if self.share != "frame":
-            return np.zeros(self.n, bool)
+            return self._quiet
         return self._sharing(step)
 
     def _share_on_beacons(self, step: int, obs: Observation) -> None:

@@ -35,7 +35,7 @@ RUNS = [
     ("env-1.3", "mb1", False), ("env-1.3", "mb2", False), ("env-2.2", "mb1", False),
     ("env-2.2", "mb3", False), ("env-2.3", "mb3", False), ("env-3.2", "mb3", False),
     ("env-3.1", "mb2", False), ("env-2.3", "mb1", True), ("env-2.3", "mb2", True),
-    ("env-2.3", "rhgn", False),
+    ("env-2.3", "rhgn", False), ("env-1.2", "rhgn", False), ("env-3.2", "rhgn", False),
     # Variants that complete stages, move a node and draw per-link shadowing (see _variant).
     ("env-1.3/short", "mb1", False), ("env-2.2/two-stages", "mb3", False),
     ("env-2.2/mobile", "mb1", False),

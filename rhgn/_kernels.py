@@ -9,7 +9,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["compose", "exact_ids", "find_rows", "nearest_walk", "quantise_rows", "snap_rows"]
+__all__ = ["compose", "exact_ids", "find_rows", "nearest_walk", "predict_rows", "quantise_rows",
+           "snap_rows"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -269,3 +270,24 @@ def compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, proba, fail
                 continue
         for j in range(k):
             proba[r, j] = total[j] / found
+
+
+@_jit
+def predict_rows(x, steps, coarse, snap, cols, snap_vals, snap_off, coff, tab, toff, order, ooff,
+                 last_codes, last_ids, codes, ids, tuples, argmax, upper, utab, uorder, utuples,
+                 proba, failed):
+    """`quantise_rows`, each component's bin (``codes // steps`` where ``coarse``), `snap_rows`
+    (where ``snap``), `exact_ids` and `compose` in one call: RHGN.predict_proba_many in exact
+    and snap modes, the same operations in the same order. False, with nothing recalled, if a
+    value cannot be quantised."""
+    if not quantise_rows(x, codes):
+        return False
+    if coarse:
+        for r in range(codes.shape[0]):
+            for c in range(codes.shape[1]):
+                codes[r, c] = codes[r, c] // steps[c]
+    if snap:
+        snap_rows(codes, cols, snap_vals, snap_off)
+    exact_ids(codes, cols, coff, tab, toff, order, ooff, last_codes, last_ids, ids)
+    compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, proba, failed)
+    return True

@@ -19,9 +19,9 @@ never seen in training by the nearest value that component took in training (of 
 near, the lower), then recalls every part exactly. The upper HGN is recalled exactly in both modes: its components are labels, for which
 "the nearest value" means nothing, and a failed upper recall has a defined fallback.
 
-Recall is a pure function of the pattern once trained. `predict_proba_many` recalls a batch with
-one compiled call per part HGN and one for the upper HGN, and composes the tuples with array
-operations; `predict_proba` caches its predictions, exactly: the key is the pattern's float64
+Recall is a pure function of the pattern once trained. `predict_proba_many` recalls a batch in
+exact and snap modes with one compiled call (quantise, bin, snap, recall every part, compose),
+in the other modes part by part; `predict_proba` caches its predictions, exactly: the key is the pattern's float64
 bytes, so only an identical pattern hits.
 """
 
@@ -46,13 +46,7 @@ from rhgn.tables import (
 
 from . import _kernels
 from .hgn import HGN, QUANTUM, HGNStats, _smallest, quantise
-from .modelfile import (
-    ModelFileError,
-    check_label_weights,
-    check_table,
-    read_model,
-    write_model,
-)
+from .persist import load_rhgn, save_rhgn
 
 __all__ = ["DEFAULT_PARTS", "MODES", "RHGN", "RHGNStats"]
 
@@ -339,9 +333,48 @@ class RHGN:
             raise ValueError("RHGN is not trained: call fit() or RHGN.load() first")
         x = np.ascontiguousarray(x)
         codes = np.empty(x.shape, dtype=np.int64)
-        if not _kernels.quantise_rows(x, codes):
+        if self._mode not in ("exact", "snap"):
+            if not _kernels.quantise_rows(x, codes):
+                quantise(x)  # raises, naming the value
+            return self._predict_codes(self._coarsen(codes), memo)
+        # Exact and snap: quantise, bin, snap, recall and compose in one compiled call.
+        n = len(x)
+        ids = np.empty((len(self._parts), n), dtype=np.int64)
+        last, last_ids = self._memo_arrays(memo, codes, ids)
+        proba = np.empty((n, len(self._labels)))
+        failed = np.empty(n, dtype=np.bool_)
+        if not _kernels.predict_rows(
+                x, self._steps, self._coarse, self._mode == "snap", self._cols, self._snap_vals,
+                self._snap_off, self._coff, self._flat_table, self._toff, self._flat_order,
+                self._ooff, last, last_ids, codes, ids, self._flat_tuples, self._flat_argmax,
+                self._compose == "upper", self._upper_flat, self._upper._order,
+                self._upper_tuples, proba, failed):
             quantise(x)  # raises, naming the value
-        return self._predict_codes(self._coarsen(codes), memo)
+        return self._finish_batch(memo, codes, ids, proba, failed)
+
+    @staticmethod
+    def _memo_arrays(memo: dict | None, codes: np.ndarray,
+                     ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The last batch's codes and part ids from ``memo`` if they match this batch's shapes,
+        else empty arrays (no part is taken from them)."""
+        last = memo.get("codes", _NO_CODES) if memo is not None else _NO_CODES
+        last_ids = memo.get("ids", _NO_CODES) if memo is not None else _NO_CODES
+        if last.shape != codes.shape or last_ids.shape != ids.shape:
+            return _NO_CODES, _NO_CODES
+        return last, last_ids
+
+    def _finish_batch(self, memo: dict | None, codes: np.ndarray, ids: np.ndarray,
+                      proba: np.ndarray, failed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Keep the batch in ``memo``; with ``partial="none"`` a row some part of which failed
+        predicts nothing."""
+        if memo is not None:
+            memo["codes"], memo["ids"] = codes, ids
+        if self._partial == "none":
+            some = (ids < 0).any(axis=0) & ~failed
+            if some.any():
+                proba[some] = np.nan
+                failed |= some
+        return proba, failed
 
     def _predict_codes(self, codes: np.ndarray,
                        memo: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -356,10 +389,7 @@ class RHGN:
         """
         n, k = len(codes), len(self._labels)
         ids = np.empty((len(self._parts), n), dtype=np.int64)
-        last = memo.get("codes", _NO_CODES) if memo is not None else _NO_CODES
-        last_ids = memo.get("ids", _NO_CODES) if memo is not None else _NO_CODES
-        if last.shape != codes.shape or last_ids.shape != ids.shape:
-            last, last_ids = _NO_CODES, _NO_CODES
+        last, last_ids = self._memo_arrays(memo, codes, ids)
         if self._mode == "snap":
             _kernels.snap_rows(codes, self._cols, self._snap_vals, self._snap_off)
         if self._mode in ("exact", "snap"):
@@ -382,19 +412,12 @@ class RHGN:
                     if len(miss):
                         got[miss] = hgn._recall_nearest_codes_many(sub[miss])[0]
                     ids[i, rows] = got
-        if memo is not None:
-            memo["codes"], memo["ids"] = codes, ids
         proba = np.empty((n, k))
         failed = np.empty(n, dtype=np.bool_)
         _kernels.compose(ids, self._ooff, self._flat_tuples, self._flat_argmax,
                          self._compose == "upper", self._upper_flat, self._upper._order,
                          self._upper_tuples, proba, failed)
-        if self._partial == "none":
-            some = (ids < 0).any(axis=0) & ~failed
-            if some.any():
-                proba[some] = np.nan
-                failed |= some
-        return proba, failed
+        return self._finish_batch(memo, codes, ids, proba, failed)
 
     def _remember(self, key: bytes, result: np.ndarray | None) -> None:
         if self._cache_size == 0:
@@ -430,25 +453,7 @@ class RHGN:
         for each part and for the upper HGN; `load` stores them again and gets the same GNs,
         entries and ids. This is a fraction of the size of the bias arrays themselves.
         """
-        if not self._fitted:
-            raise ValueError("RHGN is not trained: nothing to save")
-        header = {"labels": list(self._labels), "parts": [list(p) for p in self._parts],
-                  "mode": self._mode}
-        if self._compose != "upper":
-            header["compose"] = self._compose
-        if self._partial != "mean":
-            header["partial"] = self._partial
-        if not (self._weights == 1.0).all():
-            header["label_weights"] = [float(v) for v in self._weights]
-        if self._coarse:
-            header["quanta"] = list(self.quanta)
-        arrays = {}
-        for i, (hgn, counts) in enumerate(zip(self._hgns, self._counts)):
-            arrays[f"part{i}_patterns"] = hgn._table()
-            arrays[f"part{i}_counts"] = counts
-        arrays["upper_patterns"] = self._upper._table()
-        arrays["upper_counts"] = self._upper_counts
-        write_model(path, header, arrays)
+        save_rhgn(self, path)
 
     @classmethod
     def load(cls, path: str | os.PathLike, mode: str | None = None,
@@ -458,41 +463,4 @@ class RHGN:
         Raises ModelFileError (one line naming the file and the problem) for a file that is
         missing, truncated, altered, of another format version, or inconsistent.
         """
-        header, arrays = read_model(path, widen=False)
-        name = os.fspath(path)
-        try:
-            model = cls(header["labels"], header["parts"], header["mode"] if mode is None else mode,
-                        cache_size, header.get("compose", "upper"), header.get("quanta"),
-                        header.get("partial", "mean"))
-        except KeyError as err:
-            raise ModelFileError(f"{name}: header: missing {err}") from None
-        except (ValueError, TypeError) as err:
-            raise ModelFileError(f"{name}: header: {err}") from None
-        k = len(model._labels)
-        model._weights = check_label_weights(name, header.get("label_weights", [1.0] * k), k)
-        sources = [(f"part{i}", h, len(p)) for i, (h, p) in enumerate(zip(model._hgns,
-                                                                          model._parts))]
-        sources.append(("upper", model._upper, len(model._parts)))
-        expected = {f"{prefix}_{kind}" for prefix, *_ in sources for kind in ("patterns", "counts")}
-        if set(arrays) != expected:
-            missing, extra = sorted(expected - set(arrays)), sorted(set(arrays) - expected)
-            raise ModelFileError(f"{name}: arrays missing {missing} or unexpected {extra} for "
-                                 f"{len(model._parts)} parts")
-        counts = []
-        for prefix, hgn, size in sources:
-            patterns, count = arrays[f"{prefix}_patterns"], arrays[f"{prefix}_counts"]
-            check_table(name, prefix, patterns, count, size, k)
-            try:
-                ids = hgn._store_codes(patterns)
-            except ValueError as err:
-                raise ModelFileError(f"{name}: {prefix}_patterns: {err}") from None
-            if len(hgn) != len(patterns):  # distinct rows get the ids 0, 1, ... in row order
-                raise ModelFileError(f"{name}: {prefix}_patterns: repeated patterns")
-            assert (ids == np.arange(len(patterns))).all()
-            hgn._table()  # the compact table now, before the next file array is stored
-            counts.append(_smallest(count))
-        model._counts = counts[:-1]
-        model._upper_counts = counts[-1]
-        model._finish()
-        return model
-
+        return load_rhgn(cls, path, mode, cache_size)

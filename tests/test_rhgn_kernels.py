@@ -209,3 +209,32 @@ def test_the_memo_of_the_last_batch_changes_no_prediction(rows, batches, mode):
         a, fa = model.predict_proba_many(q, memo)
         b, fb = model.predict_proba_many(q)
         assert a.tobytes() == b.tobytes() and fa.tolist() == fb.tolist()
+
+
+@given(st.lists(st.tuples(st.lists(st.integers(0, 30), min_size=7, max_size=7),
+                          st.sampled_from("abc")), min_size=1, max_size=50),
+       st.lists(st.lists(st.integers(-12, 40), min_size=7, max_size=7), min_size=1, max_size=20),
+       st.sampled_from(["exact", "snap"]), st.sampled_from(["mean", "none"]),
+       st.lists(st.sampled_from([0.1, 0.5, 1.0, 2.0]), min_size=7, max_size=7))
+@settings(max_examples=80, deadline=None)
+def test_the_one_call_prediction_equals_the_kernels_one_by_one(rows, queries, mode, partial,
+                                                               quanta):
+    """Exact and snap modes predict a batch in one compiled call (quantise, bins, snap, recall,
+    compose); that equals, to the bit, quantising, binning, snapping, recalling and composing
+    one kernel at a time (the path `predict_proba` takes), with any quanta and either rule for
+    a pattern some of whose parts fail, and with the memo of the last batch."""
+    parts = [[0, 1, 2], [3, 4], [5, 6]]
+    x = np.array([r for r, _ in rows], dtype=float) / 10.0 * 3
+    model = RHGN(list("abc"), parts=parts, mode=mode, quanta=quanta, partial=partial)
+    model.fit(x, [lab for _, lab in rows])
+    tests = np.concatenate([x, np.array(queries, dtype=float) / 10.0 * 3])
+    memo: dict = {}
+    for _ in range(2):                       # the second pass takes every part from the memo
+        proba, failed = model.predict_proba_many(tests, memo)
+        want_p, want_f = model._predict_codes(model._coarsen(quantise(tests)))
+        assert proba.tobytes() == want_p.tobytes() and failed.tolist() == want_f.tolist()
+    for row, p, f in zip(tests, proba, failed):
+        one = model.predict_proba(row)
+        assert f == (one is None)
+        if one is not None:
+            assert p.tobytes() == one.tobytes()
