@@ -6,7 +6,7 @@
 
 Each run (scenario, controller, seed, steps) keeps: delivered data and acknowledgements, end and
 completed step, fitness, and sha256 digests of the final positions, of the trace arrays, of the
-link-statistics rows, of a per-step record (float64 positions, sensed noise, undecoded noise,
+link-statistics rows, of the link changes (edges.parquet's rows), of a per-step record (float64 positions, sensed noise, undecoded noise,
 buffer fills, neighbour matrix) and, for runs with the pattern builder, of every step's (A, 49)
 pattern array. A speed change to the kernel, the radio or the behaviours must leave every digest
 unchanged: the calibration sweeps depend on runs being reproducible to the last bit.
@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 import desim
 from desim.core.simulation import Simulation
@@ -105,6 +106,8 @@ def one_run(env: str, controller: str, seed: int, steps: int, patterns: bool) ->
         "trace": _sha(t.step[:r], t.stage[:r], t.behaviour[:r], t.prediction[:r],
                       t.selected[:r], t.xy[:r]).hexdigest(),
         "links": hashlib.sha256(repr(sim.links.rows).encode()).hexdigest(),
+        "edges": hashlib.sha256(pd.util.hash_pandas_object(
+            sim.links.edge_frame(), index=False).to_numpy().tobytes()).hexdigest(),
         "per_step": step_h.hexdigest(),
     }
     if patterns:
@@ -126,7 +129,7 @@ def main() -> None:
         if record["steps"] != args.steps:
             sys.exit(f"{args.check}: recorded with --steps {record['steps']}, not {args.steps}")
         ref = record["runs"]
-    results, bad = {}, 0
+    results, bad, missing = {}, 0, 0
     for env, ctl, pat in RUNS:
         for seed in SEEDS:
             key = f"{env}:{ctl}{'+patterns' if pat else ''}:{seed}"
@@ -135,8 +138,11 @@ def main() -> None:
             res, wall = one_run(env, ctl, seed, args.steps, pat)
             results[key] = res
             status = ""
-            if ref is not None:
-                diff = [k for k in res if ref.get(key, {}).get(k) != res[k]]
+            if ref is not None and key not in ref:
+                status = "not in the record (a run added since it was written)"
+                missing += 1
+            elif ref is not None:
+                diff = [k for k in res if k in ref[key] and ref[key][k] != res[k]]
                 status = "identical" if not diff else f"DIFFERS in {', '.join(diff)}"
                 bad += bool(diff)
             print(f"{key:28s} {wall:6.2f} s  delivered {res['delivered']:4d}  "
@@ -145,7 +151,8 @@ def main() -> None:
     if args.write:
         args.write.write_text(json.dumps({"steps": args.steps, "runs": results}, indent=1))
     else:
-        print("all identical" if not bad else f"{bad} runs differ")
+        extra = f" ({missing} runs not in the record)" if missing else ""
+        print(("all identical" if not bad else f"{bad} runs differ") + extra)
         sys.exit(1 if bad else 0)
 
 

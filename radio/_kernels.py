@@ -12,8 +12,9 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["beacon_rows", "budget_rows", "capture", "motion_distances", "moved_rows",
-           "nearest_wall_points", "point_ratios", "row_distances", "rx_from_log", "two_way_metrics", "within_reach"]
+__all__ = ["beacon_rows", "budget_rows", "capture", "link_changes", "motion_distances",
+           "moved_rows", "nearest_wall_points", "point_ratios", "row_distances", "rx_from_log",
+           "two_way_metrics", "within_reach"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -299,3 +300,50 @@ def within_reach(budget, dist, reach):
         for j in range(m):
             out[i, j] = budget[i, j] if dist[i, j] <= reach else -np.inf
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _weaker(a, b):
+    """np.minimum(a, b) of two floats: NaN if either is NaN, else the smaller."""
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    return a if a < b else b
+
+
+@numba.njit(cache=True, nogil=True)
+def link_changes(rx, sensitivity, adj, add_i, add_j, add_rx, cut_i, cut_j):
+    """The links usable both ways (the weaker of rx[i, j] and rx[j, i] ≥ sensitivity, i < j)
+    made and broken against ``adj`` (n, n) bool, the links last recorded (upper triangle;
+    not changed here).
+
+    Returns (made, broken), the full counts. The first len(add_i) made links go to add_i, add_j
+    (and the weaker direction to add_rx), the first len(cut_i) broken ones to cut_i, cut_j; a
+    caller whose arrays were too short calls again with longer ones. The pairs are visited in
+    64 × 64 tiles, so that rx[j, i] stays in cache while row i is read; the caller sorts the
+    output to (i, j) order. No (n, n) temporaries; the same links and values as the numpy form
+    (np.minimum(rx, rx.T))."""
+    n = rx.shape[0]
+    made = 0
+    broken = 0
+    B = 64
+    for i0 in range(0, n, B):
+        i1 = min(i0 + B, n)
+        for j0 in range(i0, n, B):
+            j1 = min(j0 + B, n)
+            for i in range(i0, i1):
+                for j in range(max(j0, i + 1), j1):
+                    w = _weaker(rx[i, j], rx[j, i])
+                    now = w >= sensitivity
+                    if now != adj[i, j]:
+                        if now:
+                            if made < add_i.shape[0]:
+                                add_i[made] = i
+                                add_j[made] = j
+                                add_rx[made] = w
+                            made += 1
+                        else:
+                            if broken < cut_i.shape[0]:
+                                cut_i[broken] = i
+                                cut_j[broken] = j
+                            broken += 1
+    return made, broken

@@ -120,3 +120,38 @@ def test_metrics_of_flickering_links_equal_the_per_step_definition() -> None:
     assert got["churn_per_100"] == want["churn_per_100"]
     assert got["algebraic_connectivity_mean"] == pytest.approx(
         want["algebraic_connectivity_mean"], rel=1e-12, abs=1e-15)
+
+
+def test_recorded_link_changes_replay_to_each_steps_graph_with_odd_budgets() -> None:
+    """LinkStats' compiled change record, replayed step by step, gives exactly the links
+    `radio.link_graph` builds from that step's matrix (the weaker direction ≥ sensitivity,
+    NaN and ±inf budgets included) with the weaker budget of each link made."""
+    from desim.record.linkstats import LinkStats
+
+    rng = np.random.default_rng(7)
+    n, sens = 23, -65.0
+    stats = LinkStats(sens)
+    mats = []
+    m = rng.uniform(-80, -50, (n, n))
+    for step in range(40):
+        flip = rng.random((n, n)) < 0.08
+        m = np.where(flip, rng.uniform(-80, -50, (n, n)), m)
+        odd = rng.random((n, n))
+        m = np.where(odd < 0.02, np.nan, np.where(odd > 0.98, -np.inf, m))
+        m[rng.random((n, n)) < 0.01] = np.inf
+        mats.append(m.copy())
+        stats.record(step, 0, m, (0, 1), 0, 0, version=step)
+    edges = stats.edge_frame()
+    live: set[tuple[int, int]] = set()
+    for step, m in enumerate(mats):
+        made = {}
+        for r in edges[edges.step == step].itertuples():
+            if r.added:
+                live.add((r.i, r.j))
+                made[(r.i, r.j)] = r.rx_dbm
+            else:
+                live.remove((r.i, r.j))
+        g = link_graph(m, sens)
+        want = {(min(a, b), max(a, b)): np.float32(d["rx_dbm"]) for a, b, d in g.edges(data=True)}
+        assert live == set(want), f"step {step}"
+        assert made and made == {k: want[k] for k in made}, f"step {step}"

@@ -67,8 +67,8 @@ def ensure_compiled(stream: TextIO | None = None) -> bool:
 def _rare_paths() -> None:
     """Kernels the warm-up runs do not reach in 60 steps: the swept-disc wall test (an agent
     at a wall), the jammers' mean power at arbitrary points, and nearest and per-part recall
-    (``mode: nearest`` / ``fallback``) on the shipped model's own arrays, so the dtypes match a real
-    run's."""
+    (``mode: nearest`` / ``fallback``) and one-pattern recall (`RHGN.predict_proba`) on the
+    shipped model's own arrays, so the dtypes match a real run's."""
     import numpy as np
 
     from behaviours.rhgn_model import default_model_path
@@ -80,3 +80,5 @@ def _rare_paths() -> None:
     for mode in ("nearest", "fallback"):
         model = RHGN.load(default_model_path(), mode=mode, cache_size=0)
         model.predict_proba_many(np.zeros((2, model.n_components)))
+    model = RHGN.load(default_model_path(), cache_size=0)        # its own mode (snap)
+    model.predict_proba(np.zeros(model.n_components))            # one pattern, kernel by kernel

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from radio._kernels import link_changes
 from radio.linkgraph import two_way_metrics
 
 __all__ = ["LinkStats"]
@@ -26,6 +27,7 @@ class LinkStats:
         self.rows: list[tuple] = []
         # The usable links' changes (edges.parquet): (step, i, j, added, rx_dbm at the change).
         self._adj: np.ndarray | None = None   # upper triangle of the links last recorded
+        self._cap = 1024                       # room for one step's changes (grows as needed)
         # One (step, i, j, added, rx_dbm) block of arrays per batch of changes, in the frame's
         # dtypes: 13 bytes a change instead of a Python tuple's ~170 (a clumped swarm of 2,000
         # starts with some 2,000,000 links).
@@ -47,20 +49,33 @@ class LinkStats:
 
     def _edge_changes(self, step: int, m: np.ndarray) -> None:
         """Record the links (usable both ways, `radio.link_graph`'s rule) made and broken since
-        the last recomputation: the upper triangle compared with the previous one, O(n²) numpy
+        the last recomputation: the upper triangle compared with the previous one, compiled
+        (`radio._kernels.link_changes`: one pass in cache-sized tiles, no (n, n) temporaries;
+        again only if the changes outgrew the arrays), each block in row-major (i, j) order,
         and O(changes) memory (no per-step set of every link)."""
-        weaker = np.minimum(m, m.T)
-        now = np.triu(weaker >= self.sensitivity, 1)
-        prev = self._adj
-        if prev is None or prev.shape != now.shape:
-            prev = np.zeros_like(now)
-        changed = now ^ prev
-        if changed.any():
-            i, j = np.nonzero(changed & now)       # row-major: sorted by (i, j)
-            self._edge_block(step, i, j, True, weaker[i, j])
-            i, j = np.nonzero(changed & prev)
-            self._edge_block(step, i, j, False, np.full(i.size, np.nan))
-        self._adj = now
+        m = np.ascontiguousarray(m, float)
+        n = m.shape[0]
+        if self._adj is None or self._adj.shape != m.shape:
+            self._adj = np.zeros((n, n), bool)
+        sens = float(self.sensitivity)
+        cap = self._cap
+        while True:
+            add_i, add_j, add_rx = np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap)
+            cut_i, cut_j = np.empty(cap, np.int64), np.empty(cap, np.int64)
+            made, broken = link_changes(m, sens, self._adj, add_i, add_j, add_rx, cut_i, cut_j)
+            if made <= cap and broken <= cap:
+                break
+            cap = max(made, broken)
+        self._cap = max(1024, 2 * max(made, broken))
+        if made or broken:
+            order = np.argsort(add_i[:made] * n + add_j[:made], kind="stable")  # row-major
+            add_i, add_j, add_rx = add_i[order], add_j[order], add_rx[order]
+            order = np.argsort(cut_i[:broken] * n + cut_j[:broken], kind="stable")
+            cut_i, cut_j = cut_i[order], cut_j[order]
+            self._adj[add_i, add_j] = True
+            self._adj[cut_i, cut_j] = False
+            self._edge_block(step, add_i, add_j, True, add_rx)
+            self._edge_block(step, cut_i, cut_j, False, np.full(broken, np.nan))
 
     def _edge_block(self, step: int, i: np.ndarray, j: np.ndarray, added: bool, rx: np.ndarray) -> None:
         if i.size:
