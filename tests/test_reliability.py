@@ -834,18 +834,24 @@ def _wait_done(out: Path, proc: subprocess.Popen[str], n: int = 1, timeout: floa
     raise AssertionError("no run finished")
 
 
-@pytest.mark.parametrize("how", ["sigterm", "double-ctrl-c"])
+@pytest.mark.parametrize("how", ["sigterm", "double-ctrl-c", "burst"])
 def test_sigterm_and_repeated_ctrl_c_keep_runs_and_rebuild_the_summary(tmp_path: Path, how: str) -> None:
+    """SIGTERM, two Ctrl-C 50 ms apart, and a burst of Ctrl-C and SIGTERM with no gap (the
+    later ones can arrive while the first is still being handled): the sweep stops with the
+    first signal's status, keeps every finished run and rebuilds the summary."""
     study = _study(tmp_path, SLOW, controllers=["mb1"], seeds=12)
     out = tmp_path / "out"
     proc = _sweep(study, out)
     _wait_done(out, proc)
     if how == "sigterm":
         proc.send_signal(signal.SIGTERM)
-    else:
+    elif how == "double-ctrl-c":
         proc.send_signal(signal.SIGINT)
         time.sleep(0.05)
         proc.send_signal(signal.SIGINT)
+    else:
+        for sig in (signal.SIGINT, signal.SIGINT, signal.SIGTERM, signal.SIGINT, signal.SIGTERM):
+            proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == (143 if how == "sigterm" else 130), stderr
     assert "interrupted after" in stdout and "Traceback" not in stderr

@@ -273,7 +273,7 @@ def run_specs(
         backend: Backend | None = None
         interrupted = False
         signal_exc: BaseException | None = None
-        previous = None
+        previous = _arm_signals()
         try:
             if todo:
                 if client is not None:
@@ -286,8 +286,10 @@ def run_specs(
         except KeyboardInterrupt as exc:
             interrupted, signal_exc = True, exc
             # A second Ctrl-C (or a scheduler's repeated SIGTERM) must not cut the clean-up
-            # short: the summary is rebuilt first, then the signals are restored.
-            previous = _ignore_signals()
+            # short: the summary is rebuilt first, then the signals are restored. The armed
+            # handlers already ignore every signal after the first; this covers an interrupt
+            # raised some other way.
+            _ignore_signals()
         finally:
             try:
                 if backend is not None:
@@ -310,11 +312,38 @@ def run_specs(
 _SIGNALS = tuple(s for s in (getattr(signal, "SIGINT", None), getattr(signal, "SIGTERM", None)) if s)
 
 
+def _arm_signals() -> dict[int, Any] | None:
+    """While a sweep runs (main thread only): the first SIGINT or SIGTERM makes every later one
+    ignored (`_swallow`), at once, and then does what its own handler does (Ctrl-C: KeyboardInterrupt; the
+    CLI's SIGTERM: `_Terminated`). So a second signal, however soon, cannot land in the clean-up
+    and cut it short. Signals left at SIG_DFL or SIG_IGN are not touched. Returns the handlers
+    to restore."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    saved = {s: signal.getsignal(s) for s in _SIGNALS}
+
+    def first(signum: int, frame: Any) -> None:
+        for s in _SIGNALS:
+            signal.signal(s, _swallow)
+        saved[signum](signum, frame)
+        raise KeyboardInterrupt   # a handler that returned
+
+    for s, handler in saved.items():
+        if callable(handler):
+            signal.signal(s, first)
+    return saved
+
+
+def _swallow(signum: int, frame: Any) -> None:
+    """A handler that does nothing: a signal ignored. (SIG_IGN set while a signal is already
+    pending makes CPython print "Signal N ignored due to race condition" with a traceback.)"""
+
+
 def _ignore_signals() -> dict[int, Any] | None:
     """Ignore SIGINT and SIGTERM (main thread only); return the handlers to restore."""
     if threading.current_thread() is not threading.main_thread():
         return None
-    return {s: signal.signal(s, signal.SIG_IGN) for s in _SIGNALS}
+    return {s: signal.signal(s, _swallow) for s in _SIGNALS}
 
 
 def _restore_signals(previous: dict[int, Any]) -> None:
