@@ -10,6 +10,10 @@ from radio.linkgraph import two_way_metrics
 
 __all__ = ["LinkStats"]
 
+#: edges.parquet's columns and dtypes.
+_EDGE_DTYPES = {"step": np.int32, "i": np.int16, "j": np.int16, "added": np.bool_,
+                "rx_dbm": np.float32}
+
 
 class LinkStats:
     """Records the `radio.link_metrics` of the mean link graph every step.
@@ -28,10 +32,12 @@ class LinkStats:
         # The usable links' changes (edges.parquet): (step, i, j, added, rx_dbm at the change).
         self._adj: np.ndarray | None = None   # upper triangle of the links last recorded
         self._cap = 1024                       # room for one step's changes (grows as needed)
-        # One (step, i, j, added, rx_dbm) block of arrays per batch of changes, in the frame's
-        # dtypes: 13 bytes a change instead of a Python tuple's ~170 (a clumped swarm of 2,000
-        # starts with some 2,000,000 links).
-        self._edge_blocks: list[tuple[np.ndarray, ...]] = []
+        # The changes as (step, i, j, added, rx_dbm) columns in the frame's dtypes, grown by
+        # doubling: 13 bytes a change (a Python tuple takes ~170, and a block of five one-element
+        # arrays per step ~570, which a link flickering every step at a jammer's edge makes
+        # 27 MB over 50,000 steps). A clumped swarm of 2,000 starts with some 2,000,000 links.
+        self._edges = [np.empty(0, dt) for dt in _EDGE_DTYPES.values()]
+        self._n_edges = 0
 
     def record(self, step: int, stage: int, rx_dbm, pair: tuple[int, int],
                delivered: int, transmissions: int, version: int = -1) -> None:
@@ -78,19 +84,27 @@ class LinkStats:
             self._edge_block(step, cut_i, cut_j, False, np.full(broken, np.nan))
 
     def _edge_block(self, step: int, i: np.ndarray, j: np.ndarray, added: bool, rx: np.ndarray) -> None:
-        if i.size:
-            self._edge_blocks.append((np.full(i.size, step, np.int32), i.astype(np.int16),
-                                      j.astype(np.int16), np.full(i.size, added),
-                                      rx.astype(np.float32)))
+        k = i.size
+        if not k:
+            return
+        start, end = self._n_edges, self._n_edges + k
+        if end > len(self._edges[0]):
+            cap = max(end, 2 * len(self._edges[0]), 1024)
+            grown = [np.empty(cap, a.dtype) for a in self._edges]
+            for old, new in zip(self._edges, grown):
+                new[:start] = old[:start]
+            self._edges = grown
+        for column, values in zip(self._edges, (step, i, j, added, rx)):
+            column[start:end] = values            # cast as astype() to the frame's dtypes
+        self._n_edges = end
 
     def edge_frame(self) -> pd.DataFrame:
         """edges.parquet: one row per link made (``added``, with its ``rx_dbm`` then, the weaker
         direction) or broken, at the step of the change; the graph at step t is the replay of
         the rows with step <= t."""
-        columns = {"step": np.int32, "i": np.int16, "j": np.int16, "added": np.bool_, "rx_dbm": np.float32}
-        blocks = self._edge_blocks
-        return pd.DataFrame({name: np.concatenate([b[k] for b in blocks]) if blocks else np.empty(0, dtype)
-                             for k, (name, dtype) in enumerate(columns.items())})
+        n = self._n_edges
+        return pd.DataFrame({name: column[:n].copy()
+                             for name, column in zip(_EDGE_DTYPES, self._edges)})
 
     def frame(self) -> pd.DataFrame:
         cols = ["step", "stage", "connected", "hops", "components", "largest", "delivered",
