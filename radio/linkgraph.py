@@ -6,14 +6,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from radio._kernels import two_way_metrics
+from radio._kernels import link_changes, two_way_metrics
 from radio.propagation import Dbm
 
 if TYPE_CHECKING:
     import networkx as nx
 
-#: compiled per-step metrics of a link matrix (re-exported: desim records them every step)
-__all__ = ["link_graph", "link_metrics", "two_way_metrics"]
+#: compiled per-step metrics of a link matrix and the links made and broken since the last one
+#: (re-exported: desim records both every step)
+__all__ = ["link_changes", "link_graph", "link_metrics", "two_way_metrics"]
 
 
 def link_graph(rx_dbm, sensitivity_dbm: Dbm) -> nx.Graph:

@@ -816,10 +816,18 @@ SLOW = {**BASE, "name": "slow", "steps": 4000, "nodes": [{"id": "source", "posit
                                                         {"id": "sink", "position": [95, 50]}]}
 
 
+def _interactive_signals() -> None:
+    """In the child before exec: SIGINT at its default, as under a terminal. A test run started
+    in the background of a non-interactive shell inherits SIGINT ignored, and Python keeps an
+    inherited SIG_IGN, so Ctrl-C would never reach the sweep."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _sweep(study: Path, out: Path) -> subprocess.Popen[str]:
     return subprocess.Popen([sys.executable, "-m", "desim", "sweep", str(study), "--out", str(out),
                              "--workers", "2", "--no-progress"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_interactive_signals)
 
 
 def _wait_done(out: Path, proc: subprocess.Popen[str], n: int = 1, timeout: float = 120) -> None:

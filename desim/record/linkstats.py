@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from radio._kernels import link_changes
-from radio.linkgraph import two_way_metrics
+from radio.linkgraph import link_changes, two_way_metrics
 
 __all__ = ["LinkStats"]
 
@@ -56,7 +55,7 @@ class LinkStats:
     def _edge_changes(self, step: int, m: np.ndarray) -> None:
         """Record the links (usable both ways, `radio.link_graph`'s rule) made and broken since
         the last recomputation: the upper triangle compared with the previous one, compiled
-        (`radio._kernels.link_changes`: one pass in cache-sized tiles, no (n, n) temporaries;
+        (`radio.linkgraph.link_changes`: one pass in cache-sized tiles, no (n, n) temporaries;
         again only if the changes outgrew the arrays), each block in row-major (i, j) order,
         and O(changes) memory (no per-step set of every link)."""
         m = np.ascontiguousarray(m, float)
