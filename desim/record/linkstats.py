@@ -14,6 +14,12 @@ _EDGE_DTYPES = {"step": np.int32, "i": np.int16, "j": np.int16, "added": np.bool
                 "rx_dbm": np.float32}
 
 
+def _scratch(size: int) -> list[np.ndarray]:
+    """Arrays for `link_changes`' output: made (i, j, rx) and broken (i, j), ``size`` each."""
+    return [np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size),
+            np.empty(size, np.int64), np.empty(size, np.int64)]
+
+
 class LinkStats:
     """Records the `radio.link_metrics` of the mean link graph every step.
 
@@ -30,7 +36,9 @@ class LinkStats:
         self.rows: list[tuple] = []
         # The usable links' changes (edges.parquet): (step, i, j, added, rx_dbm at the change).
         self._adj: np.ndarray | None = None   # upper triangle of the links last recorded
-        self._cap = 1024                       # room for one step's changes (grows as needed)
+        # Scratch for one step's changes (made i, j, rx; broken i, j), kept between steps: sized
+        # to twice the largest recent step, grown when a step outgrows it, shrunk after a burst.
+        self._scratch = _scratch(1024)
         # The changes as (step, i, j, added, rx_dbm) columns in the frame's dtypes, grown by
         # doubling: 13 bytes a change (a Python tuple takes ~170, and a block of five one-element
         # arrays per step ~570, which a link flickering every step at a jammer's edge makes
@@ -56,22 +64,21 @@ class LinkStats:
         """Record the links (usable both ways, `radio.link_graph`'s rule) made and broken since
         the last recomputation: the upper triangle compared with the previous one, compiled
         (`radio.linkgraph.link_changes`: one pass in cache-sized tiles, no (n, n) temporaries;
-        again only if the changes outgrew the arrays), each block in row-major (i, j) order,
+        again only if the changes outgrew its scratch arrays), each block in row-major (i, j) order,
         and O(changes) memory (no per-step set of every link)."""
         m = np.ascontiguousarray(m, float)
         n = m.shape[0]
         if self._adj is None or self._adj.shape != m.shape:
             self._adj = np.zeros((n, n), bool)
         sens = float(self.sensitivity)
-        cap = self._cap
         while True:
-            add_i, add_j, add_rx = np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap)
-            cut_i, cut_j = np.empty(cap, np.int64), np.empty(cap, np.int64)
+            add_i, add_j, add_rx, cut_i, cut_j = self._scratch
             made, broken = link_changes(m, sens, self._adj, add_i, add_j, add_rx, cut_i, cut_j)
-            if made <= cap and broken <= cap:
+            most, room = max(made, broken), len(add_i)
+            if most > room or (room > 1024 and 4 * most < room):
+                self._scratch = _scratch(max(1024, 2 * most))
+            if most <= room:
                 break
-            cap = max(made, broken)
-        self._cap = max(1024, 2 * max(made, broken))
         if made or broken:
             order = np.argsort(add_i[:made] * n + add_j[:made], kind="stable")  # row-major
             add_i, add_j, add_rx = add_i[order], add_j[order], add_rx[order]
