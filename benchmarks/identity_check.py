@@ -7,7 +7,7 @@
 Each run (scenario, controller, seed, steps) keeps: delivered data and acknowledgements, end and
 completed step, fitness, and sha256 digests of the final positions, of the trace arrays, of the
 link-statistics rows, of the link changes (edges.parquet's rows), of a per-step record (float64 positions, sensed noise, undecoded noise,
-buffer fills, neighbour matrix) and, for runs with the pattern builder, of every step's (A, 49)
+buffer fills, neighbour matrices) and, for runs with the pattern builder, of every step's (A, 49)
 pattern array. A speed change to the kernel, the radio or the behaviours must leave every digest
 unchanged: the calibration sweeps depend on runs being reproducible to the last bit.
 """
@@ -40,6 +40,9 @@ RUNS = [
     # Variants that complete stages, move a node and draw per-link shadowing (see _variant).
     ("env-1.3/short", "mb1", False), ("env-2.2/two-stages", "mb3", False),
     ("env-2.2/mobile", "mb1", False),
+    # 60 agents: the sparse channel and the sparse-path observation, link statistics and hops.
+    ("env-1.2/swarm-60", "mb1", False), ("env-1.2/swarm-60", "mb2", False),
+    ("env-2.3/swarm-60", "mb3", False), ("env-2.3/swarm-60", "rhgn", False),
 ]
 SEEDS = (0, 1)
 
@@ -54,7 +57,8 @@ def _sha(*arrays) -> hashlib._Hash:
 def _variant(name: str):
     """A designed scenario, or one changed to reach paths the designed runs do not in 3000 steps:
     ``short`` (30 packets: the run completes), ``two-stages`` (20 packets, then 20 with the
-    jammer on), ``mobile`` (node A follows waypoints; per-link shadowing)."""
+    jammer on), ``mobile`` (node A follows waypoints; per-link shadowing), ``swarm-60`` (60
+    agents: more devices than the channel's dense form takes)."""
     env, _, kind = name.partition("/")
     sc = desim.load_scenario(ROOT / "scenarios" / "designed" / f"{env}.yaml")
     st = sc.stages[0]
@@ -69,6 +73,8 @@ def _variant(name: str):
         sc = sc.model_copy(update={
             "stages": [st.model_copy(update={"waypoints": wp})],
             "radio": sc.radio.model_copy(update={"shadowing": "per_link"})})
+    elif kind == "swarm-60":
+        sc = sc.model_copy(update={"swarm": sc.swarm.model_copy(update={"size": 60})})
     return sc
 
 
@@ -80,7 +86,8 @@ def one_run(env: str, controller: str, seed: int, steps: int, patterns: bool) ->
 
     def record(sim, obs):
         for a in (sim.positions, sim.noise_dbm, sim.undecoded_dbm, sim.traffic.fill,
-                  np.asarray(obs.nbr, bool), obs.nbr_rx, obs.head, obs.sink, obs.source):
+                  np.asarray(obs.nbr, bool), obs.nbr_rx, obs.nbr_dist, obs.head, obs.sink,
+                  obs.source):
             step_h.update(np.ascontiguousarray(a).tobytes())
 
     observers.append(record)

@@ -12,9 +12,9 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["beacon_rows", "budget_rows", "capture", "link_changes", "motion_distances",
-           "moved_rows", "nearest_wall_points", "point_ratios", "row_distances", "rx_from_log",
-           "two_way_metrics", "within_reach"]
+__all__ = ["beacon_rows", "budget_rows", "capture", "find_sorted", "link_changes",
+           "motion_distances", "moved_rows", "sort_pairs", "nearest_wall_points", "point_ratios", "row_distances", "rx_from_log",
+           "two_way_metrics", "two_way_metrics_pairs", "within_reach"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -259,8 +259,45 @@ def two_way_metrics(rx, sensitivity, a, b):
     (edge {i, j}, i != j, iff rx[i, j] and rx[j, i] are both >= ``sensitivity``,
     radio.linkgraph.link_graph): the hop count of a shortest path from a to b (0 when a == b,
     -1 when none), the number of connected components and the node count of the largest, as
-    radio.linkgraph.link_metrics finds them. Breadth-first, from a first."""
+    radio.linkgraph.link_metrics finds them. The usable pairs listed, then
+    `two_way_metrics_pairs` (breadth-first, from a first)."""
     n = rx.shape[0]
+    m = 0
+    for u in range(n):
+        for v in range(u + 1, n):
+            if rx[u, v] >= sensitivity and rx[v, u] >= sensitivity:
+                m += 1
+    i = np.empty(m, np.int64)
+    j = np.empty(m, np.int64)
+    m = 0
+    for u in range(n):
+        for v in range(u + 1, n):
+            if rx[u, v] >= sensitivity and rx[v, u] >= sensitivity:
+                i[m] = u
+                j[m] = v
+                m += 1
+    return two_way_metrics_pairs(n, i, j, a, b)
+
+
+@numba.njit(cache=True, nogil=True)
+def two_way_metrics_pairs(n, i, j, a, b):
+    """`two_way_metrics` of the graph whose edges are the pairs {i[e], j[e]} (the links usable
+    both ways, listed once each; radio.linkgraph.PairBudget): the same (hops, components,
+    largest), since breadth-first levels and component sizes do not depend on the order
+    neighbours are met in. O(n + edges) instead of O(n²)."""
+    count = np.zeros(n + 1, np.int64)
+    for e in range(i.shape[0]):
+        count[i[e] + 1] += 1
+        count[j[e] + 1] += 1
+    for v in range(n):
+        count[v + 1] += count[v]
+    fill = count.copy()
+    adj = np.empty(count[n], np.int64)
+    for e in range(i.shape[0]):
+        adj[fill[i[e]]] = j[e]
+        fill[i[e]] += 1
+        adj[fill[j[e]]] = i[e]
+        fill[j[e]] += 1
     seen = np.zeros(n, np.bool_)
     hops_from_a = np.full(n, -1, np.int64)
     queue = np.empty(n, np.int64)
@@ -278,8 +315,9 @@ def two_way_metrics(rx, sensitivity, a, b):
         while head < tail:
             u = queue[head]
             head += 1
-            for v in range(n):
-                if not seen[v] and v != u and rx[u, v] >= sensitivity and rx[v, u] >= sensitivity:
+            for e in range(count[u], count[u + 1]):
+                v = adj[e]
+                if not seen[v]:
                     seen[v] = True
                     queue[tail] = v
                     tail += 1
@@ -288,6 +326,48 @@ def two_way_metrics(rx, sensitivity, a, b):
         components += 1
         largest = max(largest, tail)
     return hops_from_a[b], components, largest
+
+
+@numba.njit(cache=True, nogil=True)
+def sort_pairs(pairs, n):
+    """The pairs (e, 2) of devices i < j < n as (i, j) int64 arrays sorted by (i, j): what
+    np.argsort of the keys i·n + j gives (the keys are distinct, so the order is unique), by a
+    counting sort on i and a sort of each i's few j, O(e + n) instead of O(e log e)."""
+    e = pairs.shape[0]
+    start = np.zeros(n + 1, np.int64)
+    for k in range(e):
+        start[pairs[k, 0] + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    fill = start.copy()
+    i = np.empty(e, np.int64)
+    j = np.empty(e, np.int64)
+    for k in range(e):
+        a = pairs[k, 0]
+        i[fill[a]] = a
+        j[fill[a]] = pairs[k, 1]
+        fill[a] += 1
+    for v in range(n):
+        lo, hi = start[v], start[v + 1]
+        if hi - lo > 1:
+            j[lo:hi] = np.sort(j[lo:hi])
+    return i, j
+
+
+@numba.njit(cache=True, nogil=True)
+def find_sorted(a, b):
+    """(len(b),) int64: the index of b[k] in ``a``, or -1 where it is not there; a and b
+    sorted and each without repeats (one merge pass, O(len a + len b))."""
+    out = np.full(b.shape[0], -1, np.int64)
+    p = 0
+    na = a.shape[0]
+    for k in range(b.shape[0]):
+        x = b[k]
+        while p < na and a[p] < x:
+            p += 1
+        if p < na and a[p] == x:
+            out[k] = p
+    return out
 
 
 @numba.njit(cache=True, nogil=True)

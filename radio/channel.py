@@ -10,11 +10,14 @@ from scipy.spatial import cKDTree
 from radio._kernels import (
     beacon_rows,
     budget_rows,
+    find_sorted,
     moved_rows,
     row_distances,
+    sort_pairs,
     within_reach,
 )
 from radio.jammers import Jammers
+from radio.linkgraph import PairBudget
 from radio.propagation import Db, Dbm, LogDistance, Metres, PathLoss, Shadowing, finite
 from radio.reception import BROADCAST, StepChannel
 from radio.walls import Walls
@@ -86,6 +89,8 @@ class Channel:
         self._noise: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._flags: dict[bytes, np.ndarray] = {}  # active-jammer flags as float64, by key
         self._dense_rx: np.ndarray | None = None
+        self._node_rx: dict[int, np.ndarray] = {}   # node_rx_dbm's blocks, of generation:
+        self._node_rx_gen = -1
         self._offdiag: dict[int, np.ndarray] = {}  # m -> (1 − I_m), the others-only sum operator
 
     # --- positions and the mean budget ----------------------------------------------------
@@ -201,16 +206,15 @@ class Channel:
         self._pos = p.copy()
         self._tree = cKDTree(p)
         pairs = self._tree.query_pairs(self.link_range_m, output_type="ndarray")
-        i, j = pairs[:, 0].astype(np.intp), pairs[:, 1].astype(np.intp)
+        # Sorted by key i·n + j (compiled counting sort): old values are found by one merge.
+        i, j = sort_pairs(np.ascontiguousarray(pairs, np.int64), n)
         key = i * n + j
-        order = np.argsort(key)  # sorted keys: old values are found by binary search
-        i, j, key = i[order], j[order], key[order]
         calc = moved[i] | moved[j]
         v = np.empty(key.size)
         if not first and self._pkey.size:
             keep = np.flatnonzero(~calc)
-            at = np.minimum(np.searchsorted(self._pkey, key[keep]), self._pkey.size - 1)
-            found = self._pkey[at] == key[keep]
+            at = find_sorted(self._pkey, key[keep])
+            found = at >= 0
             v[keep[found]] = self._pv[at[found]]
             calc[keep[~found]] = True
         else:
@@ -260,6 +264,51 @@ class Channel:
             m.setflags(write=False)
             self._dense_rx = m
         return self._dense_rx
+
+    def mean_rx_budget(self) -> np.ndarray | PairBudget:
+        """The mean budget in the channel's own form: `mean_rx_dbm` (n, n) when dense, else
+        its pairs within link range as a `radio.linkgraph.PairBudget` (read-only views, no
+        (n, n) matrix built: what the link statistics of a large swarm read every step)."""
+        self._need_positions()
+        if self._dense:
+            return self.mean_rx_dbm
+        views = []
+        for a in (self._pi, self._pj, self._pv):
+            v = a.view()
+            v.setflags(write=False)
+            views.append(v)
+        return PairBudget(self.n, *views)
+
+    def node_rx_dbm(self, first: int) -> np.ndarray:
+        """(m, m) block of `mean_rx_dbm` between devices ``first``..n−1 (the network nodes, for
+        the nodes' hand-over), without building the (n, n) matrix in the sparse form (its pairs
+        are looked up by key). Cached with the matrix; read-only."""
+        self._need_positions()
+        block = self._node_rx.get(first) if self._node_rx_gen == self._gen else None
+        if block is None:
+            if self._node_rx_gen != self._gen:
+                self._node_rx = {}
+                self._node_rx_gen = self._gen
+            n = self.n
+            if self._dense:
+                block = np.ascontiguousarray(self.mean_rx_dbm[first:, first:])
+            else:
+                m = n - first
+                block = np.full((m, m), -np.inf)
+                dev = np.arange(first, n)
+                i, j = np.meshgrid(dev, dev, indexing="ij")
+                upper = i < j
+                key = (i * n + j)[upper]
+                if self._pkey.size and key.size:
+                    at = np.minimum(np.searchsorted(self._pkey, key), self._pkey.size - 1)
+                    found = self._pkey[at] == key
+                    vals = np.full(key.size, -np.inf)
+                    vals[found] = self._pv[at[found]]
+                    block[upper] = vals
+                    block.T[upper] = vals
+            block.setflags(write=False)
+            self._node_rx[first] = block
+        return block
 
     # --- jammers and noise ----------------------------------------------------------------
 
@@ -311,12 +360,15 @@ class Channel:
 
     # --- per step --------------------------------------------------------------------------
 
-    def beacon_links(self, active_jammers) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def beacon_links(self, active_jammers, sort: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Directed pairs (src, dst, rx_dbm) where dst could decode src's beacon alone.
 
         Condition: ``mean_rx >= sensitivity`` and ``mean_rx − noise_dbm(dst) >= snir_threshold``
         with noise = floor + active jammers (no shadowing, no other transmissions), evaluated as
-        ``mean_rx >= max(sensitivity, noise + threshold)``. Sorted by (src, dst). O(pairs in range).
+        ``mean_rx >= max(sensitivity, noise + threshold)``. Sorted by (src, dst), or with
+        ``sort=False`` (sparse form) in no set order: the links i → j, then j → i, of the pairs
+        i < j in their order (for users of the set, such as the kernel's neighbour arrays and
+        hop counts, which a sort of millions of links would only slow). O(pairs in range).
         """
         need = self._noise_mw_dbm(active_jammers)[2]
         if self._dense:
@@ -328,6 +380,8 @@ class Channel:
         src = np.concatenate([i[fwd], j[rev]])
         dst = np.concatenate([j[fwd], i[rev]])
         rx = np.concatenate([v[fwd], v[rev]])
+        if not sort:
+            return src, dst, rx
         order = np.argsort(src * self.n + dst)
         return src[order], dst[order], rx[order]
 

@@ -2,19 +2,37 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from radio._kernels import link_changes, two_way_metrics
+from radio._kernels import (
+    find_sorted,
+    link_changes,
+    two_way_metrics,
+    two_way_metrics_pairs,
+)
 from radio.propagation import Dbm
 
 if TYPE_CHECKING:
     import networkx as nx
 
-#: compiled per-step metrics of a link matrix and the links made and broken since the last one
-#: (re-exported: desim records both every step)
-__all__ = ["link_changes", "link_graph", "link_metrics", "two_way_metrics"]
+#: compiled per-step metrics of a link matrix and the links made and broken since the last one,
+#: and the merge of two sorted key lists (re-exported: desim records them every step)
+__all__ = ["PairBudget", "find_sorted", "link_changes", "link_graph", "link_metrics", "two_way_metrics",
+           "two_way_metrics_pairs"]
+
+
+class PairBudget(NamedTuple):
+    """A symmetric mean link budget as its pairs within link range (`radio.Channel` beyond its
+    dense form): ``rx[e]`` dBm both ways between devices ``i[e] < j[e]``, sorted by (i, j);
+    every other pair of the n devices is out of range (-inf). The (n, n) matrix it stands for
+    is `Channel.mean_rx_dbm`."""
+
+    n: int
+    i: np.ndarray
+    j: np.ndarray
+    rx: np.ndarray
 
 
 def link_graph(rx_dbm, sensitivity_dbm: Dbm) -> nx.Graph:

@@ -647,7 +647,9 @@ def test_the_memory_estimate_bounds_what_a_large_swarm_holds() -> None:
     assert proc.returncode == 0, proc.stderr
     got = json.loads(proc.stdout.strip().splitlines()[-1])
     assert got["estimate"] >= got["measured"], got
-    assert compose._BYTES_PER_PAIR * 502**2 <= 3 * got["measured"], got
+    pairwise = compose._BYTES_PER_AGENT_DEVICE * 500 * 502 + compose._BYTES_PER_LINK * 502 * 501 // 2
+    assert compose.links_bound(parse_scenario(data)) == 502 * 501 // 2   # a clump: every pair
+    assert pairwise <= 3 * got["measured"], got
     import radio.walls
 
     assert compose._WALL_TEST_CHUNK == radio.walls._CHUNK   # the chunk the estimate assumes

@@ -4,6 +4,7 @@ allocated when the machine has less)."""
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -11,8 +12,8 @@ import numpy as np
 import radio
 from desim.errors import DesimError
 
-__all__ = ['available_bytes', 'check_memory', 'make_mac', 'make_path_loss', 'memory_estimate',
-           'place_agents', 'primary_pair', 'served_pairs']
+__all__ = ['available_bytes', 'check_memory', 'links_bound', 'make_mac', 'make_path_loss',
+           'memory_estimate', 'place_agents', 'primary_pair', 'served_pairs']
 
 
 def primary_pair(out_pct: np.ndarray, in_pct: np.ndarray) -> tuple[int, int]:
@@ -47,12 +48,20 @@ def served_pairs(out_pct: np.ndarray, in_pct: np.ndarray) -> list[tuple[int, int
 # upper bound on what was measured (peak RSS of the run less the process's RSS before it; 300 to
 # 2,000 agents, all in link range of each other, the worst case for the pairwise terms).
 
-#: Per pair of devices (n², n = agents + nodes). The sparse channel's pair lists (i, j, key,
-#: budget) and their rebuild each step, the directed beacon links, the observation's (A, n)
-#: neighbour, received-power and distance arrays, the (n, n) mean link budget and the link
-#: statistics' masks, per-link shadowing draws and the link log (edges.parquet: 13 bytes a link
-#: made or broken, then its frame and file). Measured 150-192 bytes.
-_BYTES_PER_PAIR = 256
+#: Per (agent, device) cell, A·n: the observation's (A, n) neighbour, received-power and
+#: distance arrays (17 bytes), kept and rewritten in place from step to step.
+_BYTES_PER_AGENT_DEVICE = 24
+
+#: Per pair of devices within link range (unordered): the sparse channel's pair lists (i, j,
+#: key, budget) and their rebuild each step, the directed beacon links both ways, the link
+#: statistics' keys, per-link shadowing draws and the link log (edges.parquet: 13 bytes a link
+#: made or broken, then its frame and file). Measured 260 bytes (3,000 agents in one clump,
+#: every pair in range: 147 bytes per (n, n) cell in all).
+_BYTES_PER_LINK = 320
+
+#: How much denser than at its start (uniform over its start region) a swarm is assumed to get
+#: when the pairs in link range are bounded from the start region (`links_bound`).
+_GATHER_MARGIN = 2.0
 
 #: Per device and wall segment: the devices' sides of every wall and a transmission's (n, k)
 #: wall-crossing test. Measured 65-110 bytes.
@@ -113,13 +122,15 @@ def make_mac(sc: Any, rng: np.random.Generator, n_devices: int) -> Any:
 def memory_estimate(sc: Any, steps: int, trace_every: int = 1) -> int:
     """Bytes a run of scenario ``sc`` for ``steps`` steps may hold at its peak, beyond the
     interpreter and libraries (~300 MB; an R-HGN model adds its own, ~40 MB for the shipped
-    one): the pairwise arrays, the walls and jammers seen by every device, the traces, the
-    buffers and the packet table. An upper bound on what a run holds at the start, whatever
-    the controller (the terms above; tests/test_reliability.py measures it). Early stop
+    one): the observation's (A, n) arrays, the pairs in link range (`links_bound`), the walls
+    and jammers seen by every device, the traces, the buffers and the packet table. An upper
+    bound on what a run holds at the start, whatever the controller (the terms above;
+    tests/test_reliability.py measures it), for a swarm that stays within `links_bound`. Early stop
     usually ends a run sooner; links made and broken later add 40 bytes each to the link log."""
-    n = sc.swarm.size + len(sc.nodes)
+    A = sc.swarm.size
+    n = A + len(sc.nodes)
     segments = sum(len(w.points) - 1 for w in sc.walls)
-    pairs = _BYTES_PER_PAIR * n * n
+    pairs = _BYTES_PER_AGENT_DEVICE * A * n + _BYTES_PER_LINK * links_bound(sc)
     walls = _BYTES_PER_DEVICE_WALL * n * segments + \
         _BYTES_PER_WALL_TEST * min(n * (n - 1) // 2 * segments, _WALL_TEST_CHUNK)
     jammers = _BYTES_PER_DEVICE_JAMMER * n * len(sc.jammers)
@@ -127,6 +138,28 @@ def memory_estimate(sc: Any, steps: int, trace_every: int = 1) -> int:
     buffers = 16 * n * sc.swarm.buffer
     packets = _BYTES_PER_PACKET * sc.total_packets
     return int(_BYTES_FIXED + pairs + walls + jammers + traces + buffers + packets + _BYTES_PER_STEP * steps)
+
+
+def links_bound(sc: Any) -> int:
+    """Device pairs within link range that the estimate allows for: every pair (n(n−1)/2)
+    when the start region is small against the link range, else ``_GATHER_MARGIN`` times the
+    bound for agents spread uniformly over it. A point's share of a region of area S within
+    distance r of it is at most πr²/S, so at most that share of all pairs is in range at the
+    start; the margin allows for the swarm gathering twice as densely later (MB swarms spread
+    out into chains; a scenario that packs thousands of agents into one spot later can hold
+    more than the estimate). Nodes are counted as agents."""
+    n = sc.swarm.size + len(sc.nodes)
+    every = n * (n - 1) // 2
+    start = sc.swarm.start
+    if getattr(start, "rect", None) is not None:
+        (x0, y0), (x1, y1) = start.rect
+        area = abs(x1 - x0) * abs(y1 - y0)
+    else:
+        area = math.pi * float(start.radius) ** 2
+    r = sc.radio
+    reach = make_path_loss(r).distance_for_loss(float(r.tx_power_dbm) - float(r.sensitivity_dbm))
+    share = min(1.0, _GATHER_MARGIN * math.pi * float(reach) ** 2 / max(area, 1e-9))
+    return int(math.ceil(share * every))
 
 
 def available_bytes() -> int | None:

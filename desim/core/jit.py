@@ -65,16 +65,25 @@ def ensure_compiled(stream: TextIO | None = None) -> bool:
 
 
 def _rare_paths() -> None:
-    """Kernels the warm-up runs do not reach in 60 steps: the swept-disc wall test (an agent
+    """Kernels the warm-up runs do not reach in 60 steps: a large swarm's (more devices than
+    the channel's dense form takes), the swept-disc wall test (an agent
     at a wall), the jammers' mean power at arbitrary points, and nearest and per-part recall
     (``mode: nearest`` / ``fallback``) and one-pattern recall (`RHGN.predict_proba`) on the
     shipped model's own arrays, so the dtypes match a real run's."""
     import numpy as np
 
     from behaviours.rhgn_model import default_model_path
+    from desim.core.simulation import Simulation
+    from desim.scenario.loading import load_scenario
+    from desim.scenario.shipped import resolve
     from radio import Jammers, LogDistance, Walls
     from rhgn import RHGN
 
+    # A swarm beyond the channel's dense form: the sparse channel, neighbour arrays, hop
+    # counts and link statistics over link lists.
+    sc = load_scenario(resolve("env-1.2", ("designed",)))
+    sc = sc.model_copy(update={"swarm": sc.swarm.model_copy(update={"size": 50})})
+    Simulation(sc, "mb2", 0, steps=5, early_stop=False).run()
     Walls([[[0.0, 0.0], [1.0, 0.0]]], [1.0]).motion_clear([[0.5, 1.0]], [[0.5, 0.9]], 0.2)
     Jammers([[0.0, 0.0]], [0.0], LogDistance()).power_dbm_at([[3.0, 4.0]], [True])
     for mode in ("nearest", "fallback"):

@@ -348,7 +348,7 @@ class Simulation:
             nb = self.channel.beacon_matrix(self.active_jammers, A)
             self._links = None                   # the link list only if hop counts are asked
         else:
-            self._links = self.channel.beacon_links(self.active_jammers)
+            self._links = self.channel.beacon_links(self.active_jammers, sort=False)
             nb = self.sensing.neighbours(self.positions, self._links)
         self._hops = None
         pos = self.positions[:A]
@@ -375,18 +375,21 @@ class Simulation:
     def hop_matrix(self) -> np.ndarray:
         """(n, N) hops from every device to every node over the beacon graph; cached with the
         geometry (recomputed only after something moved). Breadth-first from each node over
-        the reversed links (`desim.net.kernels.hop_counts`); hop counts are small integers, exact
+        the reversed links (`desim.net.kernels.hop_counts`, or `hop_counts_sparse` over the link
+        list beyond the channel's dense form); hop counts are small integers, exact
         as float64, inf where no route."""
         if self._hops is None:
             if self.channel.dense:
-                links = self.channel.beacon_adjacency(self.active_jammers)
+                self._hops = net_kernels.hop_counts(
+                    self.channel.beacon_adjacency(self.active_jammers), self.A, self.N)
             else:
+                # The link list itself: no (n, n) matrix for a large swarm.
                 if self._links is None:
-                    self._links = self.channel.beacon_links(self.active_jammers)
+                    self._links = self.channel.beacon_links(self.active_jammers, sort=False)
                 src, dst, _ = self._links
-                links = np.zeros((self.n, self.n), bool)
-                links[src, dst] = True
-            self._hops = net_kernels.hop_counts(links, self.A, self.N)
+                self._hops = net_kernels.hop_counts_sparse(
+                    np.ascontiguousarray(src, np.int64), np.ascontiguousarray(dst, np.int64),
+                    self.n, self.A, self.N)
         return self._hops
 
     def _sense(self, step: int) -> Observation:
@@ -439,7 +442,7 @@ class Simulation:
         if max(heads) < 0:
             return []
         targets = net_kernels.handover(np.array(heads, np.int64), self.traffic.dests,
-                                    self.channel.mean_rx_dbm,
+                                    self.channel.node_rx_dbm(A),
                                     np.ascontiguousarray(obs.nbr, bool), obs.room_array(),
                                     np.ascontiguousarray(self.positions), self.sensitivity)
         return [(A + c, t, h) for c, (t, h) in enumerate(zip(targets.tolist(), heads))
@@ -449,7 +452,7 @@ class Simulation:
         """End of step: the controller's, the trace and link statistics; True when the stage
         finished this step (its event is then triggered)."""
         self.trace.record(step, self.stage, self.controller, self.positions[: self.A])
-        self.links.record(step, self.stage, lambda: self.channel.mean_rx_dbm, self._pair,
+        self.links.record(step, self.stage, self.channel.mean_rx_budget, self._pair,
                           self.traffic.delivered_data, self.transmissions, self._pos_version)
         if self.debug:
             self.traffic.check_conservation(step)

@@ -14,7 +14,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ['greedy_forward', 'handover', 'hop_counts', 'next_hops', 'room_table']
+__all__ = ['greedy_forward', 'handover', 'hop_counts', 'hop_counts_sparse', 'next_hops', 'room_table']
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -165,8 +165,44 @@ def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, grad
 def hop_counts(links, A, N):
     """(n, N) hops from every device to each node A + c over the directed beacon links
     (``links[s, r]``: r decodes s), relayed by agents only; inf where no route. Breadth-first
-    from each node over the reversed links (hop counts are exact small integers)."""
+    from each node over the reversed links (hop counts are exact small integers): the links
+    listed, then `hop_counts_sparse`."""
     n = links.shape[0]
+    m = 0
+    for u in range(n):
+        for v in range(n):
+            if links[u, v]:
+                m += 1
+    src = np.empty(m, np.int64)
+    dst = np.empty(m, np.int64)
+    m = 0
+    for u in range(n):
+        for v in range(n):
+            if links[u, v]:
+                src[m] = u
+                dst[m] = v
+                m += 1
+    return hop_counts_sparse(src, dst, n, A, N)
+
+
+@_jit
+def hop_counts_sparse(src, dst, n, A, N):
+    """`hop_counts` over the directed beacon links as a list (``src[e]`` → ``dst[e]``: dst
+    decodes src) instead of an (n, n) matrix: the same hops (breadth-first levels are shortest
+    path lengths, whatever order a level is visited in) in O(n·N + links) time and memory.
+    Each device's senders are gathered once (the reversed links by receiver), agents only."""
+    count = np.zeros(n + 1, np.int64)
+    for e in range(src.shape[0]):
+        if src[e] < A:                             # network nodes do not forward
+            count[dst[e] + 1] += 1
+    for v in range(n):
+        count[v + 1] += count[v]
+    start = count.copy()
+    senders = np.empty(count[n], np.int64)
+    for e in range(src.shape[0]):
+        if src[e] < A:
+            senders[start[dst[e]]] = src[e]
+            start[dst[e]] += 1
     hops = np.full((n, N), np.inf)
     frontier = np.empty(n, np.int64)
     nxt = np.empty(n, np.int64)
@@ -180,8 +216,9 @@ def hop_counts(links, A, N):
             nn = 0
             for f in range(nf):
                 v = frontier[f]
-                for u in range(A):                 # network nodes do not forward
-                    if links[u, v] and hops[u, c] == np.inf and u != A + c:
+                for e in range(count[v], count[v + 1]):
+                    u = senders[e]
+                    if hops[u, c] == np.inf:
                         hops[u, c] = h
                         nxt[nn] = u
                         nn += 1
@@ -192,10 +229,11 @@ def hop_counts(links, A, N):
 
 
 @_jit
-def handover(heads, pdest, rx, nbr, room, P, sensitivity):
+def handover(heads, pdest, node_rx, nbr, room, P, sensitivity):
     """Target of each network node's head packet (``heads[c]``, -1 for none; its destination
     ``pdest[heads[c]]``), node c being device A + c: the destination itself when its mean link
-    budget ``rx[A + c, dest]`` reaches sensitivity, else the agent in range (``nbr[a, A + c]``)
+    budget ``node_rx[c, dest − A]`` (the nodes' (N, N) block of the channel's mean budget,
+    `radio.Channel.node_rx_dbm`) reaches sensitivity, else the agent in range (``nbr[a, A + c]``)
     with room closest to the destination (ties: the lower index), else -1
     (desim.core.simulation.Simulation._node_intents)."""
     A = nbr.shape[0]
@@ -206,7 +244,7 @@ def handover(heads, pdest, rx, nbr, room, P, sensitivity):
             continue
         dst = pdest[heads[c]]
         dev = A + c
-        if rx[dev, dst] >= sensitivity:           # -inf (out of range) never is
+        if node_rx[c, dst - A] >= sensitivity:    # -inf (out of range) never is
             out[c] = dst
             continue
         tx, ty = P[dst, 0], P[dst, 1]

@@ -36,7 +36,7 @@ def check_stalls(sim: Simulation, step: int, obs: Observation) -> None:
     room = np.asarray(obs.room_array(), bool)                    # (A, N)
     # A node reaches another directly (the hand-over rule's mean budget) or through an
     # agent that hears it and has a route on.
-    direct = sim.channel.mean_rx_dbm[A:, A:] >= sim.sensitivity
+    direct = sim.channel.node_rx_dbm(A) >= sim.sensitivity
     via = (nbr_nodes.T.astype(np.int64) @ reach.astype(np.int64)) > 0
     # Progress: a neighbour with room and fewer hops (a node: an agent in range with room
     # and a route, or the destination itself in range).

@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from radio.linkgraph import link_changes, two_way_metrics
+from radio.linkgraph import (
+    PairBudget,
+    find_sorted,
+    link_changes,
+    two_way_metrics,
+    two_way_metrics_pairs,
+)
 
 __all__ = ["LinkStats"]
 
@@ -18,6 +24,12 @@ def _scratch(size: int) -> list[np.ndarray]:
     """Arrays for `link_changes`' output: made (i, j, rx) and broken (i, j), ``size`` each."""
     return [np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size),
             np.empty(size, np.int64), np.empty(size, np.int64)]
+
+
+def _sorted_in(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(len(a),) bool: a[k] is in b; both sorted, distinct (np.isin without its sort; one
+    compiled merge, `radio.linkgraph.find_sorted`)."""
+    return find_sorted(b, a) >= 0
 
 
 class LinkStats:
@@ -36,6 +48,8 @@ class LinkStats:
         self.rows: list[tuple] = []
         # The usable links' changes (edges.parquet): (step, i, j, added, rx_dbm at the change).
         self._adj: np.ndarray | None = None   # upper triangle of the links last recorded
+        self._keys: np.ndarray | None = None  # or their sorted keys i·n + j (a PairBudget's)
+        self._keys_n = -1
         # Scratch for one step's changes (made i, j, rx; broken i, j), kept between steps: sized
         # to twice the largest recent step, grown when a step outgrows it, shrunk after a burst.
         self._scratch = _scratch(1024)
@@ -48,17 +62,42 @@ class LinkStats:
 
     def record(self, step: int, stage: int, rx_dbm, pair: tuple[int, int],
                delivered: int, transmissions: int, version: int = -1) -> None:
-        """``rx_dbm``: the (n, n) mean link budget, or a callable returning it (called only when
+        """``rx_dbm``: the (n, n) mean link budget or its pairs (`radio.linkgraph.PairBudget`,
+        `radio.Channel.mean_rx_budget`), or a callable returning either (called only when
         ``version`` differs from the previous call's)."""
         if version != self._version or pair != self._pair or version < 0:
             self._version = version
             self._pair = pair
             m = rx_dbm() if callable(rx_dbm) else rx_dbm
-            hops, components, largest = two_way_metrics(
-                np.ascontiguousarray(m, float), float(self.sensitivity), pair[0], pair[1])
-            self._metrics = (hops >= 0, hops, components, largest)
-            self._edge_changes(step, np.asarray(m, float))
+            if isinstance(m, PairBudget):
+                self._pair_changes(step, m, pair)
+            else:
+                hops, components, largest = two_way_metrics(
+                    np.ascontiguousarray(m, float), float(self.sensitivity), pair[0], pair[1])
+                self._metrics = (hops >= 0, hops, components, largest)
+                self._edge_changes(step, np.asarray(m, float))
         self.rows.append((step, stage, *self._metrics, delivered, transmissions))
+
+    def _pair_changes(self, step: int, m: PairBudget, pair: tuple[int, int]) -> None:
+        """Metrics and link changes from a budget's pairs: the same figures and rows as the
+        (n, n) form (a pair's budget is the same both ways, so it is usable iff rx ≥
+        sensitivity), from the usable pairs' sorted keys i·n + j compared with the last ones,
+        in O(pairs) time and memory."""
+        n = int(m.n)
+        usable = np.flatnonzero(np.asarray(m.rx) >= self.sensitivity)
+        i = np.asarray(m.i, np.int64)[usable]
+        j = np.asarray(m.j, np.int64)[usable]
+        hops, components, largest = two_way_metrics_pairs(n, i, j, pair[0], pair[1])
+        self._metrics = (hops >= 0, hops, components, largest)
+        keys = i * n + j                                   # sorted: the pairs are
+        old = self._keys if self._keys is not None and self._keys_n == n else np.empty(0, np.int64)
+        made = ~_sorted_in(keys, old)
+        broken = ~_sorted_in(old, keys)
+        if made.any() or broken.any():
+            self._edge_block(step, i[made], j[made], True, np.asarray(m.rx)[usable][made])
+            cut = old[broken]
+            self._edge_block(step, cut // n, cut % n, False, np.full(cut.size, np.nan))
+        self._keys, self._keys_n = keys, n
 
     def _edge_changes(self, step: int, m: np.ndarray) -> None:
         """Record the links (usable both ways, `radio.link_graph`'s rule) made and broken since

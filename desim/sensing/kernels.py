@@ -14,7 +14,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ['assumed_positions', 'lidar_view', 'observe_pairs', 'strongest_direction']
+__all__ = ['assumed_positions', 'lidar_view', 'neighbour_arrays', 'observe_pairs', 'strongest_direction']
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -141,3 +141,33 @@ def strongest_direction(pw, jpos, pos):
             m = max(norm, 1e-12)
             out[a, 0], out[a, 1] = vx / m, vy / m
     return out
+
+
+@_jit
+def neighbour_arrays(nbr, nbr_rx, nbr_dist, old_dst, old_src, src, dst, rx, P, A):
+    """`desim.sensing.observation.Sensing.neighbours` in place: clear the entries of the last
+    links (old_dst[e], old_src[e]) to (False, -inf, inf), then write the links src[e] → dst[e]
+    received by agents (dst < A) with their rx and |P[src] − P[dst]| (np.hypot's libm hypot).
+    Returns the links written as (dst, src), for the next call's clearing. O(links)."""
+    for e in range(old_dst.shape[0]):
+        r, s = old_dst[e], old_src[e]
+        nbr[r, s] = False
+        nbr_rx[r, s] = -np.inf
+        nbr_dist[r, s] = np.inf
+    m = 0
+    for e in range(dst.shape[0]):
+        if dst[e] < A:
+            m += 1
+    out_dst = np.empty(m, np.int64)
+    out_src = np.empty(m, np.int64)
+    m = 0
+    for e in range(dst.shape[0]):
+        r, s = dst[e], src[e]
+        if r < A:
+            nbr[r, s] = True
+            nbr_rx[r, s] = rx[e]
+            nbr_dist[r, s] = math.hypot(P[s, 0] - P[r, 0], P[s, 1] - P[r, 1])
+            out_dst[m] = r
+            out_src[m] = s
+            m += 1
+    return out_dst, out_src

@@ -225,6 +225,8 @@ class Sensing:
         self.known_pos = np.repeat(node_positions[None, :, :], n_agents, axis=0).astype(float)
         self.n_nodes = n_nodes
         self.set_default_pairs(default_pairs)
+        self._nbr: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None   # see `neighbours`
+        self._nbr_links: tuple[np.ndarray, np.ndarray] | None = None
 
     def set_default_pairs(self, pairs: list[tuple[int, int]]) -> None:
         """New stage: agent ``i``'s home pair is ``pairs[i mod len(pairs)]`` (origin,
@@ -240,19 +242,27 @@ class Sensing:
     def neighbours(self, positions: np.ndarray, links) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(nbr, nbr_rx, nbr_dist), each (A, n), from the channel's directed beacon links
         (src, dst, rx_dbm). Depends on positions and jammers only, so the kernel reuses it on
-        steps where nothing moved."""
+        steps where nothing moved.
+
+        The three arrays are kept and rewritten in place by the next call: only the last call's
+        links are cleared (False, -inf, inf) and the new ones written, O(links) instead of
+        three new (A, n) arrays, and one copy of them in memory instead of two while the next
+        step's are built. They are valid until the next call (a caller that keeps a step's
+        neighbours copies them); the kernel calls it only for swarms beyond the channel's
+        dense form (`radio.Channel.beacon_matrix` serves the rest)."""
         A = self.n_agents
         n = positions.shape[0]
         src, dst, rx = links
-        mine = dst < A
-        src, dst, rx = src[mine], dst[mine], rx[mine]
-        nbr = np.zeros((A, n), bool)
-        nbr[dst, src] = True
-        nbr_rx = np.full((A, n), -np.inf)
-        nbr_rx[dst, src] = rx
-        nbr_dist = np.full((A, n), np.inf)
-        d = positions[src] - positions[dst]
-        nbr_dist[dst, src] = np.hypot(d[:, 0], d[:, 1])
+        empty = np.empty(0, np.int64)
+        if self._nbr is None or self._nbr[0].shape != (A, n):
+            self._nbr = (np.zeros((A, n), bool), np.full((A, n), -np.inf), np.full((A, n), np.inf))
+            self._nbr_links = (empty, empty)
+        nbr, nbr_rx, nbr_dist = self._nbr
+        # One compiled pass (`desim.sensing.kernels.neighbour_arrays`): clear, then write.
+        self._nbr_links = sensing_kernels.neighbour_arrays(
+            nbr, nbr_rx, nbr_dist, *self._nbr_links, np.ascontiguousarray(src, np.int64),
+            np.ascontiguousarray(dst, np.int64), np.ascontiguousarray(rx, float),
+            np.ascontiguousarray(positions, float), A)
         return nbr, nbr_rx, nbr_dist
 
     def observe(self, step, positions, neighbours, fill, heads, packet_origin, packet_dest,

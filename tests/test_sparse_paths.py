@@ -1,0 +1,207 @@
+"""The large-swarm paths (more devices than the channel's dense form takes) against the dense
+forms they stand for: hop counts and link metrics over link lists, the in-place neighbour
+arrays, the link statistics from a budget's pairs, the nodes' budget block, the pair sort and
+merge, and the memory estimate's bound on the pairs in range."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from desim.core.compose import _GATHER_MARGIN, links_bound
+from desim.net import kernels as net_kernels
+from desim.record.linkstats import LinkStats
+from desim.scenario.loading import parse_scenario
+from desim.sensing.observation import Sensing
+from radio import Channel, Jammers, LogDistance, Shadowing, Walls
+from radio.linkgraph import (
+    PairBudget,
+    find_sorted,
+    link_graph,
+    link_metrics,
+    two_way_metrics,
+    two_way_metrics_pairs,
+)
+
+
+def _random_links(rng: np.random.Generator, n: int, p: float) -> np.ndarray:
+    """(n, n) bool directed links without self-links."""
+    links = rng.random((n, n)) < p
+    np.fill_diagonal(links, False)
+    return links
+
+
+def _bfs_hops(links: np.ndarray, A: int, N: int) -> np.ndarray:
+    """Reference: for each node, plain breadth-first search back over the links, agents only."""
+    n = links.shape[0]
+    hops = np.full((n, N), np.inf)
+    for c in range(N):
+        hops[A + c, c] = 0
+        level, h = [A + c], 0
+        while level:
+            h += 1
+            nxt = [u for u in range(A) if hops[u, c] == np.inf and links[u, level].any()]
+            for u in nxt:
+                hops[u, c] = h
+            level = nxt
+    return hops
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_sparse_hop_counts_equal_breadth_first_search(seed: int) -> None:
+    """Hops over a shuffled link list equal a plain search's and the (n, n) form's, inf
+    included: only agents relay, a node's own hop count to itself is 0."""
+    rng = np.random.default_rng(seed)
+    A, N = int(rng.integers(5, 60)), int(rng.integers(1, 4))
+    n = A + N
+    links = _random_links(rng, n, float(rng.uniform(0.01, 0.2)))
+    src, dst = np.nonzero(links)
+    order = rng.permutation(src.size)
+    sparse = net_kernels.hop_counts_sparse(src[order], dst[order], n, A, N)
+    expected = _bfs_hops(links, A, N)
+    np.testing.assert_array_equal(sparse, expected)
+    np.testing.assert_array_equal(net_kernels.hop_counts(links, A, N), expected)
+    assert (expected[:A] >= 1).all() and np.isfinite(expected[:A]).any()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_pair_metrics_equal_networkx(seed: int) -> None:
+    """(hops, components, largest) from the usable pairs, and from the matrix, equal networkx's
+    metrics of the two-way link graph."""
+    rng = np.random.default_rng(100 + seed)
+    n = int(rng.integers(2, 80))
+    rx = rng.uniform(-90, -40, (n, n))
+    rx[rng.random((n, n)) < 0.5] = -np.inf
+    rx = np.minimum(rx, rx.T)                       # symmetric, as the mean budget is
+    np.fill_diagonal(rx, -np.inf)
+    i, j = np.nonzero(np.triu(rx >= -65, 1))
+    a, b = int(rng.integers(n)), int(rng.integers(n))
+    ref = link_metrics(link_graph(rx, -65.0), a, b)
+    expected = (ref["hops"], ref["components"], ref["largest"])
+    assert two_way_metrics_pairs(n, i, j, a, b) == expected
+    assert two_way_metrics(rx, -65.0, a, b) == expected
+
+
+def test_sort_pairs_and_find_sorted_equal_numpy() -> None:
+    from radio._kernels import sort_pairs    # the channel's own helper
+
+    rng = np.random.default_rng(3)
+    n = 500
+    pts = rng.uniform(0, 100, (n, 2))
+    pairs = cKDTree(pts).query_pairs(12.0, output_type="ndarray")
+    i, j = sort_pairs(np.ascontiguousarray(pairs, np.int64), n)
+    key = pairs[:, 0] * n + pairs[:, 1]
+    order = np.argsort(key)
+    np.testing.assert_array_equal(i, pairs[order, 0])
+    np.testing.assert_array_equal(j, pairs[order, 1])
+    a = np.unique(rng.integers(0, 1000, 300))
+    b = np.unique(rng.integers(0, 1000, 300))
+    at = find_sorted(a, b)
+    expected = np.array([np.flatnonzero(a == x)[0] if (a == x).any() else -1 for x in b])
+    np.testing.assert_array_equal(at, expected)
+    assert (at >= 0).any() and (at < 0).any()
+    assert find_sorted(np.empty(0, np.int64), b).tolist() == [-1] * b.size
+
+
+def test_neighbour_arrays_rewritten_in_place_equal_fresh_ones() -> None:
+    """Over a sequence of link sets, the arrays kept and rewritten in place equal arrays built
+    from scratch for each set: no entry of an earlier step survives."""
+    rng = np.random.default_rng(8)
+    A, N = 50, 2
+    n = A + N
+    sensing = Sensing(A, rng.uniform(0, 50, (N, 2)), [(0, 1)])
+    kept = None
+    for step in range(8):
+        pos = rng.uniform(0, 50, (n, 2))
+        links = _random_links(rng, n, 0.05 + 0.05 * (step % 3))
+        src, dst = np.nonzero(links)
+        order = rng.permutation(src.size)
+        src, dst = src[order], dst[order]
+        rx = rng.uniform(-65, -30, src.size)
+        nbr, nbr_rx, nbr_dist = sensing.neighbours(pos, (src, dst, rx))
+        if kept is not None:
+            assert nbr is kept                      # the same arrays, rewritten
+        kept = nbr
+        mine = dst < A
+        ref = np.zeros((A, n), bool)
+        ref[dst[mine], src[mine]] = True
+        ref_rx = np.full((A, n), -np.inf)
+        ref_rx[dst[mine], src[mine]] = rx[mine]
+        ref_d = np.full((A, n), np.inf)
+        d = pos[src[mine]] - pos[dst[mine]]
+        ref_d[dst[mine], src[mine]] = np.hypot(d[:, 0], d[:, 1])
+        np.testing.assert_array_equal(nbr, ref)
+        np.testing.assert_array_equal(nbr_rx, ref_rx)
+        np.testing.assert_array_equal(nbr_dist, ref_d)
+
+
+def test_link_statistics_from_pairs_equal_those_from_the_matrix() -> None:
+    """A LinkStats fed a budget's pairs records the same rows and link changes as one fed the
+    (n, n) matrix, over steps in which links are made, broken and kept."""
+    rng = np.random.default_rng(21)
+    n = 60
+    dense, pairs = LinkStats(-65.0), LinkStats(-65.0)
+    upper = np.triu(np.ones((n, n), bool), 1)
+    rx = np.where(upper, rng.uniform(-80, -50, (n, n)), -np.inf)
+    for step in range(12):
+        flip = upper & (rng.random((n, n)) < 0.1)
+        rx = np.where(flip, rng.uniform(-80, -50, (n, n)), rx)
+        rx[upper & (rng.random((n, n)) < 0.05)] = -np.inf          # out of range
+        m = np.maximum(rx, rx.T)                                    # symmetric, -inf diagonal
+        i, j = np.nonzero(upper & np.isfinite(m))
+        budget = PairBudget(n, i, j, m[i, j])
+        dense.record(step, 0, m, (0, n - 1), step, 1, version=step)
+        pairs.record(step, 0, lambda: budget, (0, n - 1), step, 1, version=step)
+    assert dense.rows == pairs.rows
+    e0, e1 = dense.edge_frame(), pairs.edge_frame()
+    assert len(e0) > 100 and e0["added"].any() and (~e0["added"]).any()
+    assert e0.equals(e1)
+
+
+@pytest.mark.parametrize("dense_max_n", [1000, 0])
+def test_node_budget_block_and_pairs_equal_the_mean_budget(dense_max_n: int) -> None:
+    rng = np.random.default_rng(4)
+    walls = Walls(rng.uniform(0, 80, (6, 2, 2)), rng.uniform(1, 20, 6))
+    jam = Jammers([[40, 40]], [0.0], LogDistance(), walls)
+    ch = Channel(LogDistance(), walls, jam, shadowing=Shadowing(0.0), dense_max_n=dense_max_n)
+    pos = rng.uniform(0, 80, (70, 2))
+    for step in range(3):
+        pos[rng.random(70) < 0.3] += rng.normal(0, 3, (1, 2))
+        ch.update(pos)
+        m = ch.mean_rx_dbm
+        np.testing.assert_array_equal(ch.node_rx_dbm(66), m[66:, 66:])
+        budget = ch.mean_rx_budget()
+        if dense_max_n:
+            assert budget is m
+        else:
+            assert isinstance(budget, PairBudget) and budget.n == 70
+            rebuilt = np.full((70, 70), -np.inf)
+            rebuilt[budget.i, budget.j] = budget.rx
+            rebuilt[budget.j, budget.i] = budget.rx
+            np.testing.assert_array_equal(rebuilt, m)
+            assert (budget.i < budget.j).all()
+    assert np.isfinite(ch.node_rx_dbm(66)).any()
+
+
+def _swarm(n: int, radius: float) -> dict:
+    return {"name": "s", "steps": 10, "arena": {"width": 300, "height": 300},
+            "nodes": [{"id": "source", "position": [20, 150]}, {"id": "sink", "position": [280, 150]}],
+            "stages": [{"packets": 10, "traffic": {"source": {"out": 100}, "sink": {"in": 100}}}],
+            "swarm": {"size": n, "start": {"center": [150, 150], "radius": radius}}}
+
+
+def test_links_bound_covers_the_pairs_in_range_at_the_start() -> None:
+    """Spread over a wide disc, the bound is the margin times a share that the pairs in range
+    of a real placement do not exceed; a clump gets every pair."""
+    import desim
+
+    sc = parse_scenario(_swarm(2000, 140.0), "s.yaml")
+    sim = desim.Simulation(sc, "mb1", 0)
+    reach = sim.channel.link_range_m
+    in_range = len(cKDTree(sim.positions).query_pairs(reach))
+    n = sim.n
+    bound = links_bound(sc)
+    assert in_range <= bound / _GATHER_MARGIN
+    assert bound < n * (n - 1) // 2 / 5         # far from every pair: the point of the bound
+    assert links_bound(parse_scenario(_swarm(2000, 5.0), "s.yaml")) == n * (n - 1) // 2
