@@ -1,7 +1,7 @@
 """Scale: MB-1 in a 300 m arena with walls, from 8 to 10,000 agents; steps per second, peak
 memory and usable links, each size in a fresh process.
 
-    python benchmarks/scale.py                          # 8 ... 3,000 agents
+    python benchmarks/scale.py                          # 8 ... 10,000 agents
     python benchmarks/scale.py --sizes 8 100 1000 10000 --steps 20
 
 The swarm starts spread over the arena (a disc of radius 140 m), so most agents move every step
@@ -54,7 +54,7 @@ print(json.dumps({{"seconds": t, "baseline": base, "links": links, "dense": bool
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[8, 30, 100, 300, 1000, 3000])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[8, 30, 100, 300, 1000, 3000, 10000])
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--warm", type=int, default=5)
     args = ap.parse_args()

@@ -22,6 +22,8 @@ class Observation:
 
     Neighbours are the devices whose beacon the agent could decode without interference
     (mean link budget, no shadowing); their positions are exact (ToF + triangulation).
+    The arrays are the step's: for a large swarm the neighbour arrays are rewritten in place
+    when the next step senses (`Sensing.neighbours`), so a caller that keeps them copies them.
     """
 
     step: int
