@@ -89,8 +89,7 @@ class Channel:
         self._noise: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._flags: dict[bytes, np.ndarray] = {}  # active-jammer flags as float64, by key
         self._dense_rx: np.ndarray | None = None
-        self._node_rx: dict[int, np.ndarray] = {}   # node_rx_dbm's blocks, of generation:
-        self._node_rx_gen = -1
+        self._node_rx: tuple | None = None   # ((first, generation), node_rx_dbm's block)
         self._offdiag: dict[int, np.ndarray] = {}  # m -> (1 − I_m), the others-only sum operator
 
     # --- positions and the mean budget ----------------------------------------------------
@@ -282,32 +281,26 @@ class Channel:
     def node_rx_dbm(self, first: int) -> np.ndarray:
         """(m, m) block of `mean_rx_dbm` between devices ``first``..n−1 (the network nodes, for
         the nodes' hand-over), without building the (n, n) matrix in the sparse form (its pairs
-        are looked up by key). Cached with the matrix; read-only."""
+        are found by key, `find_sorted`). Cached until the positions change; read-only."""
         self._need_positions()
-        block = self._node_rx.get(first) if self._node_rx_gen == self._gen else None
-        if block is None:
-            if self._node_rx_gen != self._gen:
-                self._node_rx = {}
-                self._node_rx_gen = self._gen
-            n = self.n
-            if self._dense:
-                block = np.ascontiguousarray(self.mean_rx_dbm[first:, first:])
-            else:
-                m = n - first
-                block = np.full((m, m), -np.inf)
-                dev = np.arange(first, n)
-                i, j = np.meshgrid(dev, dev, indexing="ij")
-                upper = i < j
-                key = (i * n + j)[upper]
-                if self._pkey.size and key.size:
-                    at = np.minimum(np.searchsorted(self._pkey, key), self._pkey.size - 1)
-                    found = self._pkey[at] == key
-                    vals = np.full(key.size, -np.inf)
-                    vals[found] = self._pv[at[found]]
-                    block[upper] = vals
-                    block.T[upper] = vals
-            block.setflags(write=False)
-            self._node_rx[first] = block
+        cached = self._node_rx
+        if cached is not None and cached[0] == (first, self._gen):
+            return cached[1]
+        n = self.n
+        if self._dense:
+            block = np.ascontiguousarray(self.mean_rx_dbm[first:, first:])
+        else:
+            dev = np.arange(first, n)
+            i, j = np.meshgrid(dev, dev, indexing="ij")
+            upper = i < j
+            at = find_sorted(self._pkey, (i * n + j)[upper])      # row-major keys: sorted
+            vals = np.where(at >= 0, self._pv[np.maximum(at, 0)] if self._pv.size else -np.inf,
+                            -np.inf)
+            block = np.full((n - first, n - first), -np.inf)
+            block[upper] = vals
+            block.T[upper] = vals
+        block.setflags(write=False)
+        self._node_rx = ((first, self._gen), block)
         return block
 
     # --- jammers and noise ----------------------------------------------------------------
