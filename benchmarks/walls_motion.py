@@ -21,8 +21,8 @@ import time
 import numpy as np
 
 from radio import Walls
-from radio._kernels import _point_segment_sq as _kernel_point_segment_sq
-from radio._kernels import motion_distances
+from radio._wall_kernels import _point_segment_sq as _kernel_point_segment_sq
+from radio._wall_kernels import motion_distances
 
 #: The kernels' own point-to-segment helper, uncompiled: the plain-Python loop it replaced.
 _point_segment_sq = _kernel_point_segment_sq.py_func

@@ -183,9 +183,7 @@ class Channel:
         loss = _NO_LOSS
         if self.walls is not None:
             # Sides of unmoved points stay valid across steps; the moved ones are refreshed inside.
-            a = P[idx]
-            u = P[None] - a[:, None]  # (q, n + j, 2), wall orientations
-            loss = self.walls._rows(a, u, P, self._S, idx)
+            loss = self.walls._rows(P[idx], P, self._S, idx)
         # Rows then columns idx of the budget (LogDistance._rx minus the walls; -inf beyond
         # interference range and on the diagonal: a device does not receive itself) and of the
         # distances (kept for mean_rx_dbm's link-range cut, read every step by the core).
@@ -426,7 +424,7 @@ class Channel:
         v = self.path_loss._rx(self.tx_power_dbm, np.hypot(u[:, 0], u[:, 1]))
         if self.walls is not None:
             me = np.searchsorted(idx, s)  # idx is sorted; s is in it (distance 0)
-            v -= self.walls._rows(p[s:s + 1], u[None], b, self._S[idx], np.array([me]))[0]
+            v -= self.walls._rows(p[s:s + 1], b, self._S[idx], np.array([me]))[0]
         row = np.full(n, -np.inf)
         row[idx] = v - shadow[idx]
         row[s] = -np.inf

@@ -6,13 +6,18 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiLineString
 
-from radio._kernels import motion_distances, nearest_wall_points
+from radio._wall_kernels import (
+    motion_distances,
+    nearest_wall_points,
+    stop_at_walls,
+    wall_loss_rows,
+)
 from radio.propagation import Metres
 
 __all__ = ["Walls"]
 
 _CHUNK = 1 << 20  # max (links × walls) elements per vectorised pass: bounds temporaries to ~8 MB
-_ROT = np.array([1.0, -1.0])  # (x, y)[::-1] * _ROT = (y, −x), the rotation used by _rows
+_NO_INDEX = np.zeros(0, np.int64)  # `_rows` without moved points of b
 
 
 def _points(name: str, value, allow_empty: bool = True) -> np.ndarray:
@@ -70,8 +75,7 @@ class Walls:
     attenuation_db: (k,) float64 dB, each finite and >= 0.
     """
 
-    __slots__ = ("_seg", "_att", "_cx", "_cy", "_ex", "_ey", "_wx", "_wy", "_ww", "_ends_rot",
-                 "_nw", "_geometry")
+    __slots__ = ("_seg", "_att", "_cx", "_cy", "_ex", "_ey", "_wx", "_wy", "_ww", "_geometry")
 
     def __init__(self, segments, attenuation_db) -> None:
         seg = np.array(segments, dtype=float)  # a private copy: it is frozen below
@@ -97,9 +101,6 @@ class Walls:
         self._ex, self._ey = seg[:, 1, 0].copy(), seg[:, 1, 1].copy()
         self._wx, self._wy = self._ex - self._cx, self._ey - self._cy
         self._ww = self._wx ** 2 + self._wy ** 2
-        ends = np.concatenate([seg[:, 0], seg[:, 1]])  # (2k, 2): starts, then ends
-        self._ends_rot = np.stack([ends[:, 1], -ends[:, 0]])  # (2, 2k): (y, −x) per wall end
-        self._nw = np.stack([-self._wx, -self._wy])  # (2, k): −w, for _rows' side test
         self._geometry = None
 
     def __len__(self) -> int:
@@ -144,53 +145,26 @@ class Walls:
         """
         return _segments_cross(ax, ay, bx, by, self._cx, self._cy, self._ex, self._ey, sa, sb)
 
-    def _rows(self, a: np.ndarray, u: np.ndarray, b: np.ndarray, sb: np.ndarray,
+    def _rows(self, a: np.ndarray, b: np.ndarray, sb: np.ndarray,
               a_in_b: np.ndarray | None = None) -> np.ndarray:
-        """Wall loss (q, p) of links a[i]→b[j] (validated points); the dense per-step kernel.
+        """Wall loss (q, p) of links a[i]→b[j] (validated C-contiguous points); the dense
+        per-step test, compiled (radio._wall_kernels.wall_loss_rows: the closed-segment test of
+        `_segments_cross` link by link and wall by wall, loss summed in wall order).
 
-        u = b[None] − a[:, None] (q, p, 2) and sb = `_sides(b)` (p, k) are the caller's: shared
-        with its distance computation and kept across steps. When the points a are b[a_in_b]
-        (moved devices), their new sides are written into sb first.
-
-        The wall ends' orientations come from one batched matmul (q small (p, 2) @ (2, 2k)
-        products: ~7x fewer numpy passes than the element-wise form). Wherever an orientation
-        product is exactly 0 (an end point on a wall's line, collinear links) the exact
-        element-wise test of `_crossed` decides instead, so touching cases stay exact.
+        sb = `_sides(b)` (p, k) is the caller's, kept across steps. When the points a are
+        b[a_in_b] (moved devices), their new sides are written into sb first.
         """
-        k = self._att.size
-        # Wall ends relative to a, rotated: rel[:, 0] = ey − ay, rel[:, 1] = −(ex − ax).
-        rel = self._ends_rot[None] - (a[:, ::-1] * _ROT)[:, :, None]  # (q, 2, 2k)
-        o = u @ rel  # (q, p, 2k): orient(a, b, wall start) | orient(a, b, wall end)
-        # orient(c, e, a) = −wx·rel0 − wy·rel1: the same two products and sum as _sides(a).
-        sa = (rel[:, :, :k] * self._nw).sum(axis=1)
-        p12 = o[..., :k] * o[..., k:]
-        expected = p12.size
-        if a_in_b is not None:
-            sb[a_in_b] = sa  # the other moved ends of this block must use their new sides too
-            expected -= a.shape[0] * k  # a point to itself (u = 0) gives exact zeros: not links
-        p34 = sa[:, None, :] * sb[None]
-        hit = np.maximum(p12, p34) <= 0
-        if np.count_nonzero(p12 * p34) != expected:  # rare: some orientation is exactly 0
-            zero = (p12 == 0) | (p34 == 0)
-            full = self._crossed(a[:, 0, None, None], a[:, 1, None, None], b[None, :, 0, None],
-                                 b[None, :, 1, None], sa[:, None, :], sb[None])
-            hit = np.where(zero, full, hit)
-        return hit @ self._att
+        return wall_loss_rows(a, b, sb, _NO_INDEX if a_in_b is None else a_in_b, self._cx,
+                              self._cy, self._ex, self._ey, self._wx, self._wy, self._att)
 
     def _loss_block(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """(m, p) summed wall loss in dB between validated point sets; O(m·p·k)."""
+        """(m, p) summed wall loss in dB between validated point sets; O(m·p·k) compiled, no
+        temporaries beyond the (m, k) and (p, k) sides."""
         m, p, k = a.shape[0], b.shape[0], len(self)
         if k == 0 or m == 0 or p == 0:
             return np.zeros((m, p))
-        sb = self._sides(b)
-        rows = max(1, _CHUNK // (2 * p * k))
-        if rows >= m:
-            return self._rows(a, b[None] - a[:, None], b, sb)
-        out = np.empty((m, p))
-        for s in range(0, m, rows):
-            aa = a[s:s + rows]
-            out[s:s + rows] = self._rows(aa, b[None] - aa[:, None], b, sb)
-        return out
+        b = np.ascontiguousarray(b)
+        return self._rows(np.ascontiguousarray(a), b, self._sides(b))
 
     def _loss_pairs(self, a: np.ndarray, b: np.ndarray, sa: np.ndarray | None = None,
                     sb: np.ndarray | None = None, ia: np.ndarray | None = None,
@@ -276,7 +250,7 @@ class Walls:
 
     def nearest_unchecked(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`distance_to_nearest` of validated points, k >= 1 walls: per point, compiled
-        (radio._kernels.nearest_wall_points), the projection onto each wall clipped to the
+        (radio._wall_kernels.nearest_wall_points), the projection onto each wall clipped to the
         segment, the closest (ties: lower wall index)."""
         return nearest_wall_points(np.ascontiguousarray(p, float), self._cx, self._cy, self._wx,
                                    self._wy, self._ww)
@@ -286,7 +260,7 @@ class Walls:
 
         True iff the distance from the motion segment to every wall is > radius (a disc that
         just touches a wall is not clear). start, end: (n, 2) metres. O(n·k), compiled
-        (radio._kernels.motion_distances).
+        (radio._wall_kernels.motion_distances).
         """
         s, e = _points("start", start), _points("end", end)
         if s.shape != e.shape:
@@ -303,6 +277,19 @@ class Walls:
         valid radius (the agents' move, every step an agent is at a wall, skips the checks)."""
         return motion_distances(s, e, self._cx, self._cy, self._ex, self._ey, self._wx,
                                 self._wy, self._ww) > r
+
+    def stop_moves(self, start: np.ndarray, new: np.ndarray, velocity: np.ndarray,
+                   step: np.ndarray, wall_d: np.ndarray, wall_dir: np.ndarray, radius: float,
+                   dt: float) -> tuple[int, bool]:
+        """Walls stop a step of discs, in place in ``new`` (A, 2) (validated C-contiguous
+        float64 arrays, k >= 1 walls). A disc whose distance to the nearest wall ``wall_d`` is
+        within reach of its step (``step`` > 0, wall_d <= radius + step + 1e-6) and whose
+        swept disc start → new touches a wall slides instead: ``velocity`` less its part toward
+        the wall (unit ``wall_dir``), 1 mm off it, if that move is clear; else it stays at
+        start. Returns (discs blocked, whether any disc moved at all). O(A·k), compiled."""
+        return stop_at_walls(start, new, velocity, step, wall_d, wall_dir, float(radius),
+                             float(dt), self._cx, self._cy, self._ex, self._ey, self._wx,
+                             self._wy, self._ww)
 
     def buffered(self, radius: Metres):
         """The walls grown by `radius` as one shapely geometry (e.g. to draw collision zones)."""

@@ -46,9 +46,10 @@ def test_the_compile_time_is_logged(tmp_path, monkeypatch, caplog) -> None:
 #: their own dispatchers record no signature.
 _INSIDE_KERNELS = {
     "desim.net.kernels._hop", "desim.net.kernels._route", "desim.sensing.kernels._assumed",
-    "desim.sensing.pattern_kernels.pattern_network", "radio._kernels._point_segment_sq",
+    "desim.sensing.pattern_kernels.pattern_network", "radio._wall_kernels._point_segment_sq",
     "behaviours._kernels.mb3_avoid", "behaviours._kernels._ward", "rhgn._kernels._compare",
     "rhgn._kernels._search", "rhgn._kernels._find_flat", "radio._kernels._weaker",
+    "radio._wall_kernels._motion_distance",
 }
 #: `Observation.next_hops` is API for behaviours written by users; no shipped run calls it.
 _NOT_ON_A_RUN = {"desim.net.kernels.next_hops"}

@@ -215,7 +215,7 @@ def _motion_distance_reference(w: Walls, s: np.ndarray, e: np.ndarray) -> np.nda
 def test_compiled_motion_distance_is_bit_identical_to_the_array_form():
     """The compiled motion test returns exactly the numpy distances, on random floats and on an
     integer grid full of touches and collinear cases, and motion_clear is `distance > r`."""
-    from radio._kernels import motion_distances
+    from radio._wall_kernels import motion_distances
 
     rng = np.random.default_rng(7)
     for grid in (False, True):

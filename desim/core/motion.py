@@ -17,8 +17,8 @@ __all__ = ["move_agents", "move_nodes"]
 
 def move_agents(sim: Simulation) -> None:
     """Clip each commanded velocity to max speed, step, stay in the arena and stop at walls
-    (`desim.core.kernels.move_agents`); the rare agents near a wall take the exact swept-disc
-    test on arrays."""
+    (`desim.core.kernels.move_agents`); agents within reach of a wall take the exact swept-disc
+    test and slide along it (`radio.Walls.stop_moves`, compiled)."""
     A = sim.A
     w, h = sim.arena
     r = sim.radius
@@ -29,26 +29,14 @@ def move_agents(sim: Simulation) -> None:
         np.ascontiguousarray(sim.velocity, float), np.ascontiguousarray(pos),
         sim.max_speed, sim.dt, r, w, h)
     sim.velocity = v                  # as commanded after the speed limit and dead band
-    # Only agents whose LIDAR wall distance (sensed this step from the same positions) is
-    # within reach of this move need the exact swept-disc test; most steps none do.
     if sim.has_walls:
-        near = (step_len > 0) & (sim._wall_d <= r + step_len + 1e-6)
-        if near.any():
-            idx = np.flatnonzero(near)
-            ok = sim.walls.motion_clear_unchecked(pos[idx], new[idx], r)
-            blocked = idx[~ok]
-            if len(blocked):
-                # Slide along the wall: drop the velocity component toward the closest wall.
-                nrm = sim._wall_dir[blocked]
-                vb = v[blocked]
-                into = np.sum(vb * nrm, axis=1, keepdims=True)
-                vt = vb - np.maximum(into, 0.0) * nrm
-                # ... and step 1 mm off it, so a slide at exactly the collision radius is
-                # not refused by the strict clearance test.
-                alt = pos[blocked] + vt * sim.dt - 1e-3 * nrm
-                ok2 = sim.walls.motion_clear_unchecked(pos[blocked], np.ascontiguousarray(alt), r)
-                new[blocked] = np.where(ok2[:, None], alt, pos[blocked])
-                moved = bool((new != pos).any())
+        # Only agents whose LIDAR wall distance (sensed this step from the same positions) is
+        # within reach of this move take the exact swept-disc test; a blocked one slides along
+        # the wall (the velocity less its part toward the closest wall, 1 mm off it) or stays.
+        blocked, moved_after = sim.walls.stop_moves(pos, new, v, step_len, sim._wall_d,
+                                                    sim._wall_dir, r, sim.dt)
+        if blocked:
+            moved = moved_after
     if moved:
         sim.positions[:A] = new
         sim._pos_version += 1
