@@ -14,7 +14,8 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["motion_distances", "nearest_wall_points", "stop_at_walls", "wall_loss_rows"]
+__all__ = ["motion_distances", "nearest_wall_points", "pair_geometry", "stop_at_walls",
+           "wall_loss_rows"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -184,3 +185,37 @@ def wall_loss_rows(a, b, sb, a_in_b, cx, cy, ex, ey, wx, wy, att):
                 acc += att[w]
             out[i, j] = acc
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def pair_geometry(P, i, j, S, cx, cy, ex, ey, att):
+    """Distance (m,) |P[i[e]] − P[j[e]]| (hypot, as np.hypot) and summed wall loss (m,) in dB
+    of each link P[i[e]]→P[j[e]], walls in index order; ``S`` (n, k): every point's orientation
+    against every wall's line (radio.walls.Walls._sides). The sparse channel's per-pair update
+    without gathering the ends (radio.walls.Walls._loss_pairs, link by link)."""
+    m, k = i.shape[0], cx.shape[0]
+    d = np.empty(m)
+    loss = np.zeros(m)
+    for e in range(m):
+        a, b = i[e], j[e]
+        ax, ay, bx, by = P[a, 0], P[a, 1], P[b, 0], P[b, 1]
+        d[e] = math.hypot(ax - bx, ay - by)
+        rx, ry = bx - ax, by - ay
+        acc = 0.0
+        for w in range(k):
+            s1, s2 = S[a, w], S[b, w]
+            if s1 * s2 > 0:
+                continue                      # both ends strictly on one side
+            o1 = rx * (cy[w] - ay) - ry * (cx[w] - ax)
+            o2 = rx * (ey[w] - ay) - ry * (ex[w] - ax)
+            if o1 * o2 > 0:
+                continue
+            if o1 == 0 and o2 == 0 and s1 == 0 and s2 == 0:
+                if not (max(min(ax, bx), min(cx[w], ex[w]))
+                        <= min(max(ax, bx), max(cx[w], ex[w]))
+                        and max(min(ay, by), min(cy[w], ey[w]))
+                        <= min(max(ay, by), max(cy[w], ey[w]))):
+                    continue
+            acc += att[w]
+        loss[e] = acc
+    return d, loss

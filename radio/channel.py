@@ -16,6 +16,7 @@ from radio._kernels import (
     sort_pairs,
     within_reach,
 )
+from radio._wall_kernels import pair_geometry
 from radio.jammers import Jammers
 from radio.linkgraph import PairBudget
 from radio.propagation import Db, Dbm, LogDistance, Metres, PathLoss, Shadowing, finite
@@ -25,6 +26,7 @@ from radio.walls import Walls
 __all__ = ["BROADCAST", "Channel"]
 
 _NO_LOSS = np.zeros((0, 0))  # no walls: the budget kernel subtracts nothing
+_NO_WALLS = (np.zeros(0),) * 5  # no walls: pair_geometry's wall arrays (cx, cy, ex, ey, att)
 
 
 class Channel:
@@ -218,12 +220,15 @@ class Channel:
             calc[:] = True
         c = np.flatnonzero(calc)
         ic, jc = i[c], j[c]
-        a, b = p[ic], p[jc]
-        v[c] = self.path_loss._rx(self.tx_power_dbm, np.hypot(a[:, 0] - b[:, 0], a[:, 1] - b[:, 1]))
+        # Distances and wall losses of the pairs to recompute in one compiled pass, the ends
+        # read in place (radio._wall_kernels.pair_geometry); sides once per device (n·k).
         if self.walls is not None:
-            # Sides once per device (n·k), gathered per pair: the pair test needs no more.
             self._S = self.walls._sides(p)
-            v[c] -= self.walls._loss_pairs(a, b, self._S, self._S, ic, jc)
+            d, loss = self.walls._pair_geometry(self._pos, ic, jc, self._S)
+            v[c] = self.path_loss._rx(self.tx_power_dbm, d) - loss
+        else:
+            d, _ = pair_geometry(self._pos, ic, jc, np.zeros((n, 0)), *_NO_WALLS)
+            v[c] = self.path_loss._rx(self.tx_power_dbm, d)
         self._pi, self._pj, self._pkey, self._pv = i, j, key, v
         self._recomputed = int(c.size)
         lo, hi = p.min(axis=0), p.max(axis=0)

@@ -9,6 +9,7 @@ from shapely.geometry import LineString, MultiLineString
 from radio._wall_kernels import (
     motion_distances,
     nearest_wall_points,
+    pair_geometry,
     stop_at_walls,
     wall_loss_rows,
 )
@@ -156,6 +157,13 @@ class Walls:
         """
         return wall_loss_rows(a, b, sb, _NO_INDEX if a_in_b is None else a_in_b, self._cx,
                               self._cy, self._ex, self._ey, self._wx, self._wy, self._att)
+
+    def _pair_geometry(self, p: np.ndarray, i: np.ndarray, j: np.ndarray,
+                       sides: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(distance (m,), wall loss (m,) dB) of the links p[i[e]]→p[j[e]] (validated
+        C-contiguous points, int64 indices), ``sides`` = `_sides(p)`; compiled, the ends read
+        in place (radio._wall_kernels.pair_geometry)."""
+        return pair_geometry(p, i, j, sides, self._cx, self._cy, self._ex, self._ey, self._att)
 
     def _loss_block(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(m, p) summed wall loss in dB between validated point sets; O(m·p·k) compiled, no
