@@ -236,3 +236,57 @@ def test_compiled_motion_distance_is_bit_identical_to_the_array_form():
             for r in (0.0, 0.2, 1.0):
                 assert np.array_equal(w.motion_clear(s, e, r), ref > r)
                 assert np.array_equal(w.motion_clear_unchecked(s, e, r), ref > r)
+
+
+def _stop_reference(w, pos, new, v, step, wd, wdir, r, dt):
+    """The agents' stop and slide at walls as numpy arrays (the form `Walls.stop_moves`
+    compiles): swept-disc test of the agents within reach, slide of the blocked ones."""
+    new = new.copy()
+    near = (step > 0) & (wd <= r + step + 1e-6)
+    if not near.any():
+        return new, 0
+    idx = np.flatnonzero(near)
+    blocked = idx[~w.motion_clear(pos[idx], new[idx], r)]
+    if len(blocked):
+        nrm, vb = wdir[blocked], v[blocked]
+        into = np.sum(vb * nrm, axis=1, keepdims=True)
+        alt = pos[blocked] + (vb - np.maximum(into, 0.0) * nrm) * dt - 1e-3 * nrm
+        ok2 = w.motion_clear(pos[blocked], alt, r)
+        new[blocked] = np.where(ok2[:, None], alt, pos[blocked])
+    return new, len(blocked)
+
+
+def test_stop_moves_equals_the_array_form_and_never_ends_in_a_wall():
+    """The compiled stop and slide gives the array form's positions to the last bit, blocks
+    some moves (agents driven at walls), and no disc it lets move ends within its radius of a
+    wall it was clear of."""
+    rng = np.random.default_rng(11)
+    r, dt, total_blocked, slid = 0.2, 0.1, 0, 0
+    for _ in range(80):
+        k = int(rng.integers(1, 5))
+        seg = rng.uniform(0, 10, size=(k, 2, 2))
+        w = Walls(seg, np.full(k, 5.0))
+        # Agents near a wall point, commanded toward or along it.
+        t = rng.uniform(0, 1, 12)[:, None]
+        which = rng.integers(0, k, 12)
+        on = seg[which, 0] + t * (seg[which, 1] - seg[which, 0])
+        pos = np.ascontiguousarray(on + rng.normal(0, 0.4, (12, 2)))
+        wd, wdir = w.distance_to_nearest(pos)
+        keep = wd > r
+        pos, wd, wdir = pos[keep], wd[keep], np.ascontiguousarray(wdir[keep])
+        v = np.ascontiguousarray(wdir * rng.uniform(0, 3, (len(pos), 1))
+                                 + rng.normal(0, 1, (len(pos), 2)))
+        new = np.ascontiguousarray(pos + v * dt)
+        step = np.hypot(*(new - pos).T)
+        ref, n_ref = _stop_reference(w, pos, new, v, step, wd, wdir, r, dt)
+        got = new.copy()
+        blocked, moved = w.stop_moves(pos, got, v, step, wd, wdir, r, dt)
+        assert blocked == n_ref
+        assert np.array_equal(got, ref)
+        if blocked:
+            assert moved == bool((got != pos).any())
+        total_blocked += blocked
+        went = (got != pos).any(axis=1) & (got != new).any(axis=1)
+        slid += int(went.sum())
+        assert w.motion_clear(pos[went], got[went], r).all()
+    assert total_blocked > 20 and slid > 5
