@@ -149,3 +149,48 @@ def test_destinations_are_served_in_turn():
     assert obs.greedy_forward(np.array([0]))[1][0] == 1          # node 2's turn
     last[0, 0] = 8
     assert obs.greedy_forward(np.array([0]))[1][0] == 0
+
+
+class _Always(dict):
+    """A forwarding memory that always says the last step needed the hop table."""
+
+    def get(self, key, default=None):
+        return True
+
+    def __setitem__(self, key, value):
+        self.seen = getattr(self, "seen", []) + [value]
+
+
+def _run(scenario: str, controller: str, steps: int, memory):
+    from desim.core.simulation import Simulation
+    from desim.scenario.loading import load_scenario
+    from desim.scenario.shipped import resolve
+
+    sim = Simulation(load_scenario(resolve(scenario, ("designed",))), controller, 3,
+                     steps=steps, early_stop=False)
+    if memory != "default":
+        sim.sensing._forwarding = memory
+    sim.run()
+    t = sim.traffic
+    return sim, (sim.positions.copy(), t.delivered_data, [list(q) for q in t.queues],
+                 t.recover.copy())
+
+
+def test_going_straight_to_the_hop_table_changes_no_hop():
+    """The search with the hop table gives the search without it wherever that one found a
+    greedy hop for every packet, so whether a step starts with the table (the memory across
+    steps) changes nothing: a whole Env 1.2 run (a wall: recovery around its end) and an
+    Env 1.3 run are the same with the memory, without it, and with the table every step."""
+    sim_agents, seen = 8, []
+    for scenario in ("env-1.2", "env-1.3"):
+        runs = {m: _run(scenario, "mb1", 1500, memory)
+                for m, memory in (("default", "default"), ("none", None), ("always", _Always()))}
+        ref = runs["default"][1]
+        assert sum(len(q) for q in ref[2][:sim_agents]) > 20     # packets were forwarded
+        for name in ("none", "always"):
+            got = runs[name][1]
+            assert np.array_equal(got[0], ref[0]) and got[1] == ref[1] and got[2] == ref[2]
+            assert np.array_equal(got[3], ref[3])
+        seen += runs["always"][0].sensing._forwarding.seen
+    # The kernel reports both: steps that needed the table and steps that did not.
+    assert any(seen) and not all(seen)

@@ -111,13 +111,16 @@ def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, grad
     by the gradient, and stays in recovery (``recover[pk]``, the holder's distance to the
     destination when it began; inf: greedy) until it is held closer than that. With
     ``fallback`` off (``hops`` empty) an agent with a packet that would need the gradient gets
-    target -2: the caller then calls again with the table."""
+    target -2: the caller then calls again with the table. The third value says whether some
+    packet needed the table (in recovery, or no greedy hop): with ``fallback`` off, whether some
+    target is -2; with it on, whether the search without the table would have given one."""
     k = agents.shape[0]
     A = nbr.shape[0]
     target = np.full(k, -1, np.int64)
     packet = np.full(k, -1, np.int64)
     width = queued.shape[1]
     tried = np.empty(width + 1, np.int64)
+    needed = False
     for i in range(k):
         a = agents[i]
         h = heads[a]
@@ -142,10 +145,13 @@ def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, grad
                 continue
             tried[n_tried] = d
             n_tried += 1
+            before = recover[pk]
             t = _route(a, pk, pdest, nbr, P, known, room, hops, gradient, recover, fallback)
             if t == -2:
                 need = True
                 break
+            if fallback and not gradient and (before < np.inf or t < 0 or recover[pk] < np.inf):
+                needed = True
             if t >= 0:
                 ls = last[a, d - A]
                 if best_t < 0 or ls < best_last:
@@ -155,10 +161,11 @@ def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, grad
         if need:
             target[i] = -2
             packet[i] = h
+            needed = True
         elif best_t >= 0:
             target[i] = best_t
             packet[i] = best_p
-    return target, packet
+    return target, packet, needed
 
 
 @_jit

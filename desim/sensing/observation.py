@@ -63,6 +63,9 @@ class Observation:
     hops: Callable[[], np.ndarray] | None = None     # the kernel's hop matrix, built on first call
     undecoded_dbm: np.ndarray | None = None          # (A,) dBm heard last step and not decoded
     loud_dir: np.ndarray | None = None               # (A, 2) toward the loudest undecoded sender
+    # Forwarding's memory across steps, kept by `Sensing` (whether the last step's greedy search
+    # needed the hop table); None for an observation built by hand.
+    forwarding: dict | None = None
     _cache: dict = field(default_factory=dict, repr=False)   # arrays derived once per step
 
     @property
@@ -170,14 +173,27 @@ class Observation:
                 np.ascontiguousarray(self.head, np.int64), queued,
                 np.ascontiguousarray(self.packet_dest, np.int64))
         if rule == "gradient":
-            return net_kernels.greedy_forward(*call, *self._hop_args(rule), recover, True, last)
+            return net_kernels.greedy_forward(*call, *self._hop_args(rule), recover, True,
+                                              last)[:2]
         # Greedy first without the hop table; only when some packet has no greedy hop (or is
         # in recovery) is the table built (cached while nothing moves) and the search redone.
-        target, packet = net_kernels.greedy_forward(*call, *self._hop_args(rule), recover, False,
-                                                 last)
-        if (target == -2).any():
-            target, packet = net_kernels.greedy_forward(*call, *self._hop_args("recovery"),
-                                                     recover, True, last)
+        # The search with the table gives the same hops as the one without wherever that one
+        # found a greedy hop for every packet (the table is read only where it found none), so
+        # after a step that needed the table the next one goes straight to it, and learns from
+        # the kernel whether it still does (``forwarding``: kept across steps by `Sensing`).
+        memory = self.forwarding
+        if memory is not None and memory.get("hops"):
+            target, packet, needed = net_kernels.greedy_forward(
+                *call, *self._hop_args("recovery"), recover, True, last)
+            memory["hops"] = needed
+            return target, packet
+        target, packet, needed = net_kernels.greedy_forward(*call, *self._hop_args(rule), recover,
+                                                         False, last)
+        if needed:
+            target, packet, _ = net_kernels.greedy_forward(*call, *self._hop_args("recovery"),
+                                                        recover, True, last)
+        if memory is not None:
+            memory["hops"] = needed
         return target, packet
 
     def recovery(self) -> np.ndarray:
@@ -229,6 +245,7 @@ class Sensing:
         self.set_default_pairs(default_pairs)
         self._nbr: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None   # see `neighbours`
         self._nbr_links: tuple[np.ndarray, np.ndarray] | None = None
+        self._forwarding: dict = {}        # Observation.forwarding, across this run's steps
 
     def set_default_pairs(self, pairs: list[tuple[int, int]]) -> None:
         """New stage: agent ``i``'s home pair is ``pairs[i mod len(pairs)]`` (origin,
@@ -299,6 +316,6 @@ class Sensing:
             sink_pos=sink_pos, source_pos=source_pos,
             packet_dest=packet_dest, known_pos=self.known_pos, queues=queues,
             room_for=room_for, room_table=room_table, queued=queued,
-            noise_limit_dbm=self.noise_limit_dbm,
+            noise_limit_dbm=self.noise_limit_dbm, forwarding=self._forwarding,
         )
         return obs
