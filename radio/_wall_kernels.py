@@ -142,6 +142,31 @@ def stop_at_walls(P, new, v, step, wall_d, wall_dir, r, dt, cx, cy, ex, ey, wx, 
     return blocked, moved
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _link_loss(ax, ay, bx, by, SA, ia, SB, ib, cx, cy, ex, ey, att):
+    """Summed loss in dB of the walls the closed link a→b crosses, walls in index order;
+    SA[ia, w], SB[ib, w]: the ends' orientations against wall w's line (radio.walls.Walls
+    ._sides). Both orientation products <= 0; where all four orientations are exactly 0
+    (collinear) the bounding boxes decide (radio.walls._segments_cross, element by element)."""
+    rx, ry = bx - ax, by - ay
+    acc = 0.0
+    for w in range(cx.shape[0]):
+        s1, s2 = SA[ia, w], SB[ib, w]
+        if s1 * s2 > 0:
+            continue                      # both ends strictly on one side
+        o1 = rx * (cy[w] - ay) - ry * (cx[w] - ax)
+        o2 = rx * (ey[w] - ay) - ry * (ex[w] - ax)
+        if o1 * o2 > 0:
+            continue
+        if o1 == 0 and o2 == 0 and s1 == 0 and s2 == 0:
+            if not (max(min(ax, bx), min(cx[w], ex[w])) <= min(max(ax, bx), max(cx[w], ex[w]))
+                    and max(min(ay, by), min(cy[w], ey[w]))
+                    <= min(max(ay, by), max(cy[w], ey[w]))):
+                continue
+        acc += att[w]
+    return acc
+
+
 @numba.njit(cache=True, nogil=True)
 def wall_loss_rows(a, b, sb, a_in_b, cx, cy, ex, ey, wx, wy, att):
     """(q, p) summed wall loss in dB of the links a[i]→b[j], walls in index order.
@@ -149,9 +174,7 @@ def wall_loss_rows(a, b, sb, a_in_b, cx, cy, ex, ey, wx, wy, att):
     ``sb`` (p, k): each point b's orientation against each wall's line (radio.walls.Walls
     ._sides), kept by the caller; when the points a are b[a_in_b] (moved devices, ``a_in_b``
     (q,), else empty) their new sides are written into sb first. A link crosses a wall when the
-    closed segments share a point: both orientation products <= 0; where an orientation is
-    exactly 0 and all four are (collinear), the bounding boxes decide (radio.walls
-    ._segments_cross, element by element)."""
+    closed segments share a point (`_link_loss`)."""
     q, p, k = a.shape[0], b.shape[0], cx.shape[0]
     sa = np.empty((q, k))
     for i in range(q):
@@ -165,25 +188,7 @@ def wall_loss_rows(a, b, sb, a_in_b, cx, cy, ex, ey, wx, wy, att):
     for i in range(q):
         ax, ay = a[i, 0], a[i, 1]
         for j in range(p):
-            bx, by = b[j, 0], b[j, 1]
-            rx, ry = bx - ax, by - ay
-            acc = 0.0
-            for w in range(k):
-                s1, s2 = sa[i, w], sb[j, w]
-                if s1 * s2 > 0:
-                    continue                      # both ends strictly on one side
-                o1 = rx * (cy[w] - ay) - ry * (cx[w] - ax)
-                o2 = rx * (ey[w] - ay) - ry * (ex[w] - ax)
-                if o1 * o2 > 0:
-                    continue
-                if o1 == 0 and o2 == 0 and s1 == 0 and s2 == 0:
-                    if not (max(min(ax, bx), min(cx[w], ex[w]))
-                            <= min(max(ax, bx), max(cx[w], ex[w]))
-                            and max(min(ay, by), min(cy[w], ey[w]))
-                            <= min(max(ay, by), max(cy[w], ey[w]))):
-                        continue
-                acc += att[w]
-            out[i, j] = acc
+            out[i, j] = _link_loss(ax, ay, b[j, 0], b[j, 1], sa, i, sb, j, cx, cy, ex, ey, att)
     return out
 
 
@@ -193,29 +198,12 @@ def pair_geometry(P, i, j, S, cx, cy, ex, ey, att):
     of each link P[i[e]]→P[j[e]], walls in index order; ``S`` (n, k): every point's orientation
     against every wall's line (radio.walls.Walls._sides). The sparse channel's per-pair update
     without gathering the ends (radio.walls.Walls._loss_pairs, link by link)."""
-    m, k = i.shape[0], cx.shape[0]
+    m = i.shape[0]
     d = np.empty(m)
     loss = np.zeros(m)
     for e in range(m):
         a, b = i[e], j[e]
         ax, ay, bx, by = P[a, 0], P[a, 1], P[b, 0], P[b, 1]
         d[e] = math.hypot(ax - bx, ay - by)
-        rx, ry = bx - ax, by - ay
-        acc = 0.0
-        for w in range(k):
-            s1, s2 = S[a, w], S[b, w]
-            if s1 * s2 > 0:
-                continue                      # both ends strictly on one side
-            o1 = rx * (cy[w] - ay) - ry * (cx[w] - ax)
-            o2 = rx * (ey[w] - ay) - ry * (ex[w] - ax)
-            if o1 * o2 > 0:
-                continue
-            if o1 == 0 and o2 == 0 and s1 == 0 and s2 == 0:
-                if not (max(min(ax, bx), min(cx[w], ex[w]))
-                        <= min(max(ax, bx), max(cx[w], ex[w]))
-                        and max(min(ay, by), min(cy[w], ey[w]))
-                        <= min(max(ay, by), max(cy[w], ey[w]))):
-                    continue
-            acc += att[w]
-        loss[e] = acc
+        loss[e] = _link_loss(ax, ay, bx, by, S, a, S, b, cx, cy, ex, ey, att)
     return d, loss
