@@ -24,7 +24,7 @@ WARM_UP = (("env-2.3", "mb1"), ("env-2.3", "mb2"), ("env-2.3", "mb3"), ("env-1.2
            ("env-3.2", "rhgn"))
 WARM_UP_STEPS = 60
 #: Seconds the first compile took on a 2-core machine (docs/performance.md).
-COMPILE_SECONDS = 30
+COMPILE_SECONDS = 40
 
 
 def compiled_stamp() -> Path | None:
