@@ -91,10 +91,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     try:
         report = run_specs(specs, out, workers=args.workers, client=client, progress=_show_progress(args),
                            options=options, desc=study.study, study=study.study, add=args.add,
-                           stale=args.stale)
+                           stale=args.stale, exit_on_interrupt=True)
     except SweepInterrupted as exc:
         report, interrupted = exc.report, True
         terminated = isinstance(exc.__cause__, _Terminated)
+        _hold_signals()
     finally:
         if client is not None:
             client.close()
@@ -116,6 +117,19 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if interrupted:
         return 143 if terminated else 130
     return 0 if report.ok else 1
+
+
+def _hold_signals() -> None:
+    """An interrupted sweep's command exits next: later SIGINT and SIGTERM must not land in its
+    report or its exit. The sweep left them swallowed by a Python handler
+    (``exit_on_interrupt``), but the interpreter's finalisation resets every Python-level
+    handler to the default, and a second Ctrl-C arriving then kills the process (status −2).
+    Ignored at the OS level (SIG_IGN, which finalisation leaves alone) they die with the
+    process, which exits with the first signal's status."""
+    import signal
+
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.SIG_IGN)
 
 
 def _add_calibrate(p: argparse.ArgumentParser) -> None:

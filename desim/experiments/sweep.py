@@ -183,6 +183,7 @@ def run_specs(
     study: str | None = None,
     add: bool = False,
     stale: StalePolicy = "refuse",
+    exit_on_interrupt: bool = False,
 ) -> SweepReport:
     """Run every spec not already complete in ``<out>/runs/`` and rebuild the summary table.
 
@@ -211,7 +212,9 @@ def run_specs(
     Raises DesimError for bad arguments, inputs a run's controller would fail on (a missing rhgn
     model or a bad behaviour map, `check_run_inputs`), a directory another sweep holds, another
     study or stale runs; SweepInterrupted (a KeyboardInterrupt) on Ctrl-C or SIGTERM, after stopping the
-    workers and rebuilding the summary (further signals are ignored until it is rebuilt).
+    workers and rebuilding the summary (further signals are ignored until it is rebuilt, then
+    the caller's handlers are back; with ``exit_on_interrupt``, for a command that exits after
+    an interrupted sweep, they stay ignored, so a second Ctrl-C cannot land in its exit).
     Cost in the parent: O(runs) small records; traces never leave the workers.
     """
     from desim.core.runner import version
@@ -300,7 +303,7 @@ def run_specs(
                     remove_stale(out)
                 table = rebuild_summary(out)
             finally:
-                if previous is not None:
+                if previous is not None and not (interrupted and exit_on_interrupt):
                     _restore_signals(previous)
     report = SweepReport(out, len(tasks), tuple(state.done), dict(state.failed), tuple(state.skipped),
                          tuple(state.lost), time.perf_counter() - t0, table, interrupted, damaged)
