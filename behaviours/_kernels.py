@@ -138,47 +138,51 @@ def mb3_step(v, agents, undecoded, streak, jam_dir, loud_dir, last_detect, avoid
 
 
 @_jit
-def _ward(P, nbr_a, nd_a, a, ax, ay, anchor_dev, A, all_sink, all_source):
-    """Agent a's closest neighbour closer than a to the anchor (ax, ay), or -1: swarm
-    neighbours that serve a's node pair (either orientation: the same chain) and the anchor
-    device itself (spacing_velocity)."""
-    n = P.shape[0]
+def _ward(P, idx, ndist, lo, hi, a, ax, ay, anchor_dev, A, all_sink, all_source):
+    """Agent a's closest neighbour closer than a to the anchor (ax, ay), or -1: among its
+    neighbours idx[lo:hi] (ascending, distances ndist[lo:hi]), the swarm neighbours that serve
+    a's node pair (either orientation: the same chain) and the anchor device itself
+    (spacing_velocity)."""
     mine = math.hypot(P[a, 0] - ax, P[a, 1] - ay)
     best = -1
     bv = np.inf
-    for j in range(n):
-        if nbr_a[j] and (j < A or j == anchor_dev) and nd_a[j] < bv:
+    for k in range(lo, hi):
+        j = idx[k]
+        if (j < A or j == anchor_dev) and ndist[k] < bv:
             if j < A and not (
                     (all_sink[j] == all_sink[a] and all_source[j] == all_source[a])
                     or (all_sink[j] == all_source[a] and all_source[j] == all_sink[a])):
                 continue
             if math.hypot(P[j, 0] - ax, P[j, 1] - ay) < mine:
                 best = j
-                bv = nd_a[j]
+                bv = ndist[k]
     return best
 
 
 @_jit
-def spacing_targets(P, nbr, nbr_dist, agents, sink_pos, src_pos, all_sink, all_source, A,
+def spacing_targets(P, ptr, idx, ndist, agents, sink_pos, src_pos, all_sink, all_source, A,
                     max_speed, dt, separation):
     """MB-1's chain rule for `agents`: velocity (k, 2) toward the midpoint of the source-ward and
     sink-ward neighbours (else the sink, else the source) at up to max_speed without overshoot,
     the wards taken among the agents serving the same pair (``all_sink``, ``all_source``: the
     served pair of every agent, by agent index; ``sink_pos``, ``src_pos``: its ends' assumed
-    positions, by row of ``agents``), (k,) "linked both ways", and whether any agent is within ``separation`` of a swarm
-    neighbour (the separation push is then the caller's, behaviours.spacing)."""
+    positions, by row of ``agents``), (k,) "linked both ways", and whether any agent is within
+    ``separation`` of a swarm neighbour (the separation push is then the caller's,
+    behaviours.spacing). Neighbours as lists (ptr, idx, ndist:
+    `desim.sensing.observation.Observation.neighbour_lists`), so the cost is O(links)."""
     k = agents.shape[0]
     v = np.zeros((k, 2))
     both = np.zeros(k, np.bool_)
     close = False
     for i in range(k):
         a = agents[i]
-        for j in range(A):
-            if nbr_dist[a, j] < separation:
+        lo, hi = ptr[a], ptr[a + 1]
+        for e in range(lo, hi):
+            if idx[e] < A and ndist[e] < separation:
                 close = True
-        sw = _ward(P, nbr[a], nbr_dist[a], a, sink_pos[i, 0], sink_pos[i, 1], all_sink[a], A,
+        sw = _ward(P, idx, ndist, lo, hi, a, sink_pos[i, 0], sink_pos[i, 1], all_sink[a], A,
                    all_sink, all_source)
-        rw = _ward(P, nbr[a], nbr_dist[a], a, src_pos[i, 0], src_pos[i, 1], all_source[a], A,
+        rw = _ward(P, idx, ndist, lo, hi, a, src_pos[i, 0], src_pos[i, 1], all_source[a], A,
                    all_sink, all_source)
         if sw >= 0 and rw >= 0:
             both[i] = True
@@ -200,20 +204,21 @@ def spacing_targets(P, nbr, nbr_dist, agents, sink_pos, src_pos, all_sink, all_s
 
 
 @_jit
-def separation(v, pos, nbr_dist, agents, A, separation_m, max_speed):
+def separation(v, pos, ptr, idx, ndist, agents, A, separation_m, max_speed):
     """MB-1's separation push added to the spacing velocity v (k, 2): for each agent, the sum
     over swarm neighbours closer than ``separation_m``, in neighbour order, of its offset from
-    them weighted by (1 − d / separation) / max(d, 1e-6). Only the close pairs are visited
-    (the array form summed zeros for all the others), so the cost follows the close pairs."""
+    them weighted by (1 − d / separation) / max(d, 1e-6). Only the neighbour lists are visited
+    (ptr, idx, ndist, as `spacing_targets`), so the cost follows the links."""
     k = agents.shape[0]
     out = v.copy()
     for i in range(k):
         a = agents[i]
         sx = 0.0
         sy = 0.0
-        for j in range(A):
-            d = nbr_dist[a, j]
-            if d < separation_m:
+        for e in range(ptr[a], ptr[a + 1]):
+            j = idx[e]
+            d = ndist[e]
+            if j < A and d < separation_m:
                 w = (1.0 - d / separation_m) / max(d, 1e-6)
                 sx += (pos[a, 0] - pos[j, 0]) * w
                 sy += (pos[a, 1] - pos[j, 1]) * w

@@ -45,7 +45,8 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
     candidates are the swarm neighbours that serve the same pair of nodes (either way round:
     one chain per pair, so chains to different nodes do not pull each other off course) plus
     that node itself when it is a neighbour. Agents within
-    ``separation_m`` of each other are pushed apart. Cost O(k·n).
+    ``separation_m`` of each other are pushed apart. Cost O(links of the k agents), over the
+    observation's neighbour lists (`Observation.neighbour_lists`).
 
     ``linked``: a list that, when given, receives the (k,) bool "has both a source-ward and a
     sink-ward neighbour" (MB-2 needs it; passing it back saves a second neighbour search).
@@ -54,9 +55,10 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
     agents = np.ascontiguousarray(agents, np.int64)
     pos = obs.positions
     A = obs.n_agents
+    ptr, idx, ndist = obs.neighbour_lists()
+    pos = np.ascontiguousarray(pos, float)
     v, both, near = spacing_targets(
-        np.ascontiguousarray(pos, float), np.ascontiguousarray(obs.nbr, bool),
-        np.ascontiguousarray(obs.nbr_dist, float), agents, obs.sink_pos[agents],
+        pos, ptr, idx, ndist, agents, obs.sink_pos[agents],
         obs.source_pos[agents], np.ascontiguousarray(obs.sink, np.int64),
         np.ascontiguousarray(obs.source, np.int64), A, float(obs.max_speed), float(dt),
         float(params.separation_m))
@@ -65,8 +67,7 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
     # Separation among swarm neighbours (rare: only when some are that close), compiled over
     # the close pairs only (`behaviours._kernels.separation`).
     if near:
-        v = separation(v, np.ascontiguousarray(pos, float),
-                       np.ascontiguousarray(obs.nbr_dist, float), agents, A,
+        v = separation(v, pos, ptr, idx, ndist, agents, A,
                        float(params.separation_m), float(obs.max_speed))
     return v
 

@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 __all__ = ["beacon_rows", "budget_rows", "capture", "find_sorted", "link_changes",
-           "moved_rows", "point_ratios", "row_distances", "rx_from_log", "sort_pairs",
+           "moved_rows", "point_ratios", "pairs_within", "row_distances", "rx_from_log",
            "two_way_metrics", "two_way_metrics_pairs", "within_reach"]
 
 
@@ -241,29 +241,82 @@ def two_way_metrics_pairs(n, i, j, a, b):
 
 
 @numba.njit(cache=True, nogil=True)
-def sort_pairs(pairs, n):
-    """The pairs (e, 2) of devices i < j < n as (i, j) int64 arrays sorted by (i, j): what
-    np.argsort of the keys i·n + j gives (the keys are distinct, so the order is unique), by a
-    counting sort on i and a sort of each i's few j, O(e + n) instead of O(e log e)."""
-    e = pairs.shape[0]
-    start = np.zeros(n + 1, np.int64)
-    for k in range(e):
-        start[pairs[k, 0] + 1] += 1
-    for v in range(n):
-        start[v + 1] += start[v]
-    fill = start.copy()
-    i = np.empty(e, np.int64)
-    j = np.empty(e, np.int64)
-    for k in range(e):
-        a = pairs[k, 0]
-        i[fill[a]] = a
-        j[fill[a]] = pairs[k, 1]
-        fill[a] += 1
-    for v in range(n):
-        lo, hi = start[v], start[v + 1]
-        if hi - lo > 1:
-            j[lo:hi] = np.sort(j[lo:hi])
-    return i, j
+def pairs_within(P, r):
+    """The pairs of points i < j of P (n, 2) with dx² + dy² ≤ r² as (i, j) int64 arrays sorted
+    by (i, j): the pairs of scipy's cKDTree.query_pairs(r) (which tests the same squared
+    distance against r²), in the order np.argsort of the keys i·n + j gives.
+
+    A cell grid (cells at least r wide, so a point's pairs lie in its 3 × 3 block; at most
+    about four cells per point) visited with j ascending, each cell's points in index order
+    with their coordinates beside them: row i receives its j in ascending order, so no sort is
+    needed. One sweep counts each row, the second writes it. O(n + candidate pairs)."""
+    n = P.shape[0]
+    if n < 2:
+        return np.empty(0, np.int64), np.empty(0, np.int64)
+    xmin = xmax = P[0, 0]
+    ymin = ymax = P[0, 1]
+    for a in range(1, n):
+        xmin = min(xmin, P[a, 0])
+        xmax = max(xmax, P[a, 0])
+        ymin = min(ymin, P[a, 1])
+        ymax = max(ymax, P[a, 1])
+    cell = r
+    while ((xmax - xmin) / cell + 1.0) * ((ymax - ymin) / cell + 1.0) > 4.0 * n + 16.0:
+        cell *= 2.0                  # wider cells stay correct: the 3 × 3 block still covers r
+    gx = int((xmax - xmin) / cell) + 1
+    gy = int((ymax - ymin) / cell) + 1
+    cx = np.empty(n, np.int64)
+    cy = np.empty(n, np.int64)
+    start = np.zeros(gx * gy + 1, np.int64)
+    for a in range(n):
+        cx[a] = min(int((P[a, 0] - xmin) / cell), gx - 1)
+        cy[a] = min(int((P[a, 1] - ymin) / cell), gy - 1)
+        start[cx[a] * gy + cy[a] + 1] += 1
+    for c in range(gx * gy):
+        start[c + 1] += start[c]
+    members = np.empty(n, np.int64)
+    mx = np.empty(n)
+    my = np.empty(n)
+    fill = start[:gx * gy].copy()
+    for a in range(n):
+        c = cx[a] * gy + cy[a]
+        f = fill[c]
+        members[f] = a
+        mx[f] = P[a, 0]
+        my[f] = P[a, 1]
+        fill[c] = f + 1
+    r2 = r * r
+    cnt = np.zeros(n + 1, np.int64)
+    out_i = np.empty(0, np.int64)
+    out_j = np.empty(0, np.int64)
+    at = cnt
+    for sweep in range(2):
+        if sweep == 1:
+            for a in range(n):
+                cnt[a + 1] += cnt[a]
+            out_i = np.empty(cnt[n], np.int64)
+            out_j = np.empty(cnt[n], np.int64)
+            at = cnt[:n].copy()
+        for j in range(n):
+            xj, yj = P[j, 0], P[j, 1]
+            for ix in range(max(cx[j] - 1, 0), min(cx[j] + 2, gx)):
+                for iy in range(max(cy[j] - 1, 0), min(cy[j] + 2, gy)):
+                    c = ix * gy + iy
+                    for k in range(start[c], start[c + 1]):
+                        i = members[k]
+                        if i >= j:
+                            break
+                        dx = mx[k] - xj
+                        dy = my[k] - yj
+                        if dx * dx + dy * dy <= r2:
+                            if sweep == 0:
+                                cnt[i + 1] += 1
+                            else:
+                                p = at[i]
+                                out_i[p] = i
+                                out_j[p] = j
+                                at[i] = p + 1
+    return out_i, out_j
 
 
 @numba.njit(cache=True, nogil=True)

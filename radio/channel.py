@@ -12,8 +12,8 @@ from radio._kernels import (
     budget_rows,
     find_sorted,
     moved_rows,
+    pairs_within,
     row_distances,
-    sort_pairs,
     within_reach,
 )
 from radio._wall_kernels import pair_geometry
@@ -87,6 +87,7 @@ class Channel:
         self._n = -1
         self._pos: np.ndarray | None = None
         self._gen = 0  # bumped whenever positions change; a StepChannel is valid for one value
+        self._tree: cKDTree | None = None  # sparse form: built on the first transmission query
         self._recomputed = 0
         self._noise: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._flags: dict[bytes, np.ndarray] = {}  # active-jammer flags as float64, by key
@@ -203,10 +204,10 @@ class Channel:
         """Rebuild the pair list within link range; reuse budgets of pairs with both ends still."""
         n = p.shape[0]
         self._pos = p.copy()
-        self._tree = cKDTree(p)
-        pairs = self._tree.query_pairs(self.link_range_m, output_type="ndarray")
-        # Sorted by key i·n + j (compiled counting sort): old values are found by one merge.
-        i, j = sort_pairs(np.ascontiguousarray(pairs, np.int64), n)
+        self._tree = None                    # built when a transmission's receivers are asked
+        # The pairs in link range, sorted by key i·n + j (a compiled cell-grid search,
+        # `radio._kernels.pairs_within`): old values are found by one merge.
+        i, j = pairs_within(self._pos, float(self.link_range_m))
         key = i * n + j
         calc = moved[i] | moved[j]
         v = np.empty(key.size)
@@ -422,6 +423,8 @@ class Channel:
         if self._dense:
             return self._budget[s] - shadow
         p = self._pos
+        if not self._all_in_range and self._tree is None:
+            self._tree = cKDTree(p)
         idx = np.arange(n) if self._all_in_range else np.asarray(self._tree.query_ball_point(
             p[s], self.interference_range_m, return_sorted=True), dtype=np.intp)
         b = p[idx]

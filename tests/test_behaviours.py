@@ -300,8 +300,10 @@ def test_designed_environment_runs_1000_steps(env, controller):
 
 def test_separation_kernel_equals_the_array_formulation_bit_for_bit():
     """behaviours._kernels.separation against the dense array form it replaced (every agent
-    against every swarm device, zeros summed for the ones not close), on random swarms."""
+    against every swarm device, zeros summed for the ones not close), on random swarms; the
+    kernel visits the neighbour lists (`desim.sensing.kernels.neighbour_lists`)."""
     from behaviours._kernels import separation
+    from desim.sensing.kernels import neighbour_lists
 
     rng = np.random.default_rng(7)
     for _ in range(60):
@@ -319,7 +321,8 @@ def test_separation_kernel_equals_the_array_formulation_bit_for_bit():
             w = np.where(dd < sep, (1.0 - dd / sep) / np.maximum(dd, 1e-6), 0.0)
         diff = pos[agents][:, None, :] - pos[None, :A, :]
         expected = v + 1.3 * np.sum(diff * w[:, :, None], axis=1)
-        assert np.array_equal(separation(v, pos, nbr_dist, agents, A, sep, 1.3), expected)
+        ptr, idx, ndist = neighbour_lists(np.isfinite(nbr_dist), nbr_dist)
+        assert np.array_equal(separation(v, pos, ptr, idx, ndist, agents, A, sep, 1.3), expected)
 
 
 def test_wall_repulsion_kernel_equals_the_array_formulation_bit_for_bit():

@@ -13,7 +13,7 @@ from desim.core.compose import _GATHER_MARGIN, links_bound
 from desim.net import kernels as net_kernels
 from desim.record.linkstats import LinkStats
 from desim.scenario.loading import parse_scenario
-from desim.sensing.observation import Sensing
+from desim.sensing.observation import Deferred, Sensing
 from radio import Channel, Jammers, LogDistance, Shadowing, Walls
 from radio.linkgraph import (
     PairBudget,
@@ -83,18 +83,39 @@ def test_pair_metrics_equal_networkx(seed: int) -> None:
     assert two_way_metrics(rx, -65.0, a, b) == expected
 
 
-def test_sort_pairs_and_find_sorted_equal_numpy() -> None:
-    from radio._kernels import sort_pairs    # the channel's own helper
+def test_pairs_within_equal_the_kd_tree_pairs_in_key_order() -> None:
+    """The channel's grid search gives cKDTree.query_pairs's pairs, sorted as np.argsort of the
+    keys i·n + j: random swarms, lattices with pairs exactly at the range, points stacked on
+    one spot, spreads far wider than the range (coarser cells), and fewer than two points."""
+    from radio._kernels import pairs_within    # the channel's own helper
 
     rng = np.random.default_rng(3)
-    n = 500
-    pts = rng.uniform(0, 100, (n, 2))
-    pairs = cKDTree(pts).query_pairs(12.0, output_type="ndarray")
-    i, j = sort_pairs(np.ascontiguousarray(pairs, np.int64), n)
-    key = pairs[:, 0] * n + pairs[:, 1]
-    order = np.argsort(key)
-    np.testing.assert_array_equal(i, pairs[order, 0])
-    np.testing.assert_array_equal(j, pairs[order, 1])
+    cases = []
+    for trial in range(120):
+        n = int(rng.integers(0, 300))
+        pts = rng.uniform(0, rng.uniform(1, 300), (n, 2))
+        r = float(rng.uniform(0.5, 60))
+        if trial % 4 == 0:                     # lattice: distances exactly r (3-4-5 and axes)
+            pts, r = np.round(pts), float(rng.integers(1, 30))
+        if trial % 7 == 0 and n:
+            pts[: n // 2] = pts[0]
+        cases.append((pts, r))
+    cases.append((np.array([[0.0, 0.0], [1e6, 1e6], [1e6, 1e6 + 0.5]]), 1.0))  # cells capped
+    cases.append((np.zeros((1, 2)), 5.0))
+    found = 0
+    for pts, r in cases:
+        n = len(pts)
+        pairs = cKDTree(pts).query_pairs(r, output_type="ndarray").reshape(-1, 2)
+        order = np.argsort(pairs[:, 0] * n + pairs[:, 1])
+        i, j = pairs_within(np.ascontiguousarray(pts, float), r)
+        np.testing.assert_array_equal(i, pairs[order, 0])
+        np.testing.assert_array_equal(j, pairs[order, 1])
+        found += i.size
+    assert found > 10_000
+
+
+def test_find_sorted_equals_numpy() -> None:
+    rng = np.random.default_rng(3)
     a = np.unique(rng.integers(0, 1000, 300))
     b = np.unique(rng.integers(0, 1000, 300))
     at = find_sorted(a, b)
@@ -121,8 +142,13 @@ def test_neighbour_arrays_rewritten_in_place_equal_fresh_ones() -> None:
         rx = rng.uniform(-65, -30, src.size)
         nbr, nbr_rx, nbr_dist = sensing.neighbours(pos, (src, dst, rx))
         if kept is not None:
-            assert nbr is kept                      # the same arrays, rewritten
+            assert nbr is kept                      # the same array, rewritten
         kept = nbr
+        # rx and distance are deferred: written from the lists on first read
+        assert isinstance(nbr_rx, Deferred) and isinstance(nbr_dist, Deferred)
+        if step % 3 == 2:
+            continue                                # a step whose deferred arrays are never read
+        nbr_rx, nbr_dist = nbr_rx.array(), nbr_dist.array()
         mine = dst < A
         ref = np.zeros((A, n), bool)
         ref[dst[mine], src[mine]] = True
@@ -134,6 +160,12 @@ def test_neighbour_arrays_rewritten_in_place_equal_fresh_ones() -> None:
         np.testing.assert_array_equal(nbr, ref)
         np.testing.assert_array_equal(nbr_rx, ref_rx)
         np.testing.assert_array_equal(nbr_dist, ref_d)
+        # The neighbour lists: each row's neighbours in ascending order, their distances.
+        ptr, idx, dist = sensing._nbr_lists
+        for r in range(A):
+            row = idx[ptr[r]:ptr[r + 1]]
+            np.testing.assert_array_equal(row, np.flatnonzero(ref[r]))
+            np.testing.assert_array_equal(dist[ptr[r]:ptr[r + 1]], ref_d[r, row])
 
 
 def test_link_statistics_from_pairs_equal_those_from_the_matrix() -> None:

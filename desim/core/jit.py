@@ -79,11 +79,13 @@ def _rare_paths() -> None:
     from radio import Jammers, LogDistance, Walls
     from rhgn import RHGN
 
-    # A swarm beyond the channel's dense form: the sparse channel, neighbour arrays, hop
-    # counts and link statistics over link lists.
+    # A swarm beyond the channel's dense form: the sparse channel, neighbour lists and arrays,
+    # hop counts and link statistics over link lists.
     sc = load_scenario(resolve("env-1.2", ("designed",)))
     sc = sc.model_copy(update={"swarm": sc.swarm.model_copy(update={"size": 50})})
-    Simulation(sc, "mb2", 0, steps=5, early_stop=False).run()
+    sim = Simulation(sc, "mb2", 0, steps=5, early_stop=False)
+    sim.run()
+    sim.last_obs.nbr_rx           # the deferred neighbour arrays, which R-HGN's patterns read
     Walls([[[0.0, 0.0], [1.0, 0.0]]], [1.0]).motion_clear([[0.5, 1.0]], [[0.5, 0.9]], 0.2)
     Jammers([[0.0, 0.0]], [0.0], LogDistance()).power_dbm_at([[3.0, 4.0]], [True])
     for mode in ("nearest", "fallback"):

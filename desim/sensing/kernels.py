@@ -14,7 +14,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ['assumed_positions', 'lidar_view', 'neighbour_arrays', 'observe_pairs', 'strongest_direction']
+__all__ = ['assumed_positions', 'lidar_view', 'neighbour_arrays', 'neighbour_lists', 'observe_pairs', 'rewrite_rows', 'strongest_direction']
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -144,30 +144,86 @@ def strongest_direction(pw, jpos, pos):
 
 
 @_jit
-def neighbour_arrays(nbr, nbr_rx, nbr_dist, old_dst, old_src, src, dst, rx, P, A):
+def neighbour_arrays(nbr, old_ptr, old_idx, src, dst, rx, P, A):
     """`desim.sensing.observation.Sensing.neighbours` in place: clear the entries of the last
-    links (old_dst[e], old_src[e]) to (False, -inf, inf), then write the links src[e] → dst[e]
-    received by agents (dst < A) with their rx and |P[src] − P[dst]| (np.hypot's libm hypot).
-    Returns the links written as (dst, src), for the next call's clearing. O(links)."""
-    for e in range(old_dst.shape[0]):
-        r, s = old_dst[e], old_src[e]
-        nbr[r, s] = False
-        nbr_rx[r, s] = -np.inf
-        nbr_dist[r, s] = np.inf
-    m = 0
+    call's lists (row r, senders old_idx[old_ptr[r]:old_ptr[r + 1]]) in the (A, n) bool
+    ``nbr``, then set those of the links src[e] → dst[e] received by agents (dst < A).
+
+    Returns the links as neighbour lists (ptr (A + 1,), idx, rx, dist): row r's senders in
+    ascending order at idx[ptr[r]:ptr[r + 1]], with their rx and |P[src] − P[dst]| (np.hypot's
+    libm hypot). O(links + A)."""
+    for r in range(old_ptr.shape[0] - 1):
+        for k in range(old_ptr[r], old_ptr[r + 1]):
+            nbr[r, old_idx[k]] = False
+    ptr = np.zeros(A + 1, np.int64)
     for e in range(dst.shape[0]):
         if dst[e] < A:
-            m += 1
-    out_dst = np.empty(m, np.int64)
-    out_src = np.empty(m, np.int64)
-    m = 0
+            ptr[dst[e] + 1] += 1
+    for r in range(A):
+        ptr[r + 1] += ptr[r]
+    m = ptr[A]
+    idx = np.empty(m, np.int64)
+    val = np.empty(m)
+    fill = ptr[:A].copy()
     for e in range(dst.shape[0]):
-        r, s = dst[e], src[e]
+        r = dst[e]
         if r < A:
+            k = fill[r]
+            idx[k] = src[e]
+            val[k] = rx[e]
+            fill[r] = k + 1
+    dist = np.empty(m)
+    for r in range(A):
+        lo, hi = ptr[r], ptr[r + 1]
+        ordered = True
+        for k in range(lo + 1, hi):
+            if idx[k - 1] > idx[k]:
+                ordered = False
+                break
+        if not ordered:            # senders in ascending order (the channel's link order is)
+            perm = np.argsort(idx[lo:hi])
+            idx[lo:hi] = idx[lo:hi][perm]
+            val[lo:hi] = val[lo:hi][perm]
+        for k in range(lo, hi):
+            s = idx[k]
+            dist[k] = math.hypot(P[s, 0] - P[r, 0], P[s, 1] - P[r, 1])
             nbr[r, s] = True
-            nbr_rx[r, s] = rx[e]
-            nbr_dist[r, s] = math.hypot(P[s, 0] - P[r, 0], P[s, 1] - P[r, 1])
-            out_dst[m] = r
-            out_src[m] = s
-            m += 1
-    return out_dst, out_src
+    return ptr, idx, val, dist
+
+
+@_jit
+def rewrite_rows(arr, old_ptr, old_idx, ptr, idx, vals, blank):
+    """Rewrite the (A, n) array ``arr`` in place from holding the lists (old_ptr, old_idx)
+    (the other entries ``blank``) to holding ``vals`` at the lists (ptr, idx): the old entries
+    are set to ``blank``, then the new ones written. O(links)."""
+    for r in range(old_ptr.shape[0] - 1):
+        for k in range(old_ptr[r], old_ptr[r + 1]):
+            arr[r, old_idx[k]] = blank
+    for r in range(ptr.shape[0] - 1):
+        for k in range(ptr[r], ptr[r + 1]):
+            arr[r, idx[k]] = vals[k]
+
+
+@_jit
+def neighbour_lists(nbr, nbr_dist):
+    """The neighbour lists (ptr (A + 1,), idx, dist) of dense (A, n) neighbour arrays: row r's
+    neighbours in ascending order with their distances (what `neighbour_arrays` returns for
+    a large swarm), so the behaviours read one form whatever the channel's."""
+    A, n = nbr.shape
+    ptr = np.zeros(A + 1, np.int64)
+    for r in range(A):
+        c = 0
+        for s in range(n):
+            if nbr[r, s]:
+                c += 1
+        ptr[r + 1] = ptr[r] + c
+    idx = np.empty(ptr[A], np.int64)
+    dist = np.empty(ptr[A])
+    for r in range(A):
+        k = ptr[r]
+        for s in range(n):
+            if nbr[r, s]:
+                idx[k] = s
+                dist[k] = nbr_dist[r, s]
+                k += 1
+    return ptr, idx, dist

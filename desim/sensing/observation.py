@@ -66,6 +66,9 @@ class Observation:
     # Forwarding's memory across steps, kept by `Sensing` (whether the last step's greedy search
     # needed the hop table); None for an observation built by hand.
     forwarding: dict | None = None
+    # The neighbours as lists (ptr (A + 1,), idx, dist), when sensing built them with the
+    # arrays (a large swarm); `neighbour_lists` derives them from the arrays otherwise.
+    nbr_lists: tuple | None = None
     _cache: dict = field(default_factory=dict, repr=False)   # arrays derived once per step
 
     @property
@@ -78,6 +81,20 @@ class Observation:
         the kernel while nothing moves. It stands for the hop-count gradient that beacons carry
         (each device advertising its hops to each node), exact in the steady state."""
         return self.hops()
+
+    def neighbour_lists(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The neighbours of every agent as lists: (ptr (A + 1,), idx, dist), agent a's
+        neighbours (devices, ascending) at idx[ptr[a]:ptr[a + 1]] with their distances; the
+        same links as ``nbr`` and ``nbr_dist``. Per-agent rules that visit neighbours cost
+        O(links) this way instead of O(A·n) (`desim.sensing.kernels.neighbour_lists`)."""
+        lists = self.nbr_lists
+        if lists is None:
+            lists = self._cache.get("nbr_lists")
+            if lists is None:
+                lists = sensing_kernels.neighbour_lists(np.ascontiguousarray(self.nbr, bool),
+                                                        np.ascontiguousarray(self.nbr_dist, float))
+                self._cache["nbr_lists"] = lists
+        return lists
 
     # -- forwarding ----------------------------------------------------------------------------
 
@@ -221,6 +238,41 @@ class Observation:
         return pos
 
 
+class Deferred:
+    """An (A, n) neighbour array (``nbr_rx`` or ``nbr_dist``) of one step, written from the
+    step's neighbour lists when an `Observation` field holding it is first read
+    (`Sensing.neighbours`)."""
+
+    __slots__ = ("_sensing", "_kind", "_ptr", "_idx", "_vals")
+
+    def __init__(self, sensing: "Sensing", kind: str, ptr, idx, vals) -> None:
+        self._sensing, self._kind = sensing, kind
+        self._ptr, self._idx, self._vals = ptr, idx, vals
+
+    def array(self) -> np.ndarray:
+        return self._sensing._rows(self._kind, self._ptr, self._idx, self._vals)
+
+
+def _deferred_field(name: str) -> property:
+    key = "_" + name
+
+    def get(self: Observation) -> np.ndarray:
+        value = self.__dict__[key]
+        if isinstance(value, Deferred):
+            value = self.__dict__[key] = value.array()
+        return value
+
+    def put(self: Observation, value) -> None:
+        self.__dict__[key] = value
+
+    return property(get, put, doc=f"(A, n) ``{name}``, written on first read when deferred.")
+
+
+# The dataclass's __init__ assigns through these, so a Deferred is resolved on first read.
+Observation.nbr_dist = _deferred_field("nbr_dist")
+Observation.nbr_rx = _deferred_field("nbr_rx")
+
+
 def _queued_table(queues, n_agents: int, depth: int) -> np.ndarray:
     """(n_agents, depth) int64: each agent's first ``depth`` packets, head first, -1 padded, as
     `Traffic.queued` gives them (for observations built without a Traffic)."""
@@ -243,8 +295,9 @@ class Sensing:
         self.known_pos = np.repeat(node_positions[None, :, :], n_agents, axis=0).astype(float)
         self.n_nodes = n_nodes
         self.set_default_pairs(default_pairs)
-        self._nbr: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None   # see `neighbours`
-        self._nbr_links: tuple[np.ndarray, np.ndarray] | None = None
+        self._nbr: np.ndarray | None = None          # see `neighbours`
+        self._nbr_lists: tuple | None = None
+        self._deferred: dict = {}                    # kind → (kept array, the lists it holds)
         self._forwarding: dict = {}        # Observation.forwarding, across this run's steps
 
     def set_default_pairs(self, pairs: list[tuple[int, int]]) -> None:
@@ -258,31 +311,49 @@ class Sensing:
         self.home_source = self.n_agents + p[idx, 0]
         self.home_sink = self.n_agents + p[idx, 1]
 
-    def neighbours(self, positions: np.ndarray, links) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def neighbours(self, positions: np.ndarray, links) -> tuple:
         """(nbr, nbr_rx, nbr_dist), each (A, n), from the channel's directed beacon links
         (src, dst, rx_dbm). Depends on positions and jammers only, so the kernel reuses it on
         steps where nothing moved.
 
-        The three arrays are kept and rewritten in place by the next call: only the last call's
-        links are cleared (False, -inf, inf) and the new ones written, O(links) instead of
-        three new (A, n) arrays, and one copy of them in memory instead of two while the next
-        step's are built. They are valid until the next call (a caller that keeps a step's
-        neighbours copies them); the kernel calls it only for swarms beyond the channel's
-        dense form (`radio.Channel.beacon_matrix` serves the rest)."""
+        The links become neighbour lists (`Observation.neighbour_lists`) and the bool ``nbr``,
+        which is kept and rewritten in place by the next call: only the last call's links are
+        cleared and the new ones set, O(links). ``nbr_rx`` and ``nbr_dist`` are deferred
+        (`Deferred`): an (A, n) array is written from the lists only when an observation's
+        field is first read (the spacing and forwarding rules read the lists, so a large MB
+        swarm never writes them; R-HGN's patterns do). The arrays are valid until the next
+        call (a caller that keeps a step's neighbours copies them); the kernel calls it only
+        for swarms beyond the channel's dense form (`radio.Channel.beacon_matrix` serves the
+        rest)."""
         A = self.n_agents
         n = positions.shape[0]
         src, dst, rx = links
-        empty = np.empty(0, np.int64)
-        if self._nbr is None or self._nbr[0].shape != (A, n):
-            self._nbr = (np.zeros((A, n), bool), np.full((A, n), -np.inf), np.full((A, n), np.inf))
-            self._nbr_links = (empty, empty)
-        nbr, nbr_rx, nbr_dist = self._nbr
-        # One compiled pass (`desim.sensing.kernels.neighbour_arrays`): clear, then write.
-        self._nbr_links = sensing_kernels.neighbour_arrays(
-            nbr, nbr_rx, nbr_dist, *self._nbr_links, np.ascontiguousarray(src, np.int64),
+        if self._nbr is None or self._nbr.shape != (A, n):
+            self._nbr = np.zeros((A, n), bool)
+            self._nbr_lists = (np.zeros(1, np.int64), np.empty(0, np.int64))
+            self._deferred = {}
+        # One compiled pass (`desim.sensing.kernels.neighbour_arrays`): clear the last lists'
+        # entries of nbr, set the new ones, and return the new lists with their rx and distance.
+        ptr, idx, rxv, dist = sensing_kernels.neighbour_arrays(
+            self._nbr, *self._nbr_lists[:2], np.ascontiguousarray(src, np.int64),
             np.ascontiguousarray(dst, np.int64), np.ascontiguousarray(rx, float),
             np.ascontiguousarray(positions, float), A)
-        return nbr, nbr_rx, nbr_dist
+        self._nbr_lists = (ptr, idx, dist)
+        return (self._nbr, Deferred(self, "rx", ptr, idx, rxv),
+                Deferred(self, "dist", ptr, idx, dist))
+
+    def _rows(self, kind: str, ptr: np.ndarray, idx: np.ndarray, vals: np.ndarray) -> np.ndarray:
+        """The kept (A, n) array of ``kind`` ("rx": -inf off the links, "dist": inf) rewritten
+        to hold ``vals`` at the lists (ptr, idx) (`desim.sensing.kernels.rewrite_rows`)."""
+        blank = -np.inf if kind == "rx" else np.inf
+        arr, held = self._deferred.get(kind, (None, None))
+        if arr is None:
+            arr = np.full(self._nbr.shape, blank)
+            held = (np.zeros(1, np.int64), np.empty(0, np.int64), None)
+        if held[2] is not vals:
+            sensing_kernels.rewrite_rows(arr, held[0], held[1], ptr, idx, vals, blank)
+            self._deferred[kind] = (arr, (ptr, idx, vals))
+        return arr
 
     def observe(self, step, positions, neighbours, fill, heads, packet_origin, packet_dest,
                 walls_sense, jam_sense, noise_dbm, buffer, max_speed, lidar_range,
@@ -318,4 +389,6 @@ class Sensing:
             room_for=room_for, room_table=room_table, queued=queued,
             noise_limit_dbm=self.noise_limit_dbm, forwarding=self._forwarding,
         )
+        if nbr is self._nbr:
+            obs.nbr_lists = self._nbr_lists      # the lists `neighbours` wrote with the arrays
         return obs
