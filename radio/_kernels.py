@@ -320,6 +320,40 @@ def pairs_within(P, r):
 
 
 @numba.njit(cache=True, nogil=True)
+def pair_lists(pi, pj, pv, pd, need, n):
+    """Every device's decoded beacon senders as lists from the pairs i < j in link range
+    (sorted by (i, j); mean budget pv, distance pd): (ptr (n + 1,), idx, rx, dist), receiver
+    r's senders s (pv ≥ need[r], `Channel.beacon_links`' rule) in ascending order at
+    idx[ptr[r]:ptr[r + 1]] with their rx and distance. In pair order a receiver r gets the
+    senders i < r of the pairs (i, r) first, i ascending, then those of its own pairs (r, j),
+    j ascending, so no sort is needed. O(pairs + n)."""
+    ptr = np.zeros(n + 1, np.int64)
+    for e in range(pi.shape[0]):
+        if pv[e] >= need[pj[e]]:
+            ptr[pj[e] + 1] += 1
+        if pv[e] >= need[pi[e]]:
+            ptr[pi[e] + 1] += 1
+    for r in range(n):
+        ptr[r + 1] += ptr[r]
+    m = ptr[n]
+    idx = np.empty(m, np.int64)
+    rx = np.empty(m)
+    dist = np.empty(m)
+    at = ptr[:n].copy()
+    for e in range(pi.shape[0]):
+        a, b = pi[e], pj[e]
+        if pv[e] >= need[b]:
+            k = at[b]
+            idx[k], rx[k], dist[k] = a, pv[e], pd[e]
+            at[b] = k + 1
+        if pv[e] >= need[a]:
+            k = at[a]
+            idx[k], rx[k], dist[k] = b, pv[e], pd[e]
+            at[a] = k + 1
+    return ptr, idx, rx, dist
+
+
+@numba.njit(cache=True, nogil=True)
 def find_sorted(a, b):
     """(len(b),) int64: the index of b[k] in ``a``, or -1 where it is not there; a and b
     sorted and each without repeats (one merge pass, O(len a + len b))."""

@@ -12,6 +12,7 @@ from radio._kernels import (
     budget_rows,
     find_sorted,
     moved_rows,
+    pair_lists,
     pairs_within,
     row_distances,
     within_reach,
@@ -211,11 +212,13 @@ class Channel:
         key = i * n + j
         calc = moved[i] | moved[j]
         v = np.empty(key.size)
+        dist = np.empty(key.size)
         if not first and self._pkey.size:
             keep = np.flatnonzero(~calc)
             at = find_sorted(self._pkey, key[keep])
             found = at >= 0
             v[keep[found]] = self._pv[at[found]]
+            dist[keep[found]] = self._pd[at[found]]
             calc[keep[~found]] = True
         else:
             calc[:] = True
@@ -230,7 +233,8 @@ class Channel:
         else:
             d, _ = pair_geometry(self._pos, ic, jc, np.zeros((n, 0)), *_NO_WALLS)
             v[c] = self.path_loss._rx(self.tx_power_dbm, d)
-        self._pi, self._pj, self._pkey, self._pv = i, j, key, v
+        dist[c] = d
+        self._pi, self._pj, self._pkey, self._pv, self._pd = i, j, key, v, dist
         self._recomputed = int(c.size)
         lo, hi = p.min(axis=0), p.max(axis=0)
         # When the whole swarm is within interference range, rows skip the tree query.
@@ -381,6 +385,18 @@ class Channel:
             return src, dst, rx
         order = np.argsort(src * self.n + dst)
         return src[order], dst[order], rx[order]
+
+    def beacon_lists(self, active_jammers) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The links of `beacon_links` as every device's list of senders, sparse form only:
+        (ptr (n + 1,), idx, rx_dbm, dist), receiver r's senders in ascending order at
+        idx[ptr[r]:ptr[r + 1]] with their mean rx and distance |p_s − p_r| (hypot, either way
+        round to the bit). Built in one compiled pass over the sorted pairs
+        (`radio._kernels.pair_lists`), without the directed link list. O(pairs + n)."""
+        self._need_positions()
+        if self._dense:
+            raise RuntimeError("Channel.beacon_lists: only for the sparse form (n > dense_max_n)")
+        need = self._noise_mw_dbm(active_jammers)[2]
+        return pair_lists(self._pi, self._pj, self._pv, self._pd, need, self._n)
 
     def beacon_matrix(self, active_jammers, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The beacon links received by devices 0..k−1 as (k, n) matrices: (decoded, rx_dbm,

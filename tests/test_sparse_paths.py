@@ -127,7 +127,8 @@ def test_find_sorted_equals_numpy() -> None:
 
 def test_neighbour_arrays_rewritten_in_place_equal_fresh_ones() -> None:
     """Over a sequence of link sets, the arrays kept and rewritten in place equal arrays built
-    from scratch for each set: no entry of an earlier step survives."""
+    from scratch for each set: no entry of an earlier step survives, whether or not the
+    deferred arrays were read in between."""
     rng = np.random.default_rng(8)
     A, N = 50, 2
     n = A + N
@@ -136,11 +137,12 @@ def test_neighbour_arrays_rewritten_in_place_equal_fresh_ones() -> None:
     for step in range(8):
         pos = rng.uniform(0, 50, (n, 2))
         links = _random_links(rng, n, 0.05 + 0.05 * (step % 3))
-        src, dst = np.nonzero(links)
-        order = rng.permutation(src.size)
-        src, dst = src[order], dst[order]
+        dst, src = np.nonzero(links.T)              # by receiver, senders ascending
         rx = rng.uniform(-65, -30, src.size)
-        nbr, nbr_rx, nbr_dist = sensing.neighbours(pos, (src, dst, rx))
+        d = pos[src] - pos[dst]
+        ptr = np.searchsorted(dst, np.arange(n + 1))
+        lists = (ptr, src, rx, np.hypot(d[:, 0], d[:, 1]))
+        nbr, nbr_rx, nbr_dist = sensing.neighbours(pos, lists)
         if kept is not None:
             assert nbr is kept                      # the same array, rewritten
         kept = nbr
@@ -166,6 +168,37 @@ def test_neighbour_arrays_rewritten_in_place_equal_fresh_ones() -> None:
             row = idx[ptr[r]:ptr[r + 1]]
             np.testing.assert_array_equal(row, np.flatnonzero(ref[r]))
             np.testing.assert_array_equal(dist[ptr[r]:ptr[r + 1]], ref_d[r, row])
+
+
+@pytest.mark.parametrize("walls", [False, True])
+def test_beacon_lists_hold_the_beacon_links_by_receiver(walls: bool) -> None:
+    """Channel.beacon_lists: the links of beacon_links, each receiver's senders ascending, with
+    the pair's rx and the hypot distance, over moves that keep some pairs' values; and hop
+    counts over the lists equal those over the link list."""
+    rng = np.random.default_rng(5)
+    n = 120
+    w = Walls([[[30.0, 0.0], [30.0, 50.0]]], [12.0]) if walls else None
+    ch = Channel(LogDistance(), w, Jammers([[20.0, 20.0]], [0.0], LogDistance()),
+                 shadowing=Shadowing(0.0), dense_max_n=10)
+    pos = rng.uniform(0, 60, (n, 2))
+    for step in range(4):
+        if step:
+            pos = pos.copy()
+            pos[rng.choice(n, 30, replace=False)] += rng.normal(0, 1.0, (30, 2))
+        ch.update(pos)
+        jam = [step % 2 == 1]
+        src, dst, rx = ch.beacon_links(jam)
+        ptr, idx, lrx, dist = ch.beacon_lists(jam)
+        order = np.lexsort((src, dst))
+        np.testing.assert_array_equal(np.searchsorted(dst[order], np.arange(n + 1)), ptr)
+        np.testing.assert_array_equal(idx, src[order])
+        np.testing.assert_array_equal(lrx, rx[order])
+        d = pos[src[order]] - pos[dst[order]]
+        np.testing.assert_array_equal(dist, np.hypot(d[:, 0], d[:, 1]))
+        assert src.size > n
+        A, N = n - 2, 2
+        np.testing.assert_array_equal(net_kernels.hop_counts_lists(ptr, idx, A, N),
+                                      net_kernels.hop_counts_sparse(src, dst, n, A, N))
 
 
 def test_link_statistics_from_pairs_equal_those_from_the_matrix() -> None:

@@ -152,6 +152,7 @@ class Simulation:
         self.velocity = np.zeros((A, 2))
         self._pos_version = 0
         self._geom_key = None
+        self._lists = None       # sparse form: the channel's senders' lists of the geometry
         self._base_key = None          # (channel generation or None, jammers) of _base_mw
         self._silent_key = None        # _base_key of the silence the noise arrays now hold
         # Sensed with no walls: distance inf, direction (0, 0); with no jammer active: power
@@ -346,10 +347,10 @@ class Simulation:
         self.channel.update(self.positions)
         if self.channel.dense:
             nb = self.channel.beacon_matrix(self.active_jammers, A)
-            self._links = None                   # the link list only if hop counts are asked
         else:
-            self._links = self.channel.beacon_links(self.active_jammers, sort=False)
-            nb = self.sensing.neighbours(self.positions, self._links)
+            # Every device's senders as lists: the agents' neighbours, and the hop counts'.
+            self._lists = self.channel.beacon_lists(self.active_jammers)
+            nb = self.sensing.neighbours(self.positions, self._lists)
         self._hops = None
         pos = self.positions[:A]
         if self.has_walls:
@@ -375,21 +376,17 @@ class Simulation:
     def hop_matrix(self) -> np.ndarray:
         """(n, N) hops from every device to every node over the beacon graph; cached with the
         geometry (recomputed only after something moved). Breadth-first from each node over
-        the reversed links (`desim.net.kernels.hop_counts`, or `hop_counts_sparse` over the link
-        list beyond the channel's dense form); hop counts are small integers, exact
+        the reversed links (`desim.net.kernels.hop_counts`, or `hop_counts_lists` over the
+        channel's senders' lists beyond its dense form); hop counts are small integers, exact
         as float64, inf where no route."""
         if self._hops is None:
             if self.channel.dense:
                 self._hops = net_kernels.hop_counts(
                     self.channel.beacon_adjacency(self.active_jammers), self.A, self.N)
             else:
-                # The link list itself: no (n, n) matrix for a large swarm.
-                if self._links is None:
-                    self._links = self.channel.beacon_links(self.active_jammers, sort=False)
-                src, dst, _ = self._links
-                self._hops = net_kernels.hop_counts_sparse(
-                    np.ascontiguousarray(src, np.int64), np.ascontiguousarray(dst, np.int64),
-                    self.n, self.A, self.N)
+                # The senders' lists of the geometry: no (n, n) matrix for a large swarm.
+                ptr, idx = self._lists[:2]
+                self._hops = net_kernels.hop_counts_lists(ptr, idx, self.A, self.N)
         return self._hops
 
     def _sense(self, step: int) -> Observation:

@@ -14,7 +14,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ['greedy_forward', 'handover', 'hop_counts', 'hop_counts_sparse', 'next_hops', 'room_table']
+__all__ = ['greedy_forward', 'handover', 'hop_counts', 'hop_counts_lists', 'hop_counts_sparse', 'next_hops', 'room_table']
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -195,9 +195,8 @@ def hop_counts(links, A, N):
 @_jit
 def hop_counts_sparse(src, dst, n, A, N):
     """`hop_counts` over the directed beacon links as a list (``src[e]`` → ``dst[e]``: dst
-    decodes src) instead of an (n, n) matrix: the same hops (breadth-first levels are shortest
-    path lengths, whatever order a level is visited in) in O(n·N + links) time and memory.
-    Each device's senders are gathered once (the reversed links by receiver), agents only."""
+    decodes src) instead of an (n, n) matrix: each device's senders gathered once (the
+    reversed links by receiver, agents only), then `hop_counts_lists`. O(n·N + links)."""
     count = np.zeros(n + 1, np.int64)
     for e in range(src.shape[0]):
         if src[e] < A:                             # network nodes do not forward
@@ -210,6 +209,16 @@ def hop_counts_sparse(src, dst, n, A, N):
         if src[e] < A:
             senders[start[dst[e]]] = src[e]
             start[dst[e]] += 1
+    return hop_counts_lists(count, senders, A, N)
+
+
+@_jit
+def hop_counts_lists(ptr, senders, A, N):
+    """`hop_counts` over every device's senders as lists (receiver v's at
+    senders[ptr[v]:ptr[v + 1]], any order; n = len(ptr) − 1; `radio.Channel.beacon_lists`):
+    breadth-first from each node, relayed by agents only (senders ≥ A are skipped). The
+    levels are shortest path lengths whatever order a level is visited in. O(n·N + links)."""
+    n = ptr.shape[0] - 1
     hops = np.full((n, N), np.inf)
     frontier = np.empty(n, np.int64)
     nxt = np.empty(n, np.int64)
@@ -223,9 +232,9 @@ def hop_counts_sparse(src, dst, n, A, N):
             nn = 0
             for f in range(nf):
                 v = frontier[f]
-                for e in range(count[v], count[v + 1]):
+                for e in range(ptr[v], ptr[v + 1]):
                     u = senders[e]
-                    if hops[u, c] == np.inf:
+                    if u < A and hops[u, c] == np.inf:
                         hops[u, c] = h
                         nxt[nn] = u
                         nn += 1

@@ -144,51 +144,24 @@ def strongest_direction(pw, jpos, pos):
 
 
 @_jit
-def neighbour_arrays(nbr, old_ptr, old_idx, src, dst, rx, P, A):
-    """`desim.sensing.observation.Sensing.neighbours` in place: clear the entries of the last
-    call's lists (row r, senders old_idx[old_ptr[r]:old_ptr[r + 1]]) in the (A, n) bool
-    ``nbr``, then set those of the links src[e] → dst[e] received by agents (dst < A).
-
-    Returns the links as neighbour lists (ptr (A + 1,), idx, rx, dist): row r's senders in
-    ascending order at idx[ptr[r]:ptr[r + 1]], with their rx and |P[src] − P[dst]| (np.hypot's
-    libm hypot). O(links + A)."""
-    for r in range(old_ptr.shape[0] - 1):
-        for k in range(old_ptr[r], old_ptr[r + 1]):
-            nbr[r, old_idx[k]] = False
-    ptr = np.zeros(A + 1, np.int64)
-    for e in range(dst.shape[0]):
-        if dst[e] < A:
-            ptr[dst[e] + 1] += 1
+def neighbour_arrays(nbr, old_ptr, old_idx, ptr, idx, A):
+    """`desim.sensing.observation.Sensing.neighbours` in place: rewrite the (A, n) bool ``nbr``
+    from holding the lists (old_ptr, old_idx) to holding the lists (ptr, idx) (row r's senders
+    ascending at idx[ptr[r]:ptr[r + 1]]; rows 0..A−1 are read). Each row is one merge of its
+    two lists, so only the links that came or went are written. O(links)."""
     for r in range(A):
-        ptr[r + 1] += ptr[r]
-    m = ptr[A]
-    idx = np.empty(m, np.int64)
-    val = np.empty(m)
-    fill = ptr[:A].copy()
-    for e in range(dst.shape[0]):
-        r = dst[e]
-        if r < A:
-            k = fill[r]
-            idx[k] = src[e]
-            val[k] = rx[e]
-            fill[r] = k + 1
-    dist = np.empty(m)
-    for r in range(A):
-        lo, hi = ptr[r], ptr[r + 1]
-        ordered = True
-        for k in range(lo + 1, hi):
-            if idx[k - 1] > idx[k]:
-                ordered = False
-                break
-        if not ordered:            # senders in ascending order (the channel's link order is)
-            perm = np.argsort(idx[lo:hi])
-            idx[lo:hi] = idx[lo:hi][perm]
-            val[lo:hi] = val[lo:hi][perm]
-        for k in range(lo, hi):
-            s = idx[k]
-            dist[k] = math.hypot(P[s, 0] - P[r, 0], P[s, 1] - P[r, 1])
-            nbr[r, s] = True
-    return ptr, idx, val, dist
+        p, pe = old_ptr[r], old_ptr[r + 1]
+        q, qe = ptr[r], ptr[r + 1]
+        while p < pe or q < qe:
+            if q >= qe or (p < pe and old_idx[p] < idx[q]):
+                nbr[r, old_idx[p]] = False            # a link gone
+                p += 1
+            elif p >= pe or idx[q] < old_idx[p]:
+                nbr[r, idx[q]] = True                 # a link new
+                q += 1
+            else:
+                p += 1
+                q += 1
 
 
 @_jit

@@ -311,35 +311,35 @@ class Sensing:
         self.home_source = self.n_agents + p[idx, 0]
         self.home_sink = self.n_agents + p[idx, 1]
 
-    def neighbours(self, positions: np.ndarray, links) -> tuple:
-        """(nbr, nbr_rx, nbr_dist), each (A, n), from the channel's directed beacon links
-        (src, dst, rx_dbm). Depends on positions and jammers only, so the kernel reuses it on
-        steps where nothing moved.
+    def neighbours(self, positions: np.ndarray, lists) -> tuple:
+        """(nbr, nbr_rx, nbr_dist), each (A, n), from the channel's beacon links as lists
+        (`radio.Channel.beacon_lists`: (ptr, idx, rx_dbm, dist), each receiver's senders
+        ascending; rows beyond the agents' are not read). Depends on positions and jammers
+        only, so the kernel reuses it on steps where nothing moved.
 
-        The links become neighbour lists (`Observation.neighbour_lists`) and the bool ``nbr``,
-        which is kept and rewritten in place by the next call: only the last call's links are
-        cleared and the new ones set, O(links). ``nbr_rx`` and ``nbr_dist`` are deferred
-        (`Deferred`): an (A, n) array is written from the lists only when an observation's
-        field is first read (the spacing and forwarding rules read the lists, so a large MB
-        swarm never writes them; R-HGN's patterns do). The arrays are valid until the next
-        call (a caller that keeps a step's neighbours copies them); the kernel calls it only
-        for swarms beyond the channel's dense form (`radio.Channel.beacon_matrix` serves the
-        rest)."""
+        The lists are the agents' `Observation.neighbour_lists`. The bool ``nbr`` is kept and
+        rewritten in place by the next call, only where a link came or went (O(links)).
+        ``nbr_rx`` and ``nbr_dist`` are deferred (`Deferred`): an (A, n) array is written from
+        the lists only when an observation's field is first read (the spacing and forwarding
+        rules read the lists, so a large MB swarm never writes them; R-HGN's patterns do).
+        The arrays are valid until the next call (a caller that keeps a step's neighbours
+        copies them); the kernel calls it only for swarms beyond the channel's dense form
+        (`radio.Channel.beacon_matrix` serves the rest). ``positions`` gives n."""
         A = self.n_agents
         n = positions.shape[0]
-        src, dst, rx = links
+        ptr, idx, rxv, dist = lists
+        ptr = np.ascontiguousarray(ptr[: A + 1], np.int64)
+        idx = np.ascontiguousarray(idx, np.int64)
         if self._nbr is None or self._nbr.shape != (A, n):
             self._nbr = np.zeros((A, n), bool)
-            self._nbr_lists = (np.zeros(1, np.int64), np.empty(0, np.int64))
+            self._nbr_lists = (np.zeros(A + 1, np.int64), np.empty(0, np.int64), np.empty(0))
             self._deferred = {}
-        # One compiled pass (`desim.sensing.kernels.neighbour_arrays`): clear the last lists'
-        # entries of nbr, set the new ones, and return the new lists with their rx and distance.
-        ptr, idx, rxv, dist = sensing_kernels.neighbour_arrays(
-            self._nbr, *self._nbr_lists[:2], np.ascontiguousarray(src, np.int64),
-            np.ascontiguousarray(dst, np.int64), np.ascontiguousarray(rx, float),
-            np.ascontiguousarray(positions, float), A)
+        # One compiled pass (`desim.sensing.kernels.neighbour_arrays`): per row, a merge of the
+        # last lists and the new ones.
+        sensing_kernels.neighbour_arrays(self._nbr, *self._nbr_lists[:2], ptr, idx, A)
+        dist = np.ascontiguousarray(dist, float)
         self._nbr_lists = (ptr, idx, dist)
-        return (self._nbr, Deferred(self, "rx", ptr, idx, rxv),
+        return (self._nbr, Deferred(self, "rx", ptr, idx, np.ascontiguousarray(rxv, float)),
                 Deferred(self, "dist", ptr, idx, dist))
 
     def _rows(self, kind: str, ptr: np.ndarray, idx: np.ndarray, vals: np.ndarray) -> np.ndarray:
