@@ -55,7 +55,7 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
     agents = np.ascontiguousarray(agents, np.int64)
     pos = obs.positions
     A = obs.n_agents
-    ptr, idx, ndist = obs.neighbour_lists()
+    ptr, idx, ndist, _ = obs.neighbour_lists()
     pos = np.ascontiguousarray(pos, float)
     v, both, near = spacing_targets(
         pos, ptr, idx, ndist, agents, obs.sink_pos[agents],

@@ -321,7 +321,7 @@ def test_separation_kernel_equals_the_array_formulation_bit_for_bit():
             w = np.where(dd < sep, (1.0 - dd / sep) / np.maximum(dd, 1e-6), 0.0)
         diff = pos[agents][:, None, :] - pos[None, :A, :]
         expected = v + 1.3 * np.sum(diff * w[:, :, None], axis=1)
-        ptr, idx, ndist = neighbour_lists(np.isfinite(nbr_dist), nbr_dist)
+        ptr, idx, ndist, _ = neighbour_lists(np.isfinite(nbr_dist), nbr_dist, nbr_dist)
         assert np.array_equal(separation(v, pos, ptr, idx, ndist, agents, A, sep, 1.3), expected)
 
 

@@ -163,11 +163,12 @@ def test_neighbour_arrays_rewritten_in_place_equal_fresh_ones() -> None:
         np.testing.assert_array_equal(nbr_rx, ref_rx)
         np.testing.assert_array_equal(nbr_dist, ref_d)
         # The neighbour lists: each row's neighbours in ascending order, their distances.
-        ptr, idx, dist = sensing._nbr_lists
+        ptr, idx, dist, lrx = sensing._nbr_lists
         for r in range(A):
             row = idx[ptr[r]:ptr[r + 1]]
             np.testing.assert_array_equal(row, np.flatnonzero(ref[r]))
             np.testing.assert_array_equal(dist[ptr[r]:ptr[r + 1]], ref_d[r, row])
+            np.testing.assert_array_equal(lrx[ptr[r]:ptr[r + 1]], ref_rx[r, row])
 
 
 @pytest.mark.parametrize("walls", [False, True])

@@ -178,10 +178,10 @@ def rewrite_rows(arr, old_ptr, old_idx, ptr, idx, vals, blank):
 
 
 @_jit
-def neighbour_lists(nbr, nbr_dist):
-    """The neighbour lists (ptr (A + 1,), idx, dist) of dense (A, n) neighbour arrays: row r's
-    neighbours in ascending order with their distances (what `neighbour_arrays` returns for
-    a large swarm), so the behaviours read one form whatever the channel's."""
+def neighbour_lists(nbr, nbr_dist, nbr_rx):
+    """The neighbour lists (ptr (A + 1,), idx, dist, rx) of dense (A, n) neighbour arrays: row
+    r's neighbours in ascending order with their distances and rx (what sensing keeps for a
+    large swarm), so the behaviours and patterns read one form whatever the channel's."""
     A, n = nbr.shape
     ptr = np.zeros(A + 1, np.int64)
     for r in range(A):
@@ -192,11 +192,13 @@ def neighbour_lists(nbr, nbr_dist):
         ptr[r + 1] = ptr[r] + c
     idx = np.empty(ptr[A], np.int64)
     dist = np.empty(ptr[A])
+    rx = np.empty(ptr[A])
     for r in range(A):
         k = ptr[r]
         for s in range(n):
             if nbr[r, s]:
                 idx[k] = s
                 dist[k] = nbr_dist[r, s]
+                rx[k] = nbr_rx[r, s]
                 k += 1
-    return ptr, idx, dist
+    return ptr, idx, dist, rx

@@ -66,7 +66,7 @@ class Observation:
     # Forwarding's memory across steps, kept by `Sensing` (whether the last step's greedy search
     # needed the hop table); None for an observation built by hand.
     forwarding: dict | None = None
-    # The neighbours as lists (ptr (A + 1,), idx, dist), when sensing built them with the
+    # The neighbours as lists (ptr (A + 1,), idx, dist, rx), when sensing built them with the
     # arrays (a large swarm); `neighbour_lists` derives them from the arrays otherwise.
     nbr_lists: tuple | None = None
     _cache: dict = field(default_factory=dict, repr=False)   # arrays derived once per step
@@ -82,17 +82,18 @@ class Observation:
         (each device advertising its hops to each node), exact in the steady state."""
         return self.hops()
 
-    def neighbour_lists(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The neighbours of every agent as lists: (ptr (A + 1,), idx, dist), agent a's
-        neighbours (devices, ascending) at idx[ptr[a]:ptr[a + 1]] with their distances; the
-        same links as ``nbr`` and ``nbr_dist``. Per-agent rules that visit neighbours cost
+    def neighbour_lists(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The neighbours of every agent as lists: (ptr (A + 1,), idx, dist, rx), agent a's
+        neighbours (devices, ascending) at idx[ptr[a]:ptr[a + 1]] with their distances and
+        beacon rx in dBm; the same links as ``nbr``, ``nbr_dist`` and ``nbr_rx``. Per-agent rules that visit neighbours cost
         O(links) this way instead of O(A·n) (`desim.sensing.kernels.neighbour_lists`)."""
         lists = self.nbr_lists
         if lists is None:
             lists = self._cache.get("nbr_lists")
             if lists is None:
                 lists = sensing_kernels.neighbour_lists(np.ascontiguousarray(self.nbr, bool),
-                                                        np.ascontiguousarray(self.nbr_dist, float))
+                                                        np.ascontiguousarray(self.nbr_dist, float),
+                                                        np.ascontiguousarray(self.nbr_rx, float))
                 self._cache["nbr_lists"] = lists
         return lists
 
@@ -332,15 +333,16 @@ class Sensing:
         idx = np.ascontiguousarray(idx, np.int64)
         if self._nbr is None or self._nbr.shape != (A, n):
             self._nbr = np.zeros((A, n), bool)
-            self._nbr_lists = (np.zeros(A + 1, np.int64), np.empty(0, np.int64), np.empty(0))
+            self._nbr_lists = (np.zeros(A + 1, np.int64), np.empty(0, np.int64), np.empty(0),
+                               np.empty(0))
             self._deferred = {}
         # One compiled pass (`desim.sensing.kernels.neighbour_arrays`): per row, a merge of the
         # last lists and the new ones.
         sensing_kernels.neighbour_arrays(self._nbr, *self._nbr_lists[:2], ptr, idx, A)
         dist = np.ascontiguousarray(dist, float)
-        self._nbr_lists = (ptr, idx, dist)
-        return (self._nbr, Deferred(self, "rx", ptr, idx, np.ascontiguousarray(rxv, float)),
-                Deferred(self, "dist", ptr, idx, dist))
+        rxv = np.ascontiguousarray(rxv, float)
+        self._nbr_lists = (ptr, idx, dist, rxv)
+        return (self._nbr, Deferred(self, "rx", ptr, idx, rxv), Deferred(self, "dist", ptr, idx, dist))
 
     def _rows(self, kind: str, ptr: np.ndarray, idx: np.ndarray, vals: np.ndarray) -> np.ndarray:
         """The kept (A, n) array of ``kind`` ("rx": -inf off the links, "dist": inf) rewritten

@@ -17,17 +17,18 @@ _jit = numba.njit(cache=True, nogil=True)
 
 
 @_jit
-def pattern_selections(res, cols, more, P, nbr, nbr_dist, nbr_rx, fill, buffer, sink, src,
+def pattern_selections(res, cols, more, P, ptr, idx, ndist, nrx, fill, buffer, sink, src,
                        wall, A, rtol):
     """Into ``res[:, cols]`` (25 columns): for each agent, the closest neighbour (ties: lower
     device) of the seven pattern selections (swarm closest / sink-ward / source-ward, node
     closest / sink-ward / source-ward, swarm roughly sink-ward) as has-packet (6), full (6),
     distance (7) and rx (6) columns; -1 flags and inf values where a selection is empty; and
     into ``res[:, more]`` packets held, source–sink distance and wall distance
-    (desim.sensing.patterns)."""
-    n = P.shape[0]
+    (desim.sensing.patterns). Neighbours as lists (ptr, idx, ndist, nrx: agent a's ascending
+    at idx[ptr[a]:ptr[a + 1]], `desim.sensing.observation.Observation.neighbour_lists`)."""
     out = np.empty((A, 25))
     best = np.empty(7, np.int64)
+    at = np.empty(7, np.int64)
     bd = np.empty(7)
     for a in range(A):
         ax, ay = P[a, 0], P[a, 1]
@@ -40,10 +41,11 @@ def pattern_selections(res, cols, more, P, nbr, nbr_dist, nbr_rx, fill, buffer, 
         for c in range(7):
             best[c] = -1
             bd[c] = np.inf
-        for j in range(n):
-            if not nbr[a, j] or j == a:          # an agent is never its own neighbour
+        for k in range(ptr[a], ptr[a + 1]):
+            j = idx[k]
+            if j == a:                            # an agent is never its own neighbour
                 continue
-            d = nbr_dist[a, j]
+            d = ndist[k]
             jx, jy = P[j, 0], P[j, 1]
             sinkward = (jx - skx) * (jx - skx) + (jy - sky) * (jy - sky) < self_sink
             sourceward = (jx - sox) * (jx - sox) + (jy - soy) * (jy - soy) < self_src
@@ -51,12 +53,15 @@ def pattern_selections(res, cols, more, P, nbr, nbr_dist, nbr_rx, fill, buffer, 
             base = 3 if j >= A else 0             # swarm selections 0-2, node 3-5
             if d < bd[base] or best[base] < 0:
                 best[base] = j
+                at[base] = k
                 bd[base] = d
             if sinkward and (d < bd[base + 1] or best[base + 1] < 0):
                 best[base + 1] = j
+                at[base + 1] = k
                 bd[base + 1] = d
             if sourceward and (d < bd[base + 2] or best[base + 2] < 0):
                 best[base + 2] = j
+                at[base + 2] = k
                 bd[base + 2] = d
             if j < A and (d < bd[6] or best[6] < 0):
                 # Roughly sink-ward: angle between u = neighbour − agent and v = sink − agent
@@ -76,7 +81,7 @@ def pattern_selections(res, cols, more, P, nbr, nbr_dist, nbr_rx, fill, buffer, 
             else:
                 out[a, c] = 1.0 if fill[j] >= 1 else 0.0
                 out[a, 6 + c] = 1.0 if (fill[j] >= buffer and j < A) else 0.0   # nodes never
-                out[a, 19 + c] = nbr_rx[a, j]
+                out[a, 19 + c] = nrx[at[c]]
         for c in range(7):
             out[a, 12 + c] = bd[c]
         for c in range(25):
@@ -162,14 +167,15 @@ def round_columns(out, cols, sentinel):
 
 
 @_jit
-def pattern_network(out, cols, wcols, nbr, sink, source, jam, noise, edges, top, t, ring_id,
-                    ring_chg, last, counts, unique, changes, windows):
+def pattern_network(out, cols, wcols, ptr, idx, sink, source, jam, noise, edges, top, t,
+                    ring_id, ring_chg, last, counts, unique, changes, windows):
     """The network part of desim.sensing.patterns.PatternBuilder.update written into ``out`` (A, 49):
     neighbourhood size (an agent never counts itself), sink and source node ids, the window
     statistics (`push_windows`), jamming strength and noise state; ``cols`` = the columns of
     the first five in that order, ``wcols`` those of the windows. Returns 0, or 1 without
     touching anything when an id is not a counted node index (the caller grows the counts or
-    raises), or 2 after the update when a noise power is NaN (the caller raises)."""
+    raises), or 2 after the update when a noise power is NaN (the caller raises). Neighbours
+    as lists (ptr, idx), as `pattern_selections`."""
     A = out.shape[0]
     K = counts.shape[2]
     ids = np.empty(2 * A, np.int64)
@@ -180,12 +186,10 @@ def pattern_network(out, cols, wcols, nbr, sink, source, jam, noise, edges, top,
         if ids[r] < 0 or ids[r] >= K:
             return 1
     for a in range(A):
-        cnt = 0
-        for j in range(nbr.shape[1]):
-            if nbr[a, j]:
-                cnt += 1
-        if nbr[a, a]:
-            cnt -= 1
+        cnt = ptr[a + 1] - ptr[a]
+        for k in range(ptr[a], ptr[a + 1]):
+            if idx[k] == a:
+                cnt -= 1
         out[a, cols[0]] = cnt
         out[a, cols[1]] = ids[a]
         out[a, cols[2]] = ids[A + a]
@@ -204,19 +208,19 @@ def pattern_network(out, cols, wcols, nbr, sink, source, jam, noise, edges, top,
 
 
 @_jit
-def pattern_step(out, net_cols, wcols, nbr_cols, more_cols, round_cols, sentinel, P, nbr,
-                 nbr_dist, nbr_rx, fill, buffer, sink, source, sink_pos, src_pos, wall, jam,
+def pattern_step(out, net_cols, wcols, nbr_cols, more_cols, round_cols, sentinel, P, ptr,
+                 idx, ndist, nrx, fill, buffer, sink, source, sink_pos, src_pos, wall, jam,
                  noise, edges, top, t, ring_id, ring_chg, last, counts, unique, changes,
                  windows, rtol):
     """One step's whole (A, 49) pattern into ``out`` in one call: `pattern_network` (network
     part and window statistics), then `pattern_selections` (packets and distance parts) and
     `round_columns` (``round_cols`` to 0.1, no referent → ``sentinel``). Returns the status
     of `pattern_network`; on 1 nothing was written (the caller takes the array path)."""
-    status = pattern_network(out, net_cols, wcols, nbr, sink, source, jam, noise, edges, top, t,
-                             ring_id, ring_chg, last, counts, unique, changes, windows)
+    status = pattern_network(out, net_cols, wcols, ptr, idx, sink, source, jam, noise, edges,
+                             top, t, ring_id, ring_chg, last, counts, unique, changes, windows)
     if status == 1:
         return 1
-    pattern_selections(out, nbr_cols, more_cols, P, nbr, nbr_dist, nbr_rx, fill, buffer,
+    pattern_selections(out, nbr_cols, more_cols, P, ptr, idx, ndist, nrx, fill, buffer,
                        sink_pos, src_pos, wall, out.shape[0], rtol)
     round_columns(out, round_cols, sentinel)
     return status

@@ -146,19 +146,20 @@ class PatternBuilder:
         """(A, 49) float64 patterns of this step; also kept as `latest`.
 
         Values with a unit (m, dBm) are rounded to 0.1; counts, IDs, flags and the noise state are
-        integers; SENTINEL (−1) marks a component with no referent. Cost O(A·n).
+        integers; SENTINEL (−1) marks a component with no referent. Cost O(A + links), over the
+        observation's neighbour lists (`Observation.neighbour_lists`).
         """
         A = self.n_agents
         if obs.n_agents != A:
             raise ValueError(f"obs.n_agents: {obs.n_agents} must equal the builder's {A}")
         out = np.empty((A, N_COMPONENTS), np.float64)
         noise = np.ascontiguousarray(obs.noise_dbm, float)
+        ptr, idx, ndist, nrx = obs.neighbour_lists()
         # The three parts in one compiled call (`desim.sensing.pattern_kernels.pattern_step`); the
         # parts write raw metres / dBm (±inf for no referent) and one pass rounds them all.
         status = pattern_step(
             out, _NET_COLS, _WINDOW_COLS, _NBR_COLS, _MORE_COLS, _ROUND_COLS, SENTINEL,
-            np.ascontiguousarray(obs.positions, float), np.ascontiguousarray(obs.nbr, bool),
-            np.ascontiguousarray(obs.nbr_dist, float), np.ascontiguousarray(obs.nbr_rx, float),
+            np.ascontiguousarray(obs.positions, float), ptr, idx, ndist, nrx,
             np.ascontiguousarray(obs.fill, np.int64), int(obs.buffer),
             np.ascontiguousarray(obs.sink, np.int64), np.ascontiguousarray(obs.source, np.int64),
             np.ascontiguousarray(obs.sink_pos, float), np.ascontiguousarray(obs.source_pos, float),
@@ -231,9 +232,7 @@ class PatternBuilder:
         fill = np.ascontiguousarray(obs.fill, np.int64)
         pattern_selections(
             out, _NBR_COLS, _MORE_COLS, np.ascontiguousarray(obs.positions, float),
-            np.ascontiguousarray(obs.nbr, bool),
-            np.ascontiguousarray(obs.nbr_dist, float), np.ascontiguousarray(obs.nbr_rx, float),
-            fill, int(obs.buffer), sink, src, np.ascontiguousarray(obs.wall_dist, float), A,
+            *obs.neighbour_lists(), fill, int(obs.buffer), sink, src, np.ascontiguousarray(obs.wall_dist, float), A,
             1 - _ANGLE_RTOL)
 
 
