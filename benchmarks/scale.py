@@ -3,6 +3,7 @@ memory and usable links, each size in a fresh process.
 
     python benchmarks/scale.py                          # 8 ... 10,000 agents
     python benchmarks/scale.py --sizes 8 100 1000 10000 --steps 20
+    python benchmarks/scale.py --controller rhgn        # R-HGN's swarm (patterns, recall, sharing)
 
 The swarm starts spread over the arena (a disc of radius 140 m), so most agents move every step
 and the radio recomputes their links: the expensive case. Cost per step is printed beside the
@@ -38,7 +39,7 @@ sc = parse_scenario({{
     "stages": [{{"packets": 1000, "traffic": {{"source": {{"out": 100}}, "sink": {{"in": 100}}}}}}],
     "swarm": {{"size": n, "start": {{"center": [150, 150], "radius": 140}}}},
 }}, "scale.yaml")
-sim = Simulation(sc, "mb1", 0, steps={warm} + {steps}, early_stop=False)
+sim = Simulation(sc, {controller!r}, 0, steps={warm} + {steps}, early_stop=False)
 sim.run(until={warm})                      # kernels compiled, first full link computation done
 t0 = time.perf_counter(); sim.run(); t = time.perf_counter() - t0
 rx = sim.channel.mean_rx_dbm if sim.channel.dense else None
@@ -57,11 +58,13 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[8, 30, 100, 300, 1000, 3000, 10000])
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--warm", type=int, default=5)
+    ap.add_argument("--controller", default="mb1", help="controller of the swarm (default mb1)")
     args = ap.parse_args()
     print(f"{'agents':>7} {'steps/s':>9} {'ms/step':>9} {'ratio':>7} {'links':>10} "
           f"{'n^2':>12} {'peak MB':>8} {'channel':>7}")
     for n in args.sizes:
-        code = _CHILD.format(bench=str(ROOT / "benchmarks"), n=n, steps=args.steps, warm=args.warm)
+        code = _CHILD.format(bench=str(ROOT / "benchmarks"), n=n, steps=args.steps, warm=args.warm,
+                             controller=args.controller)
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                              check=True, cwd=ROOT).stdout.strip().splitlines()[-1]
         r = json.loads(out)
