@@ -24,6 +24,8 @@ class Observation:
     (mean link budget, no shadowing); their positions are exact (ToF + triangulation).
     The arrays are the step's: for a large swarm the neighbour arrays are rewritten in place
     when the next step senses (`Sensing.neighbours`), so a caller that keeps them copies them.
+    There ``nbr_rx`` and ``nbr_dist`` are written from the neighbour lists on first read;
+    rules that visit neighbours read `neighbour_lists` (O(links)) instead.
     """
 
     step: int
