@@ -361,15 +361,14 @@ class Channel:
 
     # --- per step --------------------------------------------------------------------------
 
-    def beacon_links(self, active_jammers, sort: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def beacon_links(self, active_jammers) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Directed pairs (src, dst, rx_dbm) where dst could decode src's beacon alone.
 
         Condition: ``mean_rx >= sensitivity`` and ``mean_rx − noise_dbm(dst) >= snir_threshold``
         with noise = floor + active jammers (no shadowing, no other transmissions), evaluated as
-        ``mean_rx >= max(sensitivity, noise + threshold)``. Sorted by (src, dst), or with
-        ``sort=False`` (sparse form) in no set order: the links i → j, then j → i, of the pairs
-        i < j in their order (for users of the set, such as the kernel's neighbour arrays and
-        hop counts, which a sort of millions of links would only slow). O(pairs in range).
+        ``mean_rx >= max(sensitivity, noise + threshold)``. Sorted by (src, dst). O(pairs in
+        range) plus the sort in the sparse form; the kernel reads the same links as lists
+        (`beacon_lists`), which need no sort.
         """
         need = self._noise_mw_dbm(active_jammers)[2]
         if self._dense:
@@ -381,8 +380,6 @@ class Channel:
         src = np.concatenate([i[fwd], j[rev]])
         dst = np.concatenate([j[fwd], i[rev]])
         rx = np.concatenate([v[fwd], v[rev]])
-        if not sort:
-            return src, dst, rx
         order = np.argsort(src * self.n + dst)
         return src[order], dst[order], rx[order]
 

@@ -50,7 +50,6 @@ _INSIDE_KERNELS = {
     "behaviours._kernels.mb3_avoid", "behaviours._kernels._ward", "rhgn._kernels._compare",
     "rhgn._kernels._search", "rhgn._kernels._find_flat", "radio._kernels._weaker",
     "radio._wall_kernels._motion_distance", "radio._wall_kernels._link_loss",
-    "desim.net.kernels.hop_counts_sparse",
 }
 #: `Observation.next_hops` is API for behaviours written by users; no shipped run calls it.
 _NOT_ON_A_RUN = {"desim.net.kernels.next_hops"}

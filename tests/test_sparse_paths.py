@@ -50,15 +50,18 @@ def _bfs_hops(links: np.ndarray, A: int, N: int) -> np.ndarray:
 
 @pytest.mark.parametrize("seed", range(6))
 def test_sparse_hop_counts_equal_breadth_first_search(seed: int) -> None:
-    """Hops over a shuffled link list equal a plain search's and the (n, n) form's, inf
-    included: only agents relay, a node's own hop count to itself is 0."""
+    """Hops over senders' lists (each row shuffled, node senders included) equal a plain
+    search's and the (n, n) form's, inf included: only agents relay, a node's own hop count to
+    itself is 0."""
     rng = np.random.default_rng(seed)
     A, N = int(rng.integers(5, 60)), int(rng.integers(1, 4))
     n = A + N
     links = _random_links(rng, n, float(rng.uniform(0.01, 0.2)))
-    src, dst = np.nonzero(links)
-    order = rng.permutation(src.size)
-    sparse = net_kernels.hop_counts_sparse(src[order], dst[order], n, A, N)
+    dst, src = np.nonzero(links.T)                 # by receiver
+    ptr = np.searchsorted(dst, np.arange(n + 1))
+    for v in range(n):
+        src[ptr[v]:ptr[v + 1]] = rng.permutation(src[ptr[v]:ptr[v + 1]])
+    sparse = net_kernels.hop_counts_lists(ptr, src, A, N)
     expected = _bfs_hops(links, A, N)
     np.testing.assert_array_equal(sparse, expected)
     np.testing.assert_array_equal(net_kernels.hop_counts(links, A, N), expected)
@@ -175,7 +178,7 @@ def test_neighbour_arrays_rewritten_in_place_equal_fresh_ones() -> None:
 def test_beacon_lists_hold_the_beacon_links_by_receiver(walls: bool) -> None:
     """Channel.beacon_lists: the links of beacon_links, each receiver's senders ascending, with
     the pair's rx and the hypot distance, over moves that keep some pairs' values; and hop
-    counts over the lists equal those over the link list."""
+    counts over the lists equal those over the (n, n) links."""
     rng = np.random.default_rng(5)
     n = 120
     w = Walls([[[30.0, 0.0], [30.0, 50.0]]], [12.0]) if walls else None
@@ -198,8 +201,10 @@ def test_beacon_lists_hold_the_beacon_links_by_receiver(walls: bool) -> None:
         np.testing.assert_array_equal(dist, np.hypot(d[:, 0], d[:, 1]))
         assert src.size > n
         A, N = n - 2, 2
+        links = np.zeros((n, n), bool)
+        links[src, dst] = True
         np.testing.assert_array_equal(net_kernels.hop_counts_lists(ptr, idx, A, N),
-                                      net_kernels.hop_counts_sparse(src, dst, n, A, N))
+                                      net_kernels.hop_counts(links, A, N))
 
 
 def test_link_statistics_from_pairs_equal_those_from_the_matrix() -> None:

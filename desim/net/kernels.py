@@ -14,7 +14,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ['greedy_forward', 'handover', 'hop_counts', 'hop_counts_lists', 'hop_counts_sparse', 'next_hops', 'room_table']
+__all__ = ['greedy_forward', 'handover', 'hop_counts', 'hop_counts_lists', 'next_hops', 'room_table']
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -171,45 +171,24 @@ def greedy_forward(agents, heads, queued, pdest, nbr, P, known, room, hops, grad
 @_jit
 def hop_counts(links, A, N):
     """(n, N) hops from every device to each node A + c over the directed beacon links
-    (``links[s, r]``: r decodes s), relayed by agents only; inf where no route. Breadth-first
-    from each node over the reversed links (hop counts are exact small integers): the links
-    listed, then `hop_counts_sparse`."""
+    (``links[s, r]``: r decodes s), relayed by agents only; inf where no route. Each device's
+    agent senders are listed by receiver, then `hop_counts_lists`."""
     n = links.shape[0]
-    m = 0
-    for u in range(n):
-        for v in range(n):
-            if links[u, v]:
-                m += 1
-    src = np.empty(m, np.int64)
-    dst = np.empty(m, np.int64)
-    m = 0
-    for u in range(n):
-        for v in range(n):
-            if links[u, v]:
-                src[m] = u
-                dst[m] = v
-                m += 1
-    return hop_counts_sparse(src, dst, n, A, N)
-
-
-@_jit
-def hop_counts_sparse(src, dst, n, A, N):
-    """`hop_counts` over the directed beacon links as a list (``src[e]`` → ``dst[e]``: dst
-    decodes src) instead of an (n, n) matrix: each device's senders gathered once (the
-    reversed links by receiver, agents only), then `hop_counts_lists`. O(n·N + links)."""
-    count = np.zeros(n + 1, np.int64)
-    for e in range(src.shape[0]):
-        if src[e] < A:                             # network nodes do not forward
-            count[dst[e] + 1] += 1
+    ptr = np.zeros(n + 1, np.int64)
     for v in range(n):
-        count[v + 1] += count[v]
-    start = count.copy()
-    senders = np.empty(count[n], np.int64)
-    for e in range(src.shape[0]):
-        if src[e] < A:
-            senders[start[dst[e]]] = src[e]
-            start[dst[e]] += 1
-    return hop_counts_lists(count, senders, A, N)
+        c = 0
+        for u in range(A):                         # network nodes do not forward
+            if links[u, v]:
+                c += 1
+        ptr[v + 1] = ptr[v] + c
+    senders = np.empty(ptr[n], np.int64)
+    for v in range(n):
+        k = ptr[v]
+        for u in range(A):
+            if links[u, v]:
+                senders[k] = u
+                k += 1
+    return hop_counts_lists(ptr, senders, A, N)
 
 
 @_jit

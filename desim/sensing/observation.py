@@ -87,8 +87,9 @@ class Observation:
     def neighbour_lists(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The neighbours of every agent as lists: (ptr (A + 1,), idx, dist, rx), agent a's
         neighbours (devices, ascending) at idx[ptr[a]:ptr[a + 1]] with their distances and
-        beacon rx in dBm; the same links as ``nbr``, ``nbr_dist`` and ``nbr_rx``. Per-agent rules that visit neighbours cost
-        O(links) this way instead of O(A·n) (`desim.sensing.kernels.neighbour_lists`)."""
+        beacon rx in dBm; the same links as ``nbr``, ``nbr_dist`` and ``nbr_rx``. Per-agent
+        rules that visit neighbours cost O(links) this way instead of O(A·n)
+        (`desim.sensing.kernels.neighbour_lists` in the dense form)."""
         lists = self.nbr_lists
         if lists is None:
             lists = self._cache.get("nbr_lists")
