@@ -106,3 +106,108 @@ def test_debug_runs_raise_no_stall_flag(env, controller):
         sim = Simulation(sc, controller, seed, steps=3000, debug=True)
         sim.run()
         assert sim.stalls == {}
+
+
+# -- idle runs (the scenario's idle_stop) ------------------------------------------------------
+
+def _watch(still_steps=500, still_m=1.0, steps=2000, n=3):
+    from desim.net.liveness import IdleWatch
+    from desim.scenario.schema import IdleStop
+
+    return IdleWatch(IdleStop(still_steps=still_steps, still_m=still_m, steps=steps),
+                     np.zeros((n, 2)))
+
+
+def test_a_still_run_without_hand_overs_is_idle_after_still_steps():
+    w = _watch(still_steps=500)
+    jitter = np.full((3, 2), 0.9)                 # within still_m of where it stood
+    assert [w.idle(k, jitter, -1, 0) for k in (99, 299, 499)] == [False, False, True]
+
+
+def test_a_hand_over_or_a_new_stage_starts_both_windows_again():
+    w = _watch(still_steps=500, steps=2000)
+    still = np.zeros((3, 2))
+    assert not w.idle(399, still, 350, 0)         # a packet changed hands at step 350
+    assert not w.idle(799, still, 350, 0)         # 400 still steps since: not yet
+    assert w.idle(899, still, 350, 0)
+    w = _watch(still_steps=500)
+    assert not w.idle(399, still, -1, 1)          # the next stage began
+    assert not w.idle(799, still, -1, 1) and w.idle(899, still, -1, 1)
+
+
+def test_a_moving_swarm_is_idle_only_after_steps_without_a_hand_over():
+    w = _watch(still_steps=500, still_m=1.0, steps=2000)
+    answers = []
+    for k in range(99, 2200, 100):
+        pos = np.zeros((3, 2))
+        pos[1, 0] = 1.5 * (k // 100)              # one device walks 1.5 m per check
+        answers.append((k, w.idle(k, pos, -1, 0)))
+    assert [k for k, idle in answers if idle][0] == 1999
+
+
+def test_one_node_moving_keeps_the_run_from_being_still():
+    w = _watch(still_steps=500, steps=10_000)
+    pos = np.zeros((3, 2))
+    for k in range(99, 1000, 100):
+        pos[2, 1] += 1.1                          # a mobile node: the last device
+        assert not w.idle(k, pos, -1, 0)
+
+
+def _idle_scenario(name, **stop):
+    from desim.scenario.loading import parse_scenario, scenario_to_dict
+
+    data = scenario_to_dict(load_scenario(ROOT / "scenarios" / "designed" / f"{name}.yaml"))
+    return parse_scenario({**data, "idle_stop": stop}, source=f"{name}.yaml")
+
+
+def test_without_idle_stop_the_canonical_form_and_hash_are_unchanged():
+    from desim.scenario.loading import scenario_hash, scenario_to_dict
+
+    sc = load_scenario(ROOT / "scenarios" / "designed" / "env-1.2.yaml")
+    assert "idle_stop" not in scenario_to_dict(sc)
+    assert scenario_hash(_idle_scenario("env-1.2")) != scenario_hash(sc)   # a new run id
+
+
+@pytest.mark.parametrize("stop, key", [({"still_m": 0}, "idle_stop.still_m"),
+                                       ({"steps": 50}, "idle_stop.steps"),
+                                       ({"still": 1}, "idle_stop.still")])
+def test_bad_idle_stop_values_name_the_key(stop, key):
+    from desim.errors import DesimError
+
+    with pytest.raises(DesimError, match=f"env-1.2.yaml: {key}"):
+        _idle_scenario("env-1.2", **stop)
+
+
+def test_a_run_stuck_at_a_wall_ends_idle_with_the_result_it_has_at_t():
+    """Env 1.2, MB-1: the chain presses against the 100 dB wall and delivers nothing. With
+    idle_stop it ends once still for 5,000 steps, with the fitness of the run to T."""
+    from desim.core.runner import run
+
+    full = run(ROOT / "scenarios" / "designed" / "env-1.2.yaml", "mb1", 0, steps=12_000,
+               trace_every=100).summary
+    idle = run(_idle_scenario("env-1.2"), "mb1", 0, steps=12_000, trace_every=100).summary
+    assert not full["idle_stopped"] and full["end_step"] == 12_000
+    assert idle["idle_stopped"] and 5_000 <= idle["end_step"] < 12_000
+    assert idle["end_step"] % 100 == 0                       # checked every 100 steps
+    for key in ("p_s", "acks_delivered", "T_s", "fitness", "completed"):
+        assert idle[key] == full[key], key
+
+
+def test_a_run_that_keeps_delivering_is_never_stopped_and_is_unchanged():
+    from desim.core.runner import run
+
+    plain = run(ROOT / "scenarios" / "designed" / "env-2.2.yaml", "mb1", 3, trace_every=50)
+    idle = run(_idle_scenario("env-2.2"), "mb1", 3, trace_every=50)
+    assert plain.summary["completed"]
+    assert not idle.summary["idle_stopped"] and idle.summary["end_step"] == plain.summary["T_s"]
+    for key in ("p_s", "acks_delivered", "T_s", "fitness", "completed"):
+        assert idle.summary[key] == plain.summary[key], key
+    assert idle.traces["steps"].equals(plain.traces["steps"])
+    assert idle.traces["agents"].equals(plain.traces["agents"])
+
+
+def test_no_early_stop_runs_all_t_steps_whatever_idle_stop_says():
+    sim = Simulation(_idle_scenario("env-1.2", still_steps=100, steps=100), "mb1", 0,
+                     steps=3_000, early_stop=False)
+    sim.run()
+    assert sim.end_step == 3_000 and not sim.stopped_idle and sim.idle is None

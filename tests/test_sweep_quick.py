@@ -46,3 +46,28 @@ def test_steps_override_changes_run_ids_and_is_reported(tmp_path: Path, capsys: 
     assert main(["sweep", str(tmp_path / "q.yaml"), "--steps", "0", "--out", str(short),
                  "--no-progress"]) == 2
     assert capsys.readouterr().err.strip() == "--steps: 0 must be 1..10,000,000"
+
+
+def test_idle_stop_option_changes_run_ids_keeps_a_scenario_s_own_and_is_recorded(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    own = {**ENV, "name": "own", "idle_stop": {"still_steps": 700, "steps": 900}}
+    (tmp_path / "env.yaml").write_text(yaml.safe_dump(ENV))
+    (tmp_path / "own.yaml").write_text(yaml.safe_dump(own))
+    study = {"study": "q", "scenarios": ["env.yaml", "own.yaml"], "controllers": ["mb1"],
+             "seeds": 1}
+    (tmp_path / "q.yaml").write_text(yaml.safe_dump(study))
+    plain, idle = tmp_path / "plain", tmp_path / "idle"
+    for out, extra in ((plain, []), (idle, ["--idle-stop"])):
+        assert main(["sweep", str(tmp_path / "q.yaml"), "--steps", "150", "--out", str(out),
+                     "--workers", "1", "--no-progress", *extra]) == 0
+    capsys.readouterr()
+    plain_ids = {p.name for p in (plain / "runs").iterdir()}
+    idle_ids = {p.name for p in (idle / "runs").iterdir()}
+    assert len(idle_ids) == 2
+    assert idle_ids & plain_ids == {i for i in plain_ids if i.startswith("own-")}  # own kept
+    for d in (idle / "runs").iterdir():
+        summary = json.loads((d / "summary.json").read_text())
+        stop = yaml.safe_load((d / "scenario.yaml").read_text())["idle_stop"]
+        assert stop == ({"still_steps": 700, "still_m": 1.0, "steps": 900} if d.name.startswith("own-")
+                        else {"still_steps": 5000, "still_m": 1.0, "steps": 20000})
+        assert summary["grid"]["idle_stop"] == "on" and summary["end_step"] == 150

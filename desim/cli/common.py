@@ -91,6 +91,31 @@ def _with_steps(specs: list, steps: int) -> list:
     return out
 
 
+def with_idle_stop(scenario, source: str):
+    """``scenario`` with an ``idle_stop`` section at its defaults where it has none (``--idle-stop``:
+    docs/scenario-reference.md, "Ending idle runs"); a new scenario, so a new hash and run id."""
+    from desim.scenario.loading import parse_scenario, scenario_to_dict
+
+    if scenario.idle_stop is not None:
+        return scenario
+    return parse_scenario({**scenario_to_dict(scenario), "idle_stop": {}}, source=source)
+
+
+def _with_idle_stop(specs: list) -> list:
+    """``specs`` with `with_idle_stop` applied to every scenario; the grid records
+    ``idle_stop: on`` so summaries and the report show it."""
+    import dataclasses
+
+    cache: dict[int, object] = {}
+    out = []
+    for sp in specs:
+        key = id(sp.scenario)
+        if key not in cache:
+            cache[key] = with_idle_stop(sp.scenario, sp.scenario_path)
+        out.append(dataclasses.replace(sp, scenario=cache[key], grid={**sp.grid, "idle_stop": "on"}))
+    return out
+
+
 def _sweep_duration(seconds: float) -> str:
     m, s = divmod(int(round(seconds)), 60)
     h, m = divmod(m, 60)

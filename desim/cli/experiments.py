@@ -15,6 +15,7 @@ from desim.cli.common import (
     _show_progress,
     _sweep_duration,
     _Terminated,
+    _with_idle_stop,
     _with_steps,
 )
 from desim.cli.runs import (
@@ -49,6 +50,10 @@ def _add_sweep(p: argparse.ArgumentParser) -> None:
                    help="set every scenario's time limit T to N steps (a quick try of a study "
                         "without editing it); part of the run ids, and the report lists it as a "
                         "fixed setting")
+    p.add_argument("--idle-stop", action="store_true",
+                   help="end runs that have gone idle (no packet handed over for 20,000 steps, "
+                        "or for 5,000 while nothing moved more than 1 m; docs/scenario-reference.md) "
+                        "where a scenario sets no idle_stop of its own; part of the run ids")
     _add_directory_options(p)
     _add_record(p)
 
@@ -77,6 +82,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         specs = [sp for sp in specs if sp.seed in keep]
     if args.steps is not None:
         specs = _with_steps(specs, args.steps)
+    if args.idle_stop:
+        specs = _with_idle_stop(specs)
     check_run_inputs(specs)   # before compiling kernels or starting workers
     out = args.out or str(default_out(study))
     client = _client(args.scheduler) if args.scheduler else None

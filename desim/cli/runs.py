@@ -8,6 +8,7 @@ import sys
 from desim.cli.common import (
     _add_progress,
     _show_progress,
+    with_idle_stop,
 )
 from desim.errors import DesimError
 
@@ -69,7 +70,10 @@ def _add_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--trace-every", type=int, default=1, metavar="N",
                    help="record agent traces every N steps (selections always; default 1)")
     p.add_argument("--no-early-stop", action="store_true",
-                   help="run all T steps even when every packet is home")
+                   help="run all T steps even when every packet is home (or the run is idle)")
+    p.add_argument("--idle-stop", action="store_true",
+                   help="end the run if it goes idle (docs/scenario-reference.md, \"Ending idle runs\"), "
+                        "where the scenario sets no idle_stop of its own")
     _add_record(p)
 
 
@@ -117,6 +121,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from desim.scenario.loading import load_scenario
 
     scenario = load_scenario(args.file)
+    if args.idle_stop:
+        scenario = with_idle_stop(scenario, args.file)
     problem = check_controller(args.controller or scenario.controller)
     if problem is not None:
         raise DesimError(f"--controller: {problem}")
@@ -160,7 +166,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"{s['scenario']} {s['controller']} seed {s['seed']}: fitness {s['fitness']:.4f}  "
           f"delivered {s['p_s']}/{s['p']}  acks {s['acks_delivered']}/{s['p']}  "
           f"T_s {s['T_s']}/{s['T']}  {'completed' if s['completed'] else 'not completed'}  "
-          f"simulated {s['sim_seconds']:.1f} s in {s['wall_seconds']:.1f} s wall")
+          + (f"ended idle at step {s['end_step']:,}  " if s.get("idle_stopped") else "")
+          + f"simulated {s['end_step'] * scenario.step_seconds:.1f} s in {s['wall_seconds']:.1f} s wall")
     if s.get("stalled_packets"):
         print(f"warning: {s['stalled_packets']} packets did not move for 2000 steps while they "
               "had a route to their destination (livelock, DESIGN §4.6)", file=sys.stderr)

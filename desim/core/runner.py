@@ -178,6 +178,9 @@ def run(
         "blocked_packets": len(sim.blocked),
         "version": version(),
         "early_stop": bool(early_stop),
+        # the steps simulated (T_s, T, or where the scenario's idle_stop ended an idle run)
+        "end_step": int(sim.end_step if sim.end_step is not None else sim.T),
+        "idle_stopped": bool(sim.stopped_idle),
     }
     traces = {"agents": sim.trace.frame(list(sim.controller.labels)), "steps": sim.links.frame(),
               "packets": sim.traffic.packet_frame(sim.node_ids),

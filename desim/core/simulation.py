@@ -31,7 +31,7 @@ from desim.core.seeds import Streams
 from desim.core.state import SimState, snapshot
 from desim.errors import DesimError
 from desim.net import kernels as net_kernels
-from desim.net.liveness import STALL_EVERY, check_stalls
+from desim.net.liveness import STALL_EVERY, IdleWatch, check_stalls
 from desim.net.traffic import Traffic
 from desim.record.linkstats import LinkStats
 from desim.record.trace import Trace
@@ -67,8 +67,8 @@ class Simulation:
     controller: controller name (``mb1``, ``mb2``, ``mb3``, ``rand``, ``rhgn``).
     seed: run seed, combined with the scenario's own seed into the run's root SeedSequence.
     steps: override of the scenario's T.
-    early_stop: end at the first step at which every packet is delivered and acknowledged
-        (the benchmark turns it off to time full-length runs).
+    early_stop: end at the first step at which every packet is delivered and acknowledged, or
+        once idle by the scenario's ``idle_stop`` (off: every run lasts T, as the benchmark's).
     debug: check packet conservation every step.
     observers: callables ``f(sim, obs)`` called after sensing each step (pattern recording).
     """
@@ -200,6 +200,8 @@ class Simulation:
         self.starved: dict[int, tuple[int, int]] = {}  # the same for contention-starved packets
         self.blocked: dict[int, tuple[int, int]] = {}  # ... and for back-pressure (next hops full)
         self.last_obs: Observation | None = None
+        self.idle = IdleWatch(sc.idle_stop, self.positions) if sc.idle_stop and early_stop else None
+        self.stopped_idle = False      # the run ended idle (the scenario's idle_stop)
 
         # -- kernel -----------------------------------------------------------------------------
         self.env = env = simpy.Environment()
@@ -222,9 +224,7 @@ class Simulation:
     @staticmethod
     def _pct(stage: Any, node_id: str, key: str) -> float:
         tr = stage.traffic.get(node_id) if hasattr(stage.traffic, "get") else None
-        if tr is None:
-            return 0.0
-        return float(getattr(tr, "in_" if key == "in" else key))
+        return 0.0 if tr is None else float(getattr(tr, "in_" if key == "in" else key))
 
     def _begin_stage(self, index: int) -> None:
         sc = self.scenario
@@ -412,8 +412,7 @@ class Simulation:
         return obs
 
     def _decide(self, obs: Observation) -> list[tuple[int, int, int]]:
-        """Intents as (sender, target, packet); target radio.BROADCAST with packet −1 for a
-        belief broadcast."""
+        """Intents (sender, target, packet); target radio.BROADCAST, packet −1: a belief frame."""
         A = self.A
         dec = self.controller.decide(obs)
         self.velocity = dec.velocity
@@ -459,6 +458,11 @@ class Simulation:
             if self.stage == len(self.scenario.stages) - 1 and self.completed_step is None:
                 self.completed_step = step + 1
             self._stage_done.succeed()
+            return True
+        if self.idle is not None and (step + 1) % STALL_EVERY == 0 and self.idle.idle(
+                step, self.positions, self.traffic.last_handover, self.stage):
+            self.stopped_idle, self.end_step = True, step + 1   # T_s stays T: not completed
+            self._finished.succeed()
             return True
         return False
 

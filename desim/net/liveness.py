@@ -1,7 +1,9 @@
-"""Liveness (DESIGN §4.6): packets that stop moving while a route to their destination exists.
+"""Liveness (DESIGN §4.6): packets that stop moving while a route to their destination exists,
+and runs that have gone idle as a whole.
 
 A packet that has not moved for `STALL_STEPS` steps while its holder has a route to its
-destination is flagged; the recording process checks every `STALL_EVERY` steps.
+destination is flagged; the recording process checks every `STALL_EVERY` steps. A scenario's
+``idle_stop`` (`IdleWatch`) ends a run that has gone idle, checked as often.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ if TYPE_CHECKING:
     from desim.core.simulation import Simulation
     from desim.sensing.observation import Observation
 
-__all__ = ["STALL_EVERY", "STALL_STEPS", "check_stalls"]
+__all__ = ["STALL_EVERY", "STALL_STEPS", "IdleWatch", "check_stalls"]
 
 STALL_STEPS = 2000
 STALL_EVERY = 100
@@ -66,3 +68,35 @@ def check_stalls(sim: Simulation, step: int, obs: Observation) -> None:
                     f"destination has room (livelock, DESIGN §4.6)")
 
 # -- running --------------------------------------------------------------------------------
+
+
+class IdleWatch:
+    """Whether a run has gone idle (the scenario's ``idle_stop``, `desim.scenario.schema.IdleStop`):
+    no packet handed over for ``steps`` steps, or for ``still_steps`` steps while every device
+    stayed within ``still_m`` (each coordinate) of where it stood when that window began.
+    Asked after every `STALL_EVERY`-th step: a hand-over (a new stage begins with one, the
+    last acknowledgement home) restarts both windows, a device that moved further the still one.
+    Windows count steps simulated: the first starts before step 0."""
+
+    def __init__(self, settings, positions: np.ndarray) -> None:
+        self.still_steps = int(settings.still_steps)
+        self.still_m = float(settings.still_m)
+        self.steps = int(settings.steps)
+        self._anchor = np.array(positions, float)
+        self._progress = self._still_since = 0     # steps simulated when each window began
+        self._mark = (-1, 0)          # (last hand-over, stage) when progress was last seen
+
+    def idle(self, step: int, positions: np.ndarray, last_handover: int, stage: int) -> bool:
+        """True when the run, after ``step``, has been idle long enough to end."""
+        done = step + 1
+        if (last_handover, stage) != self._mark:
+            self._mark = (last_handover, stage)
+            self._progress = max(last_handover + 1, 0)
+            self._still_since = done
+            self._anchor = np.array(positions, float)
+        elif done - self._progress >= self.steps:
+            return True
+        elif np.abs(positions - self._anchor).max() > self.still_m:
+            self._anchor = np.array(positions, float)
+            self._still_since = done
+        return done - self._still_since >= self.still_steps

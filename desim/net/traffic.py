@@ -88,6 +88,7 @@ class Traffic:
         self._pair = np.full(64, -1, np.int64)
         #: (step, packet, from, to) of every hand-over when a list (``--trace-hops``), else None
         self.hop_log: list[tuple[int, int, int, int]] | None = None
+        self.last_handover = -1     # the step of the last transfer of any packet (-1: none yet)
         #: (n,) int: the step at which each device last handed a packet on (-1: never).
         self.last_send = np.full(n, -1, np.int64)
         # (n, N): the step at which each device last chose to send a packet for each node
@@ -271,7 +272,7 @@ class Traffic:
         """
         self.queues[src].remove(pkt)
         self._changed(src)
-        self._moved[pkt] = self.now
+        self._moved[pkt] = self.last_handover = self.now
         self._hops[pkt] += 1
         if self.hop_log is not None:
             self.hop_log.append((self.now, pkt, src, dst))

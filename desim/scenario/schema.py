@@ -67,6 +67,7 @@ __all__ = [
     "Db",
     "Dbm",
     "Jammer",
+    "IdleStop",
     "MacSettings",
     "Metres",
     "Node",
@@ -290,6 +291,19 @@ class RhgnSettings(_Frozen):
     select_every: Annotated[_Int, Field(ge=1)] = 500  # steps
 
 
+class IdleStop(_Frozen):
+    """End a run early once it has gone idle (docs/scenario-reference.md, "Ending idle runs"): no packet
+    handed over for ``steps`` steps, or for ``still_steps`` steps while no device (agent or
+    node) moved more than ``still_m`` from where it stood. A run not completed scores
+    ``p_s/p − 1`` whatever its length (DESIGN §4.7), so an idle run that would have stayed idle
+    scores the same; the stop is a bet on that, measured in docs/performance.md. Absent (the
+    default): every run goes on to completion or T."""
+
+    still_steps: Annotated[_Int, Field(ge=100, le=MAX_STEPS)] = 5000
+    still_m: Annotated[_Num, Field(gt=0)] = 1.0
+    steps: Annotated[_Int, Field(ge=100, le=MAX_STEPS)] = 20000
+
+
 class Scenario(_Frozen):
     """A validated scenario file. Build with ``load_scenario`` or ``parse_scenario``.
 
@@ -317,6 +331,8 @@ class Scenario(_Frozen):
     # {behaviour name: {parameter: number}}: the behaviours' calibrated constants, checked
     # against each behaviour's parameter dataclasses (desim.core.behaviour.behaviour_parameters)
     behaviours: dict[str, dict[str, _Num]] = {}
+    # None: no idle stop (every run goes on to completion or T)
+    idle_stop: IdleStop | None = None
 
     @model_serializer(mode="wrap")
     def _drop_default_mac(self, handler: Any) -> dict[str, Any]:
@@ -325,6 +341,8 @@ class Scenario(_Frozen):
         for key in ("mac", "behaviours"):
             if out.get(key) == {}:
                 out.pop(key)
+        if out.get("idle_stop", 0) is None:
+            out.pop("idle_stop")
         return out
 
     @model_validator(mode="after")
