@@ -25,9 +25,9 @@ __all__ = ["check_study", "locked", "read_json", "rebuild_summary", "record_stud
 _SUMMARY_COLUMNS = (
     "run_id", "scenario", "label", "scenario_hash", "controller", "seed", "p", "p_s",
     "acks_delivered", "T", "T_s", "fitness", "completed", "n_agents", "stages", "wall_seconds",
-    "sim_seconds", "version", "early_stop", "error",
+    "sim_seconds", "version", "early_stop", "end_step", "idle_stopped", "error",
 )
-_INT_COLUMNS = ("seed", "p", "p_s", "acks_delivered", "T", "T_s", "n_agents", "stages")
+_INT_COLUMNS = ("seed", "p", "p_s", "acks_delivered", "T", "T_s", "n_agents", "stages", "end_step")
 #: summary.json / error.json keys that do not become columns: the label set is per-controller
 #: bookkeeping, a traceback is read from error.json when needed.
 _NOT_COLUMNS = frozenset({"labels", "grid", "traceback"})
@@ -265,7 +265,7 @@ def summary_table(out: str | os.PathLike[str]) -> pd.DataFrame:
     for col in _INT_COLUMNS:
         if col in table:
             table[col] = table[col].astype("Int64")
-    for col in ("completed", "early_stop"):
+    for col in ("completed", "early_stop", "idle_stopped"):
         if col in table:
             table[col] = table[col].astype("boolean")
     for col in table.columns:
