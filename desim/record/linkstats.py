@@ -44,6 +44,7 @@ class LinkStats:
         self.sensitivity = sensitivity_dbm
         self._pair: tuple[int, int] | None = None
         self._metrics: tuple[bool, int, int, int] | None = None   # connected, hops, comps, largest
+        self._metrics_pair: tuple[int, int] | None = None         # the pair they are of
         self._version = -2
         self.rows: list[tuple] = []
         # The usable links' changes (edges.parquet): (step, i, j, added, rx_dbm at the change).
@@ -72,10 +73,14 @@ class LinkStats:
             if isinstance(m, PairBudget):
                 self._pair_changes(step, m, pair)
             else:
-                hops, components, largest = two_way_metrics(
-                    np.ascontiguousarray(m, float), float(self.sensitivity), pair[0], pair[1])
-                self._metrics = (hops >= 0, hops, components, largest)
-                self._edge_changes(step, np.asarray(m, float))
+                m = np.ascontiguousarray(m, float)
+                # The metrics are those of the usable links and the pair: recomputed only when
+                # a link was made or broken (or the pair changed), not whenever a device moved.
+                if self._edge_changes(step, m) or pair != self._metrics_pair:
+                    hops, components, largest = two_way_metrics(
+                        m, float(self.sensitivity), pair[0], pair[1])
+                    self._metrics = (hops >= 0, hops, components, largest)
+                    self._metrics_pair = pair
         self.rows.append((step, stage, *self._metrics, delivered, transmissions))
 
     def _pair_changes(self, step: int, m: PairBudget, pair: tuple[int, int]) -> None:
@@ -89,6 +94,7 @@ class LinkStats:
         j = np.asarray(m.j, np.int64)[usable]
         hops, components, largest = two_way_metrics_pairs(n, i, j, pair[0], pair[1])
         self._metrics = (hops >= 0, hops, components, largest)
+        self._metrics_pair = None            # the (n, n) form's shortcut does not apply
         keys = i * n + j                                   # sorted: the pairs are
         old = self._keys if self._keys is not None and self._keys_n == n else np.empty(0, np.int64)
         made = ~_sorted_in(keys, old)
@@ -99,15 +105,17 @@ class LinkStats:
             self._edge_block(step, cut // n, cut % n, False, np.full(cut.size, np.nan))
         self._keys, self._keys_n = keys, n
 
-    def _edge_changes(self, step: int, m: np.ndarray) -> None:
+    def _edge_changes(self, step: int, m: np.ndarray) -> bool:
         """Record the links (usable both ways, `radio.link_graph`'s rule) made and broken since
-        the last recomputation: the upper triangle compared with the previous one, compiled
+        the last recomputation; True if there were any (the first call: True). The upper
+        triangle compared with the previous one, compiled
         (`radio.linkgraph.link_changes`: one pass in cache-sized tiles, no (n, n) temporaries;
         again only if the changes outgrew its scratch arrays), each block in row-major (i, j) order,
         and O(changes) memory (no per-step set of every link)."""
         m = np.ascontiguousarray(m, float)
         n = m.shape[0]
-        if self._adj is None or self._adj.shape != m.shape:
+        fresh = self._adj is None or self._adj.shape != m.shape
+        if fresh:
             self._adj = np.zeros((n, n), bool)
         sens = float(self.sensitivity)
         while True:
@@ -127,6 +135,7 @@ class LinkStats:
             self._adj[cut_i, cut_j] = False
             self._edge_block(step, add_i, add_j, True, add_rx)
             self._edge_block(step, cut_i, cut_j, False, np.full(broken, np.nan))
+        return bool(fresh or made or broken)
 
     def _edge_block(self, step: int, i: np.ndarray, j: np.ndarray, added: bool, rx: np.ndarray) -> None:
         k = i.size
