@@ -34,12 +34,14 @@ _SUMMARY_KEYS = frozenset({
     "scenario", "label", "scenario_hash", "controller", "seed", "p", "p_s", "acks_delivered", "T",
     "T_s", "fitness", "completed", "n_agents", "stages", "labels", "grid", "wall_seconds",
     "sim_seconds", "version", "error", "traceback", "run_id", "run_dir", "environment",
+    "early_stop", "end_step", "idle_stopped",
 })
 #: Top-level scenario keys: an unprefixed summary column is a grid key only if its dotted path
 #: starts with one of these (guards against extra bookkeeping columns a summary writer may add).
 _SCENARIO_KEYS = frozenset({
     "name", "label", "description", "steps", "step_seconds", "arena", "radio", "swarm", "nodes",
     "walls", "jammers", "node_speed", "stages", "controller", "mac", "behaviours", "rhgn",
+    "idle_stop",
 })
 #: The paper's order: MB-1, MB-2, MB-3, R-HGN, Rand(MB); other controllers follow alphabetically.
 _CONTROLLER_ORDER = ("mb1", "mb2", "mb3", "rhgn", "rand")

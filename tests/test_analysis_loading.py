@@ -214,3 +214,13 @@ def test_missing_directory_is_an_analysis_error(tmp_path: Path) -> None:
         load_experiment(tmp_path / "nope")
     with pytest.raises(AnalysisError, match="no runs found"):
         load_experiment(tmp_path)
+
+
+def test_every_top_level_scenario_key_can_be_a_grid_column() -> None:
+    """A study's override of any top-level section (``idle_stop`` from ``sweep --idle-stop``,
+    ``mac``, ...) is shown as a grid axis or fixed setting; ``seed`` is the run seed's column,
+    so its override arrives as ``grid.seed``."""
+    from analysis.loading import _SCENARIO_KEYS
+    from desim.scenario.schema import Scenario
+
+    assert set(Scenario.model_fields) - {"seed"} <= _SCENARIO_KEYS
