@@ -61,6 +61,12 @@ def _overview(w: _Writer, exp: Experiment) -> None:
         fixed = ", ".join(f"{k} = {v}" for k, v in exp.fixed_settings.items())
         w.text(f"Fixed settings (an override with one value in every run, not a study axis): "
                f"{fixed}.")
+    if "idle_stopped" in runs and runs["idle_stopped"].fillna(False).astype(bool).any():
+        idle = runs["idle_stopped"].fillna(False).astype(bool)
+        w.text(f"{int(idle.sum())} of {len(runs)} runs ended idle (the scenario's idle_stop: "
+               f"no packet handed over for a while; not completed, T_s = T): "
+               + ", ".join(f"{env} {n}" for env, n in
+                           runs[idle].groupby("environment", sort=False).size().items()) + ".")
     if len(runs):
         counts = runs.pivot_table(index="environment", columns="controller", values="fitness",
                                   aggfunc="size")

@@ -91,3 +91,25 @@ def test_command_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
     assert "report.md" in capsys.readouterr().out
     assert main(["report", str(tmp_path / "missing"), "--out", str(tmp_path / "o")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_runs_ended_idle_are_counted_per_environment(tmp_path: Path) -> None:
+    """Runs a scenario's idle_stop ended are said so in the overview, per environment."""
+    import json
+
+    from test_analysis_loading import write_summary_parquet
+
+    root = write_experiment(tmp_path / "exp", failed=False, parquet=False)
+    idle = {"1.2-mb1-s0", "1.2-rhgn-s0", "gen-a-mb1-s0"}
+    for path in sorted((root / "runs").glob("*/summary.json")):
+        s = json.loads(path.read_text())
+        s["idle_stopped"] = f"{s['label'] or s['scenario']}-{s['controller']}-s{s['seed']}" in idle
+        s["end_step"] = 2 if s["idle_stopped"] else 4
+        path.write_text(json.dumps(s))
+    write_summary_parquet(root)
+    text = report(root, tmp_path / "out").markdown.read_text()
+    n = sum(len(v) for v in FITNESS.values())
+    assert f"3 of {n} runs ended idle" in text
+    assert re.search(r"ended idle \(.*\): 1\.2 2, gen-a 1\.", text)
+    plain = report(write_experiment(tmp_path / "plain"), tmp_path / "out2").markdown.read_text()
+    assert "ended idle" not in plain
