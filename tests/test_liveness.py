@@ -145,6 +145,17 @@ def test_a_moving_swarm_is_idle_only_after_steps_without_a_hand_over():
     assert [k for k, idle in answers if idle][0] == 1999
 
 
+def test_a_transmission_restarts_the_still_window_from_the_step_after_it():
+    w = _watch(still_steps=500, steps=2000)
+    still = np.zeros((3, 2))
+    assert not w.idle(399, still, -1, 0, 250)     # something was sent at step 250
+    assert not w.idle(699, still, -1, 0, 250)     # 449 silent still steps since
+    assert w.idle(799, still, -1, 0, 250)         # 549
+    w = _watch(still_steps=500, steps=2000)
+    answers = [w.idle(k, still, -1, 0, k - 50) for k in range(99, 2100, 100)]   # sends always
+    assert answers.index(True) == 19              # only the 2,000 steps without a hand-over
+
+
 def test_one_node_moving_keeps_the_run_from_being_still():
     w = _watch(still_steps=500, steps=10_000)
     pos = np.zeros((3, 2))

@@ -52,7 +52,8 @@ def _add_sweep(p: argparse.ArgumentParser) -> None:
                         "fixed setting")
     p.add_argument("--idle-stop", action="store_true",
                    help="end runs that have gone idle (no packet handed over for 20,000 steps, "
-                        "or for 5,000 while nothing moved more than 1 m; docs/scenario-reference.md) "
+                        "or for 5,000 while nothing was sent and nothing moved more than 1 m; "
+                        "docs/scenario-reference.md) "
                         "where a scenario sets no idle_stop of its own; part of the run ids")
     _add_directory_options(p)
     _add_record(p)

@@ -24,6 +24,7 @@ def receive(sim: Simulation, started: list[tuple[int, int, int]]) -> None:
     if not started:
         hear(sim, None)
         return
+    sim.last_transmission = sim.traffic.now
     rec = ch.resolve()
     taken = rec.taken.tolist()
     for k, (snd, tgt, pkt) in enumerate(started):

@@ -201,7 +201,7 @@ class Simulation:
         self.blocked: dict[int, tuple[int, int]] = {}  # ... and for back-pressure (next hops full)
         self.last_obs: Observation | None = None
         self.idle = IdleWatch(sc.idle_stop, self.positions) if sc.idle_stop and early_stop else None
-        self.stopped_idle = False      # the run ended idle (the scenario's idle_stop)
+        self.stopped_idle, self.last_transmission = False, -1   # idle_stop; last step sending
 
         # -- kernel -----------------------------------------------------------------------------
         self.env = env = simpy.Environment()
@@ -460,7 +460,8 @@ class Simulation:
             self._stage_done.succeed()
             return True
         if self.idle is not None and (step + 1) % STALL_EVERY == 0 and self.idle.idle(
-                step, self.positions, self.traffic.last_handover, self.stage):
+                step, self.positions, self.traffic.last_handover, self.stage,
+                self.last_transmission):
             self.stopped_idle, self.end_step = True, step + 1   # T_s stays T: not completed
             self._finished.succeed()
             return True

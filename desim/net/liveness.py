@@ -72,11 +72,12 @@ def check_stalls(sim: Simulation, step: int, obs: Observation) -> None:
 
 class IdleWatch:
     """Whether a run has gone idle (the scenario's ``idle_stop``, `desim.scenario.schema.IdleStop`):
-    no packet handed over for ``steps`` steps, or for ``still_steps`` steps while every device
-    stayed within ``still_m`` (each coordinate) of where it stood when that window began.
-    Asked after every `STALL_EVERY`-th step: a hand-over (a new stage begins with one, the
-    last acknowledgement home) restarts both windows, a device that moved further the still one.
-    Windows count steps simulated: the first starts before step 0."""
+    no packet handed over for ``steps`` steps, or for ``still_steps`` steps in which nothing was
+    transmitted and every device stayed within ``still_m`` (each coordinate) of where it stood
+    when that window began. Asked after every `STALL_EVERY`-th step: a hand-over (a new stage
+    begins with one, the last acknowledgement home) restarts both windows; a device that moved
+    further, or a transmission, the still one. Windows count steps simulated: the first starts
+    before step 0."""
 
     def __init__(self, settings, positions: np.ndarray) -> None:
         self.still_steps = int(settings.still_steps)
@@ -86,8 +87,10 @@ class IdleWatch:
         self._progress = self._still_since = 0     # steps simulated when each window began
         self._mark = (-1, 0)          # (last hand-over, stage) when progress was last seen
 
-    def idle(self, step: int, positions: np.ndarray, last_handover: int, stage: int) -> bool:
-        """True when the run, after ``step``, has been idle long enough to end."""
+    def idle(self, step: int, positions: np.ndarray, last_handover: int, stage: int,
+             last_transmission: int = -1) -> bool:
+        """True when the run, after ``step``, has been idle long enough to end;
+        ``last_transmission``: the last step in which anything was transmitted (-1: none)."""
         done = step + 1
         if (last_handover, stage) != self._mark:
             self._mark = (last_handover, stage)
@@ -99,4 +102,6 @@ class IdleWatch:
         elif np.abs(positions - self._anchor).max() > self.still_m:
             self._anchor = np.array(positions, float)
             self._still_since = done
+        # A still swarm that still transmits may yet get a packet through a marginal link.
+        self._still_since = max(self._still_since, last_transmission + 1)
         return done - self._still_since >= self.still_steps

@@ -293,8 +293,8 @@ class RhgnSettings(_Frozen):
 
 class IdleStop(_Frozen):
     """End a run early once it has gone idle (docs/scenario-reference.md, "Ending idle runs"): no packet
-    handed over for ``steps`` steps, or for ``still_steps`` steps while no device (agent or
-    node) moved more than ``still_m`` from where it stood. A run not completed scores
+    handed over for ``steps`` steps, or for ``still_steps`` steps in which nothing was sent and
+    no device (agent or node) moved more than ``still_m`` from where it stood. A run not completed scores
     ``p_s/p − 1`` whatever its length (DESIGN §4.7), so an idle run that would have stayed idle
     scores the same; the stop is a bet on that, measured in docs/performance.md. Absent (the
     default): every run goes on to completion or T."""
