@@ -61,8 +61,8 @@ def _overview(w: _Writer, exp: Experiment) -> None:
         fixed = ", ".join(f"{k} = {v}" for k, v in exp.fixed_settings.items())
         w.text(f"Fixed settings (an override with one value in every run, not a study axis): "
                f"{fixed}.")
-    if "idle_stopped" in runs and runs["idle_stopped"].fillna(False).astype(bool).any():
-        idle = runs["idle_stopped"].fillna(False).astype(bool)
+    idle = runs["idle_stopped"].fillna(False).astype(bool) if "idle_stopped" in runs else None
+    if idle is not None and idle.any():
         w.text(f"{int(idle.sum())} of {len(runs)} runs ended idle (the scenario's idle_stop: "
                f"no packet handed over for a while; not completed, T_s = T): "
                + ", ".join(f"{env} {n}" for env, n in

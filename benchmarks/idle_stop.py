@@ -15,12 +15,11 @@ sweeps alike only if it is steady: run it on an otherwise idle machine.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import tempfile
 import time
 from pathlib import Path
 
-from desim.cli.common import with_idle_stop
+from desim.cli.common import idle_stop_specs
 from desim.experiments.sweep import run_specs
 from desim.experiments.tasks import RunOptions
 from desim.scenario.study import load_study
@@ -53,12 +52,8 @@ def main() -> None:
     study = load_study(str(STUDY))
     keep = set(study.seeds[: args.seeds])
     specs = [sp for sp in study.expand() if sp.seed in keep]
-    stopped = {}         # one scenario object per base scenario, as the sweep's own option makes
-    for sp in specs:
-        stopped.setdefault(id(sp.scenario), with_idle_stop(sp.scenario, sp.scenario_path))
-    idle_specs = [dataclasses.replace(sp, scenario=stopped[id(sp.scenario)]) for sp in specs]
     full_s, full = sweep("full length", specs, args.workers)
-    idle_s, idle = sweep("idle_stop", idle_specs, args.workers)
+    idle_s, idle = sweep("idle_stop", idle_stop_specs(specs), args.workers)   # as --idle-stop
     key = ["scenario", "controller", "seed"]
     both = full.merge(idle, on=key, suffixes=("_full", "_idle"))
     changed = both[(both[[f"{c}_full" for c in COMPARED]].to_numpy()

@@ -70,25 +70,31 @@ def _directory_line(out: object, table: object) -> str:
     return f"the directory holds {len(table)} runs{held}"
 
 
-def _with_steps(specs: list, steps: int) -> list:
-    """``specs`` with every scenario's ``steps`` set to ``steps``: the scenario (so its hash and
-    run id) changes, and the grid records ``steps`` so summaries and the report show it."""
+def _respecified(specs: list, change, key: str, value) -> list:
+    """``specs`` with every scenario replaced by ``change(scenario, path)`` (each distinct
+    scenario once, so runs that shared one still do) and ``key: value`` recorded in the grid, so
+    summaries and the report show the setting. A changed scenario has a new hash and run id."""
     import dataclasses
 
+    cache: dict[int, object] = {}
+    out = []
+    for sp in specs:
+        if id(sp.scenario) not in cache:
+            cache[id(sp.scenario)] = change(sp.scenario, sp.scenario_path)
+        out.append(dataclasses.replace(sp, scenario=cache[id(sp.scenario)],
+                                       grid={**sp.grid, key: value}))
+    return out
+
+
+def _with_steps(specs: list, steps: int) -> list:
+    """``specs`` with every scenario's ``steps`` set to ``steps`` (`_respecified`)."""
     from desim.scenario.fields import MAX_STEPS
     from desim.scenario.loading import parse_scenario, scenario_to_dict
 
     if not 1 <= steps <= MAX_STEPS:
         raise DesimError(f"--steps: {steps} must be 1..{MAX_STEPS:,}")
-    cache: dict[int, object] = {}
-    out = []
-    for sp in specs:
-        key = id(sp.scenario)
-        if key not in cache:
-            cache[key] = parse_scenario({**scenario_to_dict(sp.scenario), "steps": steps},
-                                        source=sp.scenario_path)
-        out.append(dataclasses.replace(sp, scenario=cache[key], grid={**sp.grid, "steps": steps}))
-    return out
+    return _respecified(specs, lambda sc, path: parse_scenario(
+        {**scenario_to_dict(sc), "steps": steps}, source=path), "steps", steps)
 
 
 def with_idle_stop(scenario, source: str):
@@ -101,19 +107,10 @@ def with_idle_stop(scenario, source: str):
     return parse_scenario({**scenario_to_dict(scenario), "idle_stop": {}}, source=source)
 
 
-def _with_idle_stop(specs: list) -> list:
-    """``specs`` with `with_idle_stop` applied to every scenario; the grid records
-    ``idle_stop: on`` so summaries and the report show it."""
-    import dataclasses
-
-    cache: dict[int, object] = {}
-    out = []
-    for sp in specs:
-        key = id(sp.scenario)
-        if key not in cache:
-            cache[key] = with_idle_stop(sp.scenario, sp.scenario_path)
-        out.append(dataclasses.replace(sp, scenario=cache[key], grid={**sp.grid, "idle_stop": "on"}))
-    return out
+def idle_stop_specs(specs: list) -> list:
+    """``specs`` with `with_idle_stop` applied to every scenario (``sweep --idle-stop``); the
+    grid records ``idle_stop: on``."""
+    return _respecified(specs, with_idle_stop, "idle_stop", "on")
 
 
 def _sweep_duration(seconds: float) -> str:

@@ -15,8 +15,8 @@ from desim.cli.common import (
     _show_progress,
     _sweep_duration,
     _Terminated,
-    _with_idle_stop,
     _with_steps,
+    idle_stop_specs,
 )
 from desim.cli.runs import (
     _add_record,
@@ -84,7 +84,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.steps is not None:
         specs = _with_steps(specs, args.steps)
     if args.idle_stop:
-        specs = _with_idle_stop(specs)
+        specs = idle_stop_specs(specs)
     check_run_inputs(specs)   # before compiling kernels or starting workers
     out = args.out or str(default_out(study))
     client = _client(args.scheduler) if args.scheduler else None
