@@ -50,8 +50,10 @@ def paper_runs(runs: pd.DataFrame, paper: Paper, grid_keys: tuple[str, ...] = ()
     skipped = int((~keep).sum())
     runs = runs[keep]
     envs = runs["environment"].astype(str)
-    designed = runs[envs.isin(paper.designed)].reset_index(drop=True)
-    generated = runs[envs.map(_is_generated)].copy()
+    designed = runs[envs.isin(paper.designed).to_numpy(bool)].reset_index(drop=True)
+    # A boolean array, not the mapped Series: on no runs that Series is empty and of object
+    # dtype, and indexing with it would select columns (none) instead of rows.
+    generated = runs[envs.map(_is_generated).to_numpy(bool)].copy()
     instance = generated["scenario"].astype(str)
     if "scenario_hash" in generated:
         instance = instance + ":" + generated["scenario_hash"].astype(str)

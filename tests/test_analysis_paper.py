@@ -9,12 +9,12 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from test_analysis_loading import FITNESS, write_experiment
 
 from analysis import AnalysisError, PaperError, load_paper, mann_whitney, report
 from analysis.__main__ import main
 from analysis.paper import PAPER_FILE
 from analysis.paper_compare import beside_at_least_95, beside_text, paper_runs
-from test_analysis_loading import FITNESS, write_experiment
 
 #: The paper's LaTeX source (outside the repository; RHGN_PAPER_TEX overrides).
 _TEX_CANDIDATES = [os.environ.get("RHGN_PAPER_TEX", ""),
@@ -179,6 +179,16 @@ def test_generated_runs_pool_and_overrides_are_left_out() -> None:
     # gen-000: 0.49 ≥ 0.475 passes; gen-b: 0.1 < 0.38 fails -> 1 of 2 instances.
     assert (got["n"], got["passed"], got["desim"], got["paper"], got["difference"]) == (
         2, 1, 50.0, 78.0, -28.0)
+
+
+def test_runs_that_all_override_a_grid_key_leave_empty_tables_with_their_columns() -> None:
+    """A sweep of R-HGN with one grid override only (``rhgn.carry: [0.5]``): every run is left
+    out, and the two tables are empty but keep the runs' columns (the report then says so)."""
+    runs = _runs([("1.1", "rhgn", 0, 0.5, True), ("gen-000", "rhgn", 0, 0.1, False)])
+    runs["rhgn.carry"] = [0.5, 0.5]
+    designed, generated, skipped = paper_runs(runs, load_paper(), ("rhgn.carry",))
+    assert skipped == 2 and designed.empty and generated.empty
+    assert {"scenario", "controller", "fitness"} <= set(designed) & set(generated)
 
 
 def test_text_values_pool_the_six_trained_environments() -> None:
