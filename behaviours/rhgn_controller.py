@@ -27,6 +27,7 @@ from .rhgn_model import (
     default_model_path,
     model_path,
     read_behaviour_map,
+    read_carry,
 )
 
 __all__ = ["PAPER_MAP", "RHGNController", "check_model", "default_model_path", "model_path",
@@ -65,7 +66,8 @@ class RHGNController:
     costs no data slot; the sharers' means are taken before any is added, so all of a step's
     sharing is simultaneous. With ``share: frame`` it is a dedicated broadcast that replaces the
     agent's data transmission that step and contends like data (`broadcasting`). Every ``select_every`` steps the agent takes the most probable environment of its
-    collection, switches to the behaviour mapped to it and clears the collection. Before its first
+    collection, switches to the behaviour mapped to it and clears the collection (with ``carry``
+    c > 0 it keeps the fraction c of it instead, `_reselect`). Before its first
     selection it runs ``initial_behaviour``. Its prediction at a step is the environment it would
     select then (−1 while the collection is empty).
     """
@@ -91,6 +93,11 @@ class RHGNController:
         if self.share not in ("beacon", "frame"):
             raise DesimError(f"rhgn.share: {self.share!r} must be 'beacon' or 'frame'")
         self.select_every = int(opts.get("select_every") or 500)
+        # rhgn.carry, else the one the model's behaviour map declares (else 0: the paper's)
+        carry = opts.get("carry")
+        self.carry = float(read_carry(path) if carry is None else carry)
+        if not 0.0 <= self.carry < 1.0:
+            raise DesimError(f"rhgn.carry: {self.carry!r} must be in [0, 1)")
         first = _NUMBER[opts.get("initial_behaviour") or "mb1"]
         self.active = np.full(n, first, np.int8)
         self._selected = np.zeros(n, bool)       # the agents that selected at _selected_at
@@ -104,7 +111,7 @@ class RHGNController:
         self.builder = PatternBuilder(n)
         k = len(self.labels)
         self.sum = np.zeros((n, k))
-        self.count = np.zeros(n, np.int64)
+        self.count = np.zeros(n)       # tuples collected (fractional once `carry` scales it)
         self._offset = np.arange(n)
         self._choice = np.full(n, -1, np.int16)
         self._step = 0
@@ -189,7 +196,9 @@ class RHGNController:
 
     def _reselect(self, step: int, obs: Observation) -> None:
         """Each agent with a collection takes its most probable environment, switches to that
-        environment's behaviour and clears the collection."""
+        environment's behaviour and clears the collection (``carry`` 0, the paper's), or scales
+        its sums and count by ``carry``: the collection's mean is unchanged and the next
+        period's tuples are added to it with their full weight."""
         self._selected[:] = False
         self._selected_at = step
         have = self.count > 0
@@ -198,8 +207,12 @@ class RHGNController:
             self.active[have] = self.map[choice]
             self._selected[have] = True
             self._choice[have] = choice
-        self.sum[:] = 0.0
-        self.count[:] = 0
+        if self.carry:
+            self.sum *= self.carry
+            self.count *= self.carry
+        else:
+            self.sum[:] = 0.0
+            self.count[:] = 0
 
     def prediction(self) -> np.ndarray:
         """(A,) label index each agent would select now; on a selection step, the one it chose

@@ -10,7 +10,8 @@ from typing import Any
 from desim.core.behaviour import behaviour_numbers
 from desim.errors import DesimError
 
-__all__ = ["PAPER_MAP", "check_model", "default_model_path", "model_path", "read_behaviour_map"]
+__all__ = ["PAPER_MAP", "check_model", "default_model_path", "model_path", "read_behaviour_map",
+           "read_carry"]
 
 #: The paper's environment → behaviour map (Table 2), used when a model has no map beside it.
 PAPER_MAP = {"1.1": 1, "1.2": 2, "1.3": 1, "2.1": 1, "2.2": 1, "2.3": 3}
@@ -39,6 +40,7 @@ def check_model(options: dict[str, Any], scenario_dir: str | None) -> str:
         what = "not a file" if os.path.exists(path) else "model file not found"
         raise DesimError(f"rhgn.model: {path}: {what} (train one with `python -m desim train`)")
     read_behaviour_map(path)
+    read_carry(path)
     return path
 
 
@@ -70,3 +72,22 @@ def read_behaviour_map(model_path: str) -> dict[str, int]:
                              f"got {json.dumps(number)[:40]}")
         out[str(label)] = number
     return out
+
+
+def read_carry(model_path: str) -> float:
+    """The ``carry`` a model's behaviour map declares (``<model>.map.json``: the fraction of its
+    collection an R-HGN agent keeps at a selection, `RHGNController._reselect`); 0 (the paper's
+    clearing) when the map or the key is absent. Anything but a number in [0, 1) is a one-line
+    DesimError naming the file and the key."""
+    side = os.path.splitext(model_path)[0] + ".map.json"
+    if not os.path.exists(side):
+        return 0.0
+    try:
+        with open(side, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (OSError, ValueError) as err:
+        raise DesimError(f"{side}: not a behaviour map ({' '.join(str(err).split())})") from None
+    value = data.get("carry", 0.0) if isinstance(data, dict) else 0.0
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value < 1.0:
+        raise DesimError(f"{side}: carry: must be a number in [0, 1), got {json.dumps(value)[:40]}")
+    return float(value)

@@ -31,9 +31,12 @@ def test_train_then_run_rhgn(tmp_path, small_dict):
     every agent reselects at step 499."""
     designed = _tiny_envs(tmp_path, small_dict)
     model = tmp_path / "model.npz"
-    rep = train(1, str(designed), str(model), str(tmp_path / "work"), workers=1, every=5)
+    rep = train(1, str(designed), str(model), str(tmp_path / "work"), workers=1, every=5,
+                carry=0.25)
     assert model.exists() and rep["patterns"] > 0 and rep["runs"] == 18
-    bmap = json.loads((tmp_path / "model.map.json").read_text())["map"]
+    side = json.loads((tmp_path / "model.map.json").read_text())
+    bmap = side["map"]
+    assert side["carry"] == 0.25      # read by runs that leave rhgn.carry unset
     assert set(bmap) == set(TRAINING_ENVIRONMENTS) and set(bmap.values()) <= {1, 2, 3}
 
     sc_dict = yaml.safe_load((designed / "env-1.1.yaml").read_text())
@@ -121,3 +124,13 @@ def test_train_and_the_model_accept_the_same_widths(width):
         cli_ok = False
     assert cli_ok == model_ok
     assert model_ok == (width in (0.1, 0.2, 1, 2.5, 1e6))
+
+
+@pytest.mark.parametrize("bad", [1.0, -0.1])
+def test_train_refuses_a_carry_outside_0_to_1_before_any_run(tmp_path, bad):
+    from desim.errors import DesimError
+
+    with pytest.raises(DesimError, match=r"--carry: .* must be a number in \[0, 1\)"):
+        train(1, str(tmp_path / "none"), str(tmp_path / "m.npz"), str(tmp_path / "work"),
+              workers=1, carry=bad)
+    assert not (tmp_path / "work").exists()

@@ -218,6 +218,10 @@ def _add_train(p: argparse.ArgumentParser) -> None:
                    help="what a pattern with a part that does not recall predicts: the mean of "
                         "the parts that did (default), or nothing, so the agent's collection "
                         "gets no tuple from it that step (none: the paper's exact recall)")
+    p.add_argument("--carry", type=float, default=0.0, metavar="C",
+                   help="the fraction of its collection an agent keeps at a selection, written "
+                        "into the behaviour map for runs that leave rhgn.carry unset (default 0: "
+                        "cleared, the paper's rule)")
     p.add_argument("--map", choices=["robust", "best"], default="robust", dest="map_rule",
                    help="behaviour map: best median per environment (best), or of the MBs within "
                         "5%% of it the one best over all environments (robust, the default)")
@@ -255,7 +259,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                 every=args.every, mode=args.mode, client=client, progress=_show_progress(args),
                 counting=args.counting, cap=args.cap, balance=not args.no_balance,
                 compose=args.compose, map_rule=args.map_rule, quanta=quanta,
-                partial=args.partial)
+                partial=args.partial, carry=args.carry)
     print(f"{args.model}: trained on {rep['patterns']} patterns from {rep['runs']} runs; "
           f"behaviour map {rep['map']}")
     return 0

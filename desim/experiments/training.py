@@ -105,7 +105,8 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
           client: Any = None, progress: bool = False,
           counting: str = "frequency", cap: int = 1, balance: bool = True,
           compose: str = "upper", map_rule: str = "robust", stale: str = "refuse",
-          quanta: dict[str, float] | None = None, partial: str = "mean") -> dict[str, Any]:
+          quanta: dict[str, float] | None = None, partial: str = "mean",
+          carry: float = 0.0) -> dict[str, Any]:
     """Run MB-1..MB-3 on the six labelled designed environments over ``seeds`` seeds with
     pattern recording (through the experiment runner, so it resumes), fit an `rhgn.RHGN` on
     every ``every``-th step's patterns of every agent, and save it to ``model_path`` with the
@@ -116,8 +117,12 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     ``compose`` is the model's composition (``upper`` or ``mean``); ``map_rule`` how the
     behaviour map is derived (`derive_map`); ``quanta`` {component name or glob: bin width}
     the components compared in coarser bins than 0.1 (`quanta_for`); ``partial`` what a pattern
-    with a part that does not recall predicts (``mean`` of the others, or ``none``). Returns a small report
+    with a part that does not recall predicts (``mean`` of the others, or ``none``); ``carry``
+    the fraction of its collection an agent keeps at a selection, written into the map for
+    runs that leave ``rhgn.carry`` unset (0: cleared, the paper's). Returns a small report
     (patterns used, map, model stats)."""
+    if isinstance(carry, bool) or not 0.0 <= carry < 1.0:
+        raise DesimError(f"--carry: {carry!r} must be a number in [0, 1)")
     if counting not in ("frequency", "presence"):
         raise DesimError(f"--counting: {counting!r} must be 'frequency' or 'presence'")
     import rhgn
@@ -156,6 +161,7 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     write_atomic_text(Path(side), json.dumps(
         {"map": bmap, "seeds": seeds, "every": every, "counting": counting, "cap": cap,
          "balance": balance, "compose": compose, "partial": partial, "mode": mode,
-         "map_rule": map_rule, "quanta": dict(quanta or {}), "note": MAP_NOTES[map_rule]},
+         "map_rule": map_rule, "quanta": dict(quanta or {}), "carry": float(carry),
+         "note": MAP_NOTES[map_rule]},
         indent=2) + "\n")
     return {"patterns": int(len(X)), "runs": len(runs), "map": bmap, "stats": model.stats()}

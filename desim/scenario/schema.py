@@ -289,6 +289,18 @@ class RhgnSettings(_Frozen):
     # dedicated broadcast that replaces that step's data transmission and contends like data
     share: Literal["beacon", "frame"] = "beacon"
     select_every: Annotated[_Int, Field(ge=1)] = 500  # steps
+    # The fraction of its collection an agent keeps at a selection: 0 clears it (the paper's);
+    # c > 0 multiplies its sums and count by c, so earlier periods weigh c, c², ... of the last.
+    # None: the one the model's behaviour map declares (0 if it declares none).
+    carry: Annotated[_Num, Field(ge=0, lt=1)] | None = None
+
+    @model_serializer(mode="wrap")
+    def _drop_unset_carry(self, handler: Any) -> dict[str, Any]:
+        # Left out of the canonical form when unset, so scenarios without it keep their hash.
+        out = handler(self)
+        if out.get("carry", 0) is None:
+            out.pop("carry")
+        return out
 
 
 class IdleStop(_Frozen):

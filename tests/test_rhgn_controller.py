@@ -1,0 +1,142 @@
+"""The R-HGN controller's selection: clearing the collection, or carrying a fraction of it."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from behaviours.rhgn_model import check_model, default_model_path, read_carry
+from desim.core.simulation import Simulation
+from desim.errors import DesimError
+from desim.scenario.errors import ScenarioError
+from desim.scenario.loading import (
+    parse_scenario,
+    read_mapping,
+    scenario_hash,
+    scenario_to_dict,
+)
+
+ENV_1_1 = Path(__file__).resolve().parents[1] / "scenarios" / "designed" / "env-1.1.yaml"
+
+
+def _scenario(**rhgn):
+    data = dict(read_mapping(ENV_1_1))
+    data["steps"] = 20
+    if rhgn:
+        data["rhgn"] = rhgn
+    return parse_scenario(data, "env-1.1.yaml")
+
+
+def _controller(carry: float | None, **rhgn):
+    sc = _scenario(**rhgn) if carry is None else _scenario(carry=carry, **rhgn)
+    sim = Simulation(sc, "rhgn", 0)
+    sim.run()
+    return sim.controller, sim.last_obs
+
+
+def test_an_unset_carry_is_left_out_of_the_canonical_form() -> None:
+    plain, zero, half = _scenario(), _scenario(carry=0.0), _scenario(carry=0.5)
+    assert "carry" not in scenario_to_dict(plain)["rhgn"]
+    assert scenario_to_dict(zero)["rhgn"]["carry"] == 0.0
+    assert scenario_to_dict(half)["rhgn"]["carry"] == 0.5
+    assert len({scenario_hash(plain), scenario_hash(zero), scenario_hash(half)}) == 3
+
+
+def _model_with_map(tmp_path, **extra) -> str:
+    """A copy of the shipped model whose behaviour map holds ``extra`` besides its own keys."""
+    from behaviours.rhgn_model import default_model_path
+
+    src = Path(default_model_path())
+    dst = tmp_path / "model.npz"
+    shutil.copyfile(src, dst)
+    side = json.loads(src.with_suffix(".map.json").read_text())
+    side.update(extra)
+    (tmp_path / "model.map.json").write_text(json.dumps(side))
+    return str(dst)
+
+
+def test_an_unset_carry_is_the_one_the_model_declares_and_a_set_one_wins(tmp_path) -> None:
+    model = _model_with_map(tmp_path, carry=0.25)
+    assert _controller(None, model=model)[0].carry == 0.25
+    assert _controller(0.0, model=model)[0].carry == 0.0
+    assert _controller(0.75, model=model)[0].carry == 0.75
+    assert _controller(None)[0].carry == read_carry(default_model_path())
+
+
+def test_a_map_that_declares_no_carry_clears_the_collection(tmp_path) -> None:
+    model = _model_with_map(tmp_path)
+    side = tmp_path / "model.map.json"
+    data = json.loads(side.read_text())
+    data.pop("carry", None)
+    side.write_text(json.dumps(data))
+    assert read_carry(model) == 0.0
+    assert _controller(None, model=model)[0].carry == 0.0
+
+
+@pytest.mark.parametrize("bad", [1.0, -0.5, "half", True])
+def test_a_bad_carry_in_the_behaviour_map_names_the_file_and_key(tmp_path, bad) -> None:
+    model = _model_with_map(tmp_path, carry=bad)
+    with pytest.raises(DesimError, match=r"model\.map\.json: carry: must be a number in \[0, 1\)"):
+        check_model({"model": model}, None)
+
+
+@pytest.mark.parametrize("bad", [1.0, -0.1, "half"])
+def test_a_carry_outside_0_to_1_names_its_key(bad) -> None:
+    with pytest.raises(ScenarioError, match=r"env-1\.1\.yaml: rhgn\.carry"):
+        _scenario(carry=bad)
+
+
+def _fill(ctl, sums: np.ndarray, counts: np.ndarray) -> None:
+    ctl.sum[:] = sums
+    ctl.count[:] = counts
+
+
+def test_without_carry_a_selection_clears_the_collection() -> None:
+    ctl, obs = _controller(0.0)
+    assert ctl.carry == 0.0
+    n, k = ctl.sum.shape
+    rng = np.random.default_rng(1)
+    sums = rng.random((n, k)) * 50
+    _fill(ctl, sums, np.full(n, 50.0))
+    ctl._reselect(499, obs)
+    assert (ctl.sum == 0).all() and (ctl.count == 0).all()
+    np.testing.assert_array_equal(ctl.active, ctl.map[np.argmax(sums, axis=1)])
+
+
+def test_carry_scales_the_collection_and_keeps_its_mean() -> None:
+    c = 0.5
+    ctl, obs = _controller(c)
+    n, k = ctl.sum.shape
+    rng = np.random.default_rng(2)
+    sums = rng.random((n, k)) * 40
+    counts = rng.integers(1, 60, n).astype(float)
+    _fill(ctl, sums, counts)
+    ctl._reselect(499, obs)
+    np.testing.assert_array_equal(ctl.active, ctl.map[np.argmax(sums, axis=1)])
+    np.testing.assert_allclose(ctl.sum, c * sums, rtol=0, atol=0)
+    np.testing.assert_allclose(ctl.count, c * counts, rtol=0, atol=0)
+    np.testing.assert_allclose(ctl.sum / ctl.count[:, None], sums / counts[:, None], rtol=1e-15)
+
+
+def test_a_carried_belief_outweighs_a_weaker_new_one_and_yields_to_a_stronger() -> None:
+    """Period 1 says label 0 over 100 tuples; period 2 says label 1. With carry 0.5 the second
+    selection takes argmax(0.5·S1 + S2): label 0 while period 2's evidence is under half of
+    period 1's, label 1 once it is more. Without carry only period 2 counts."""
+    for carry, new_weight, expected in [(0.5, 40.0, 0), (0.5, 60.0, 1), (0.0, 40.0, 1)]:
+        ctl, obs = _controller(carry)
+        n, k = ctl.sum.shape
+        first = np.zeros((n, k))
+        first[:, 0] = 100.0
+        _fill(ctl, first, np.full(n, 100.0))
+        ctl._reselect(499, obs)
+        ctl.sum[:, 1] += new_weight
+        ctl.count += new_weight
+        ctl._step = 999          # the step the selection is made at, as the kernel's tick sets it
+        ctl._reselect(999, obs)
+        assert (ctl._choice == expected).all(), (carry, new_weight)
+        # The prediction on the selection step is the choice just made.
+        assert (ctl.prediction() == expected).all()
