@@ -44,20 +44,31 @@ def check_model(options: dict[str, Any], scenario_dir: str | None) -> str:
     return path
 
 
+_NO_MAP = object()   # `_map_file`'s JSON where no map file exists (a file may hold null)
+
+
+def _map_file(model_path: str) -> tuple[str, Any]:
+    """(path, parsed JSON) of the behaviour map beside a model; the JSON is ``_NO_MAP`` where
+    there is no map. An unreadable or malformed file is a one-line DesimError naming it."""
+    side = os.path.splitext(model_path)[0] + ".map.json"
+    if not os.path.exists(side):
+        return side, _NO_MAP
+    try:
+        with open(side, encoding="utf-8") as fh:
+            return side, json.load(fh)
+    except (OSError, ValueError) as err:
+        raise DesimError(f"{side}: not a behaviour map ({' '.join(str(err).split())})") from None
+
+
 def read_behaviour_map(model_path: str) -> dict[str, int]:
     """The environment → behaviour map beside a model (``<model>.map.json``), else the paper's.
 
     The file must hold ``{"map": {label: n}}`` with each n a behaviour number of
     a registered behaviour (`desim.core.behaviour.behaviour_numbers`); anything else is a one-line DesimError naming the file and the key.
     """
-    side = os.path.splitext(model_path)[0] + ".map.json"
-    if not os.path.exists(side):
+    side, data = _map_file(model_path)
+    if data is _NO_MAP:
         return dict(PAPER_MAP)
-    try:
-        with open(side, encoding="utf-8") as fh:
-            data = json.load(fh)
-    except (OSError, ValueError) as err:
-        raise DesimError(f"{side}: not a behaviour map ({' '.join(str(err).split())})") from None
     numbers = behaviour_numbers()
     known = ", ".join(str(n) for n in sorted(numbers))
     if not isinstance(data, dict) or not isinstance(data.get("map"), dict) or not data["map"]:
@@ -79,14 +90,7 @@ def read_carry(model_path: str) -> float:
     collection an R-HGN agent keeps at a selection, `RHGNController._reselect`); 0 (the paper's
     clearing) when the map or the key is absent. Anything but a number in [0, 1) is a one-line
     DesimError naming the file and the key."""
-    side = os.path.splitext(model_path)[0] + ".map.json"
-    if not os.path.exists(side):
-        return 0.0
-    try:
-        with open(side, encoding="utf-8") as fh:
-            data = json.load(fh)
-    except (OSError, ValueError) as err:
-        raise DesimError(f"{side}: not a behaviour map ({' '.join(str(err).split())})") from None
+    side, data = _map_file(model_path)
     value = data.get("carry", 0.0) if isinstance(data, dict) else 0.0
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value < 1.0:
         raise DesimError(f"{side}: carry: must be a number in [0, 1), got {json.dumps(value)[:40]}")
