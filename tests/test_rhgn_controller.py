@@ -48,8 +48,6 @@ def test_an_unset_carry_is_left_out_of_the_canonical_form() -> None:
 
 def _model_with_map(tmp_path, **extra) -> str:
     """A copy of the shipped model whose behaviour map holds ``extra`` besides its own keys."""
-    from behaviours.rhgn_model import default_model_path
-
     src = Path(default_model_path())
     dst = tmp_path / "model.npz"
     shutil.copyfile(src, dst)
