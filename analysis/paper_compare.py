@@ -36,7 +36,9 @@ def paper_runs(runs: pd.DataFrame, paper: Paper, grid_keys: tuple[str, ...] = ()
     starts with `gen-`; their environment becomes `generated` so the statistics pool every
     generated instance, each instance still told apart by its scenario hash (or scenario name).
     Runs with a grid override (any of `grid_keys` set) are not the paper's environments and are
-    left out.
+    left out, except `idle_stop` (`desim sweep --idle-stop`): it ends only runs that can no
+    longer change their result, which score as if run to T (DESIGN §4.7; docs/performance.md,
+    "Idle runs"), so such runs are the paper's environments.
 
     Returns
     -------
@@ -45,6 +47,8 @@ def paper_runs(runs: pd.DataFrame, paper: Paper, grid_keys: tuple[str, ...] = ()
     """
     keep = pd.Series(True, index=runs.index)
     for key in grid_keys:
+        if key == "idle_stop" or key.startswith("idle_stop."):
+            continue
         if key in runs:
             keep &= runs[key].isna()
     skipped = int((~keep).sum())

@@ -161,9 +161,11 @@ def _ward(P, idx, ndist, lo, hi, a, ax, ay, anchor_dev, A, all_sink, all_source)
 
 @_jit
 def spacing_targets(P, ptr, idx, ndist, agents, sink_pos, src_pos, all_sink, all_source, A,
-                    max_speed, dt, separation):
+                    max_speed, dt, separation, head, lone_carrier):
     """MB-1's chain rule for `agents`: velocity (k, 2) toward the midpoint of the source-ward and
-    sink-ward neighbours (else the sink, else the source) at up to max_speed without overshoot,
+    sink-ward neighbours (else the sink, else the source; an agent with neither that holds a
+    packet, ``head[a] >= 0``, heads for the sink when ``lone_carrier`` is true, so it carries
+    its packets on) at up to max_speed without overshoot,
     the wards taken among the agents serving the same pair (``all_sink``, ``all_source``: the
     served pair of every agent, by agent index; ``sink_pos``, ``src_pos``: its ends' assumed
     positions, by row of ``agents``), (k,) "linked both ways", and whether any agent is within
@@ -188,7 +190,8 @@ def spacing_targets(P, ptr, idx, ndist, agents, sink_pos, src_pos, all_sink, all
             both[i] = True
             tx = 0.5 * (P[sw, 0] + P[rw, 0])
             ty = 0.5 * (P[sw, 1] + P[rw, 1])
-        elif rw >= 0:                             # lacks sink-ward → go to the sink
+        elif rw >= 0 or (lone_carrier and sw < 0 and head[a] >= 0):
+            # lacks sink-ward → go to the sink; so does a lone agent carrying packets
             tx, ty = sink_pos[i, 0], sink_pos[i, 1]
         else:
             tx, ty = src_pos[i, 0], src_pos[i, 1]

@@ -20,10 +20,18 @@ class SpacingParams:
         onto one point (m).
     wall_gain: wall repulsion at the wall, as a fraction of max speed, falling linearly to 0 at
         the LIDAR range.
+    lone_carrier: where an agent with neither a source-ward nor a sink-ward neighbour goes
+        when it holds packets: 1 (the default) its packet's sink, carrying them on; 0 back to
+        the source, as every such agent did before (an empty one still does).
     """
 
     separation_m: float = 2.0
     wall_gain: float = 0.8
+    lone_carrier: int = 1
+
+    def __post_init__(self) -> None:
+        if self.lone_carrier not in (0, 1):
+            raise ValueError(f"lone_carrier: must be 0 or 1, got {self.lone_carrier!r}")
 
 
 def toward(pos: np.ndarray, target: np.ndarray, max_speed: float, dt: float) -> np.ndarray:
@@ -40,7 +48,8 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
 
     Each agent moves to the midpoint of its source-ward and sink-ward neighbours; one that lacks
     a sink-ward neighbour heads for the sink (the chain's front stretches toward it), one that
-    lacks a source-ward neighbour heads back for the source. A source- or sink-ward neighbour is
+    lacks a source-ward neighbour heads back for the source, and one that lacks both heads for
+    the sink if it holds packets (``params.lone_carrier``), else for the source. A source- or sink-ward neighbour is
     the closest neighbour (ties: the lower index) closer than the agent to the source or sink;
     candidates are the swarm neighbours that serve the same pair of nodes (either way round:
     one chain per pair, so chains to different nodes do not pull each other off course) plus
@@ -61,7 +70,8 @@ def spacing_velocity(obs: Observation, agents: np.ndarray, params: SpacingParams
         pos, ptr, idx, ndist, agents, obs.sink_pos[agents],
         obs.source_pos[agents], np.ascontiguousarray(obs.sink, np.int64),
         np.ascontiguousarray(obs.source, np.int64), A, float(obs.max_speed), float(dt),
-        float(params.separation_m))
+        float(params.separation_m), np.ascontiguousarray(obs.head, np.int64),
+        bool(params.lone_carrier))
     if linked is not None:
         linked.append(both)
     # Separation among swarm neighbours (rare: only when some are that close), compiled over

@@ -287,3 +287,16 @@ def test_no_matching_run_says_so(tmp_path: Path) -> None:
     result = report(root, tmp_path / "out", paper=True)
     assert "No run matches a row of the paper's tables" in result.markdown.read_text()
     assert not any(name.startswith("paper_") for name in result.tables)
+
+
+def test_runs_that_only_end_idle_runs_early_are_compared() -> None:
+    """``idle_stop`` (``desim sweep --idle-stop``) changes no result, so its runs stay in the
+    comparison; another override beside it still leaves a run out."""
+    runs = _runs([("1.1", "mb1", 0, 0.5, True), ("1.1", "rhgn", 0, 0.5, True),
+                  ("gen-000", "mb1", 0, 0.1, False), ("gen-000", "rhgn", 0, 0.1, False)])
+    runs["idle_stop"] = ["on"] * 4
+    runs["rhgn.carry"] = [None, 0.5, None, None]
+    designed, generated, skipped = paper_runs(runs, load_paper(), ("idle_stop", "rhgn.carry"))
+    assert skipped == 1
+    assert list(designed["controller"]) == ["mb1"]
+    assert sorted(generated["controller"]) == ["mb1", "rhgn"]

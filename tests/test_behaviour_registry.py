@@ -30,11 +30,11 @@ def test_builtin_behaviours_and_controllers_are_entry_points() -> None:
 
 def test_parameters_come_from_the_behaviours_dataclasses() -> None:
     assert registry_api.behaviour_parameters("mb1") == {
-        "separation_m": (float, 2.0), "wall_gain": (float, 0.8)}
+        "separation_m": (float, 2.0), "wall_gain": (float, 0.8), "lone_carrier": (int, 1)}
     mb3 = registry_api.behaviour_parameters("mb3")
     assert mb3["memory_steps"] == (int, 500) and mb3["separation_m"] == (float, 2.0)
     assert set(registry_api.behaviour_parameters("mb2")) == {
-        "keep_m", "radial_gain", "release_cos", "separation_m", "wall_gain"}
+        "keep_m", "radial_gain", "release_cos", "separation_m", "wall_gain", "lone_carrier"}
 
 
 @pytest.mark.parametrize(("section", "message"), [

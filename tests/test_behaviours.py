@@ -60,6 +60,77 @@ def test_mb1_keeps_one_chain_per_node_pair():
     assert np.all(xy[on_ab, 0] > 20) and np.all(xy[on_ac, 1] > 20)
 
 
+def test_spacing_lone_carrier_heads_for_the_sink_and_an_empty_lone_agent_for_the_source():
+    """The chain rule for an agent with no source- or sink-ward neighbour: holding a packet it
+    heads for the sink (``lone_carrier`` 1), empty it heads back to the source; with
+    ``lone_carrier`` 0 it heads for the source either way. An agent that has a sink-ward
+    neighbour but no source-ward one heads for the source, holding packets or not."""
+    from behaviours._kernels import spacing_targets
+
+    # agents 0 (lone, x = 40) and 1, 2 (x = 80, 81: 2 is sink-ward of 1); nodes source, sink
+    P = np.array([[40.0, 20], [80, 20], [81, 20], [10, 20], [95, 20]])
+    A = 3
+    ptr = np.array([0, 0, 1, 2], np.int64)               # 1 hears 2 and 2 hears 1
+    idx = np.array([2, 1], np.int64)
+    ndist = np.array([1.0, 1.0])
+    agents = np.arange(A, dtype=np.int64)
+    sink_pos = np.repeat([[95.0, 20]], A, axis=0)
+    src_pos = np.repeat([[10.0, 20]], A, axis=0)
+    pair = np.full(A, 4, np.int64), np.full(A, 3, np.int64)
+
+    def vx(head, lone):
+        v, both, _ = spacing_targets(P, ptr, idx, ndist, agents, sink_pos, src_pos, pair[0],
+                                     pair[1], A, 0.22, 0.1, 2.0, np.asarray(head, np.int64),
+                                     lone)
+        assert not both.any()
+        np.testing.assert_allclose(np.abs(v[:, 0]), 0.22)
+        np.testing.assert_allclose(v[:, 1], 0.0)
+        return np.sign(v[:, 0])
+
+    np.testing.assert_array_equal(vx([7, 7, -1], True), [1, -1, 1])
+    np.testing.assert_array_equal(vx([-1, 7, -1], True), [-1, -1, 1])
+    np.testing.assert_array_equal(vx([7, 7, -1], False), [-1, -1, 1])
+
+
+def test_mb1_lone_carrier_ferries_packets_across_a_gap_no_link_spans():
+    """One agent, nodes 90 m apart (links reach 30 m): no chain can span the gap, so MB-1's
+    agent delivers only by carrying packets across it. With ``lone_carrier`` 1 (the default)
+    it does, trip after trip; with 0 it turns back at the edge of the source's range and
+    delivers nothing."""
+    def delivered(lone):
+        sc = _world(arena={"width": 100, "height": 40},
+                    swarm={"size": 1, "start": {"center": [8, 20], "radius": 0.5}},
+                    nodes=[{"id": "source", "position": [5, 20]},
+                           {"id": "sink", "position": [95, 20]}],
+                    behaviours={"mb1": {"lone_carrier": lone}})
+        sim = Simulation(sc, "mb1", 0, early_stop=False, steps=12000)
+        sim.run()
+        return int(sim.traffic.delivered_data)
+
+    assert delivered(0) == 0
+    # It heads for its buffer head's destination, so with data and acknowledgements mixed it
+    # turns at each node's range edge: a few packets a round trip, 8 in 12,000 steps here.
+    assert delivered(1) >= 4
+
+
+def test_lone_carrier_accepts_only_0_or_1(tmp_path):
+    """A scenario's ``behaviours.<mb>.lone_carrier`` other than 0 or 1 is one line naming the
+    file and key, exit status 2."""
+    import subprocess
+    import sys
+
+    import yaml
+
+    d = yaml.safe_load((ROOT / "scenarios/designed/env-1.1.yaml").read_text())
+    d["behaviours"] = {"mb3": {"lone_carrier": 2}}
+    f = tmp_path / "bad.yaml"
+    f.write_text(yaml.safe_dump(d))
+    r = subprocess.run([sys.executable, "-m", "desim", "validate", str(f)], capture_output=True,
+                       text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip() == f"{f}: behaviours.mb3.lone_carrier: must be 0 or 1, got 2"
+
+
 def test_served_pairs_heaviest_first_one_orientation_per_pair():
     """Env 2.1's traffic gives A→B, A→C; all-to-all gives the three edges of the triangle."""
     assert served_pairs(np.array([100.0, 0, 0]), np.array([0, 50.0, 50])) == [(0, 1), (0, 2)]

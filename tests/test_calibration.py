@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pandas as pd
 
 from desim.experiments.calibration import ENVIRONMENTS, MBS, evaluate, render, summarise
@@ -67,3 +69,39 @@ def test_equal_medians_are_a_tie_that_meets_best_when_it_holds_a_wanted_mb():
     by = {c.name: c for c in checks}
     assert best["2.1"] == ("mb2", "mb3") and not by["Env 2.1: best MB is MB-1"].passed
     assert not by["Env 2.3: MB-3 median above MB-1's and MB-2's"].passed
+
+
+def test_calibrate_idle_stop_runs_the_run_ids_of_an_idle_stop_sweep(monkeypatch, tmp_path):
+    """``desim calibrate --idle-stop`` asks for exactly the MB runs that ``desim sweep
+    paper-exp1 --idle-stop`` makes (same run ids), so ``--add`` reuses them instead of running
+    480 more; without it the ids differ (a scenario with ``idle_stop`` is another scenario)."""
+    import desim.experiments.sweep as sweep
+    from desim.cli.common import idle_stop_specs
+    from desim.experiments.calibration import run_calibration
+    from desim.record.results import run_id
+    from desim.scenario.loading import scenario_hash
+    from desim.scenario.shipped import resolve
+    from desim.scenario.study import load_study
+
+    class Asked(Exception):
+        pass
+
+    def ids(specs):
+        return {run_id(s.scenario.name, scenario_hash(s.scenario), s.controller, s.seed)
+                for s in specs}
+
+    def capture(specs, *args, **kwargs):
+        raise Asked(ids(specs))
+
+    monkeypatch.setattr(sweep, "run_specs", capture)
+    asked = {}
+    for respec in (None, idle_stop_specs):
+        try:
+            run_calibration(2, 1, os.path.dirname(resolve("env-1.1")), str(tmp_path), respec=respec)
+        except Asked as e:
+            asked[respec] = e.args[0]
+    study = [s for s in load_study(resolve("paper-exp1", ("studies",))).expand()
+             if s.controller in MBS and s.seed < 2]
+    assert len(asked[idle_stop_specs]) == len(ENVIRONMENTS) * len(MBS) * 2
+    assert asked[idle_stop_specs] == ids(idle_stop_specs(study))
+    assert asked[None] == ids(study) and not asked[None] & asked[idle_stop_specs]

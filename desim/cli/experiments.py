@@ -150,6 +150,10 @@ def _add_calibrate(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="results/calibration", metavar="DIR",
                    help="experiment directory; re-running resumes (default results/calibration)")
     p.add_argument("--report", metavar="MD", help="also write the table as Markdown here")
+    p.add_argument("--idle-stop", action="store_true",
+                   help="end runs that have gone idle, as desim sweep --idle-stop (such a run "
+                        "scores as one run to T that delivers nothing more); the run ids are "
+                        "those of such a sweep, so its runs are reused")
     _add_progress(p)
     _add_directory_options(p)
 
@@ -172,7 +176,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     _on_sigterm()
     table, best, checks, report = run_calibration(args.seeds, args.workers, _designed_dir(args.scenarios),
                                                   args.out, client=client, progress=_show_progress(args),
-                                                  add=args.add, stale=args.stale)
+                                                  add=args.add, stale=args.stale,
+                                                  respec=idle_stop_specs if args.idle_stop else None)
     cmd = "python -m desim " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
         if sys.argv[1:2] == ["calibrate"] else f"python -m desim calibrate --seeds {args.seeds}"
     text = render(table, best, checks, cmd, datetime.date.today().isoformat(),

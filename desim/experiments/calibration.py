@@ -150,12 +150,18 @@ def render(table: pd.DataFrame, best: dict[str, str], checks: list[Check],
 
 def run_calibration(seeds: int, workers: int | None, scenario_dir: str, out: str,
                     client: Any = None, progress: bool = False, add: bool = False,
-                    stale: str = "refuse"):
+                    stale: str = "refuse", respec: Any = None):
     """Run the built-in study through the experiment runner (resumable, like any sweep) and
-    evaluate it: (table, best MB per environment, checks, the sweep's report)."""
+    evaluate it: (table, best MB per environment, checks, the sweep's report).
+
+    ``respec``: a function of the run specs returning the specs to run instead (the CLI's
+    ``--idle-stop``, which gives the scenarios an ``idle_stop`` section, as ``desim sweep
+    --idle-stop`` does, so a calibration reuses such a sweep's runs)."""
     from desim.experiments.sweep import run_specs
 
     specs = calibration_specs(seeds, scenario_dir)
+    if respec is not None:
+        specs = respec(specs)
     wanted = {(s.scenario.label, s.controller, s.seed) for s in specs}
     report = run_specs(specs, out, workers=workers, client=client, progress=progress,
                        desc="calibration", study="calibration", add=add, stale=stale)

@@ -31,10 +31,16 @@ __all__ = ['first_problem']
 
 def _behaviours_problem(sc: Scenario) -> tuple[str, str] | None:
     """The first bad ``behaviours.<name>.<key>``: an unknown behaviour or parameter (with a
-    did-you-mean), or a fractional value for an integer parameter."""
+    did-you-mean), a fractional value for an integer parameter, or a value its parameter
+    class refuses."""
     if not sc.behaviours:
         return None
-    from desim.core.behaviour import behaviour_names, behaviour_parameters
+    from desim.core.behaviour import (
+        behaviour_class,
+        behaviour_names,
+        behaviour_parameters,
+        parameter_objects,
+    )
 
     names = behaviour_names()
     for name, values in sc.behaviours.items():
@@ -52,6 +58,12 @@ def _behaviours_problem(sc: Scenario) -> tuple[str, str] | None:
             kind = params[key][0]
             if kind is int and not float(value).is_integer():
                 return f"{where}{_key_piece(key)}", f"must be an integer, got {_num(value)}"
+        # A parameter class may check its values (a ValueError "key: rule").
+        try:
+            parameter_objects(getattr(behaviour_class(name), "parameter_classes", ()), values)
+        except ValueError as e:
+            key, _, rule = str(e).partition(": ")
+            return f"{where}{_key_piece(key)}", rule or str(e)
     return None
 
 
