@@ -85,12 +85,27 @@ def test_a_long_queue_behind_a_working_node_is_not_stalled():
 def test_env_1_2_rhgn_seed_5_completes_with_no_stalled_packet():
     """Regression: all data delivered by step ~15,000, then the relay east of the 100 dB wall
     held acknowledgements with no greedy hop west, and none came home in 50,000 steps.
-    Recovery forwarding sends them around the wall's end."""
+    Recovery forwarding sends them around the wall's end.
+
+    The run carries half the collection across selections (``rhgn.carry: 0.5``): with the
+    shipped map (no carry) this seed's swarm thrashes between MB-2 and MB-3 at the wall and
+    delivers almost nothing (docs/reproduction.md §9), which would not reach the case. With it
+    the swarm gets round the wall and acknowledgements wait east of it again; the observer
+    checks that recovery forwarding was needed."""
+    from desim.scenario.loading import parse_scenario, scenario_to_dict
+
     sc = load_scenario(str(ROOT / "scenarios/designed/env-1.2.yaml"))
-    sim = Simulation(sc, "rhgn", 5, debug=True)
+    data = scenario_to_dict(sc)
+    data["rhgn"] = {**(data.get("rhgn") or {}), "carry": 0.5}
+    sc = parse_scenario(data, "env-1.2.yaml")
+    in_recovery = []
+    sim = Simulation(sc, "rhgn", 5, debug=True, observers=[
+        lambda sim, obs: in_recovery.append(obs.step)
+        if np.isfinite(sim.traffic.recover).any() else None])
     sim.run()
     assert sim.completed_step is not None and sim.completed_step < 30000
     assert sim.stalls == {}
+    assert len(in_recovery) > 1000               # packets needed recovery for a long time
 
 
 ENVS = ["1.1", "1.2", "1.3", "2.1", "2.2", "2.3", "3.1", "3.2"]
