@@ -9,8 +9,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["compose", "exact_ids", "find_rows", "nearest_walk", "predict_rows", "quantise_rows",
-           "snap_rows"]
+__all__ = ["compose", "exact_ids", "find_rows", "mask_partial", "nearest_walk", "predict_rows",
+           "quantise_rows", "snap_rows"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -291,3 +291,20 @@ def predict_rows(x, steps, coarse, snap, cols, snap_vals, snap_off, coff, tab, t
     exact_ids(codes, cols, coff, tab, toff, order, ooff, last_codes, last_ids, ids)
     compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, proba, failed)
     return True
+
+
+@_jit
+def mask_partial(ids, proba, failed):
+    """``partial="none"``: every row r not yet failed with some part id ``ids[:, r]`` < 0
+    gets NaN tuples and is marked failed (the array form: ``some = (ids < 0).any(axis=0) &
+    ~failed; proba[some] = nan; failed |= some``, in one pass)."""
+    n_parts, n = ids.shape
+    for r in range(n):
+        if failed[r]:
+            continue
+        for i in range(n_parts):
+            if ids[i, r] < 0:
+                for j in range(proba.shape[1]):
+                    proba[r, j] = np.nan
+                failed[r] = True
+                break

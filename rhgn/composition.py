@@ -370,10 +370,7 @@ class RHGN:
         if memo is not None:
             memo["codes"], memo["ids"] = codes, ids
         if self._partial == "none":
-            some = (ids < 0).any(axis=0) & ~failed
-            if some.any():
-                proba[some] = np.nan
-                failed |= some
+            _kernels.mask_partial(ids, proba, failed)   # compiled: one pass, no temporaries
         return proba, failed
 
     def _predict_codes(self, codes: np.ndarray,

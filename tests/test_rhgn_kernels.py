@@ -238,3 +238,23 @@ def test_the_one_call_prediction_equals_the_kernels_one_by_one(rows, queries, mo
         assert f == (one is None)
         if one is not None:
             assert p.tobytes() == one.tobytes()
+
+
+def test_partial_none_mask_equals_the_array_form() -> None:
+    """`_kernels.mask_partial` (``partial="none"``) against the numpy form it replaced, on
+    random part ids (some −1), tuples and already-failed rows: the same rows NaN, the same
+    flags, every other value untouched."""
+    from rhgn import _kernels
+
+    rng = np.random.default_rng(7)
+    for _ in range(500):
+        n, parts = int(rng.integers(1, 30)), int(rng.integers(1, 5))
+        ids = rng.integers(-1, 4, size=(parts, n))
+        proba, failed = rng.random((n, 6)), rng.random(n) < 0.3
+        want_p, want_f = proba.copy(), failed.copy()
+        some = (ids < 0).any(axis=0) & ~want_f
+        want_p[some] = np.nan
+        want_f |= some
+        _kernels.mask_partial(ids, proba, failed)
+        np.testing.assert_array_equal(failed, want_f)
+        np.testing.assert_array_equal(proba, want_p)    # NaN == NaN here
