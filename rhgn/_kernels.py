@@ -9,7 +9,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["compose", "exact_ids", "find_rows", "mask_partial", "nearest_walk", "predict_rows",
+__all__ = ["compose", "exact_ids", "find_rows", "nearest_walk", "predict_rows",
            "quantise_rows", "snap_rows"]
 
 _jit = numba.njit(cache=True, nogil=True)
@@ -236,13 +236,14 @@ def exact_ids(codes, cols, coff, tab, toff, order, ooff, last_codes, last_ids, i
 
 
 @_jit
-def compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, proba, failed):
+def compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, proba, failed):
     """Tuples of rows from their parts' ids (P, n): with `upper`, the upper HGN's tuple where
     every part recalled and the upper HGN holds their labels; else the mean of the found parts'
     tuples, summed in part order from 0.0 and divided by their number (np.mean's arithmetic).
     tuples (rows of all parts, k) and argmax (rows) are the parts' tables stacked, part i's
     from row ooff[i]; utab the upper HGN's patterns (U * P, flat) sorted by uorder. Rows with no part
-    are NaN and failed."""
+    are NaN and failed, and with `whole` (``partial="none"``) so is every row some part of
+    which did not recall."""
     n_parts, n = ids.shape
     k = tuples.shape[1]
     total = np.empty(k)
@@ -258,8 +259,8 @@ def compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, proba, fail
                 for j in range(k):
                     total[j] += tuples[ooff[i] + pid, j]
                 labels[i] = argmax[ooff[i] + pid]
-        failed[r] = found == 0
-        if found == 0:
+        failed[r] = found == 0 or (whole and found < n_parts)
+        if failed[r]:
             proba[r, :] = np.nan
             continue
         if upper and found == n_parts:
@@ -275,7 +276,7 @@ def compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, proba, fail
 @_jit
 def predict_rows(x, steps, coarse, snap, cols, snap_vals, snap_off, coff, tab, toff, order, ooff,
                  last_codes, last_ids, codes, ids, tuples, argmax, upper, utab, uorder, utuples,
-                 proba, failed):
+                 whole, proba, failed):
     """`quantise_rows`, each component's bin (``codes // steps`` where ``coarse``), `snap_rows`
     (where ``snap``), `exact_ids` and `compose` in one call: RHGN.predict_proba_many in exact
     and snap modes, the same operations in the same order. False, with nothing recalled, if a
@@ -289,22 +290,6 @@ def predict_rows(x, steps, coarse, snap, cols, snap_vals, snap_off, coff, tab, t
     if snap:
         snap_rows(codes, cols, snap_vals, snap_off)
     exact_ids(codes, cols, coff, tab, toff, order, ooff, last_codes, last_ids, ids)
-    compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, proba, failed)
+    compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, proba, failed)
     return True
 
-
-@_jit
-def mask_partial(ids, proba, failed):
-    """``partial="none"``: every row r not yet failed with some part id ``ids[:, r]`` < 0
-    gets NaN tuples and is marked failed (the array form: ``some = (ids < 0).any(axis=0) &
-    ~failed; proba[some] = nan; failed |= some``, in one pass)."""
-    n_parts, n = ids.shape
-    for r in range(n):
-        if failed[r]:
-            continue
-        for i in range(n_parts):
-            if ids[i, r] < 0:
-                for j in range(proba.shape[1]):
-                    proba[r, j] = np.nan
-                failed[r] = True
-                break

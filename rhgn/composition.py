@@ -348,7 +348,7 @@ class RHGN:
                 self._snap_off, self._coff, self._flat_table, self._toff, self._flat_order,
                 self._ooff, last, last_ids, codes, ids, self._flat_tuples, self._flat_argmax,
                 self._compose == "upper", self._upper_flat, self._upper._order,
-                self._upper_tuples, proba, failed):
+                self._upper_tuples, self._partial == "none", proba, failed):
             quantise(x)  # raises, naming the value
         return self._finish_batch(memo, codes, ids, proba, failed)
 
@@ -365,12 +365,10 @@ class RHGN:
 
     def _finish_batch(self, memo: dict | None, codes: np.ndarray, ids: np.ndarray,
                       proba: np.ndarray, failed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Keep the batch in ``memo``; with ``partial="none"`` a row some part of which failed
-        predicts nothing."""
+        """Keep the batch in ``memo`` (`_kernels.compose` has already left a row some part of
+        which failed without a prediction where ``partial="none"``)."""
         if memo is not None:
             memo["codes"], memo["ids"] = codes, ids
-        if self._partial == "none":
-            _kernels.mask_partial(ids, proba, failed)   # compiled: one pass, no temporaries
         return proba, failed
 
     def _predict_codes(self, codes: np.ndarray,
@@ -413,7 +411,7 @@ class RHGN:
         failed = np.empty(n, dtype=np.bool_)
         _kernels.compose(ids, self._ooff, self._flat_tuples, self._flat_argmax,
                          self._compose == "upper", self._upper_flat, self._upper._order,
-                         self._upper_tuples, proba, failed)
+                         self._upper_tuples, self._partial == "none", proba, failed)
         return self._finish_batch(memo, codes, ids, proba, failed)
 
     def _remember(self, key: bytes, result: np.ndarray | None) -> None:

@@ -240,21 +240,30 @@ def test_the_one_call_prediction_equals_the_kernels_one_by_one(rows, queries, mo
             assert p.tobytes() == one.tobytes()
 
 
-def test_partial_none_mask_equals_the_array_form() -> None:
-    """`_kernels.mask_partial` (``partial="none"``) against the numpy form it replaced, on
-    random part ids (some −1), tuples and already-failed rows: the same rows NaN, the same
-    flags, every other value untouched."""
+def test_compose_whole_equals_the_mean_rule_then_the_array_form_mask() -> None:
+    """`_kernels.compose` with ``whole`` (``partial="none"``) equals composing by the mean rule
+    and then masking as the numpy form did (``some = (ids < 0).any(axis=0) & ~failed``, those
+    rows NaN and failed), on random part ids (some −1) and tables: every value and flag."""
     from rhgn import _kernels
 
     rng = np.random.default_rng(7)
+    k = 6
     for _ in range(500):
         n, parts = int(rng.integers(1, 30)), int(rng.integers(1, 5))
         ids = rng.integers(-1, 4, size=(parts, n))
-        proba, failed = rng.random((n, 6)), rng.random(n) < 0.3
-        want_p, want_f = proba.copy(), failed.copy()
+        ooff = np.arange(parts, dtype=np.int64) * 4
+        tuples = rng.random((parts * 4, k))
+        argmax = tuples.argmax(axis=1)
+        utab, uorder, utuples = np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, k))
+        upper = bool(rng.integers(2))
+        want_p, want_f = np.empty((n, k)), np.empty(n, np.bool_)
+        _kernels.compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, False,
+                         want_p, want_f)
         some = (ids < 0).any(axis=0) & ~want_f
         want_p[some] = np.nan
         want_f |= some
-        _kernels.mask_partial(ids, proba, failed)
+        proba, failed = np.empty((n, k)), np.empty(n, np.bool_)
+        _kernels.compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, True,
+                         proba, failed)
         np.testing.assert_array_equal(failed, want_f)
-        np.testing.assert_array_equal(proba, want_p)    # NaN == NaN here
+        assert proba.tobytes() == want_p.tobytes()
