@@ -28,6 +28,7 @@ from .rhgn_model import (
     model_path,
     read_behaviour_map,
     read_carry,
+    valid_carry,
 )
 
 __all__ = ["PAPER_MAP", "RHGNController", "check_model", "default_model_path", "model_path",
@@ -70,6 +71,11 @@ class RHGNController:
     c > 0 it keeps the fraction c of it instead, `_reselect`). Before its first
     selection it runs ``initial_behaviour``. Its prediction at a step is the environment it would
     select then (−1 while the collection is empty).
+
+    With a model whose ``partial`` is "fallback", a tuple some of whose parts did not recall
+    goes into a second, fallback collection of the agent's own. It is never shared; at a
+    selection (and in the prediction) it is used only by an agent whose collection of complete
+    tuples, its own and its neighbours', is empty.
     """
 
     name = "rhgn"
@@ -96,7 +102,7 @@ class RHGNController:
         # rhgn.carry, else the one the model's behaviour map declares (else 0: the paper's)
         carry = opts.get("carry")
         self.carry = float(read_carry(path) if carry is None else carry)
-        if not 0.0 <= self.carry < 1.0:
+        if not valid_carry(self.carry):
             raise DesimError(f"rhgn.carry: {self.carry!r} must be in [0, 1)")
         first = _NUMBER[opts.get("initial_behaviour") or "mb1"]
         self.active = np.full(n, first, np.int8)
@@ -112,6 +118,11 @@ class RHGNController:
         k = len(self.labels)
         self.sum = np.zeros((n, k))
         self.count = np.zeros(n)       # tuples collected (fractional once `carry` scales it)
+        # partial: "fallback": the agent's own tuples that some part did not recall
+        self.fallback = self.model.partial == "fallback"
+        self.psum = np.zeros((n, k)) if self.fallback else None
+        self.pcount = np.zeros(n) if self.fallback else None
+        self._complete = np.empty(n, np.bool_)
         self._offset = np.arange(n)
         self._choice = np.full(n, -1, np.int16)
         self._step = 0
@@ -122,8 +133,13 @@ class RHGNController:
     def decide(self, obs: Observation) -> Decision:
         self._step = obs.step
         pattern = self.builder.update(obs)
-        proba, failed = self.model.predict_proba_many(pattern, self._memo)
-        _accumulate(self.sum, self.count, proba, failed)
+        if self.fallback:
+            proba, failed = self.model.predict_proba_many(pattern, self._memo, self._complete)
+            _accumulate_split(self.sum, self.count, self.psum, self.pcount, proba, failed,
+                              self._complete)
+        else:
+            proba, failed = self.model.predict_proba_many(pattern, self._memo)
+            _accumulate(self.sum, self.count, proba, failed)
         groups = self._behaviour_groups()
         if len(groups) == 1:   # one behaviour for the whole swarm: its decision, as an MB's
             beh, agents = groups[0]
@@ -201,24 +217,38 @@ class RHGNController:
         period's tuples are added to it with their full weight."""
         self._selected[:] = False
         self._selected_at = step
-        have = self.count > 0
+        total, count = self._collections()
+        have = count > 0
         if have.any():
-            choice = np.argmax(self.sum[have], axis=1)
+            choice = np.argmax(total[have], axis=1)
             self.active[have] = self.map[choice]
             self._selected[have] = True
             self._choice[have] = choice
-        if self.carry:
-            self.sum *= self.carry
-            self.count *= self.carry
-        else:
-            self.sum[:] = 0.0
-            self.count[:] = 0
+        for total, count in ((self.sum, self.count), (self.psum, self.pcount)):
+            if total is None:
+                continue
+            if self.carry:
+                total *= self.carry
+                count *= self.carry
+            else:
+                total[:] = 0.0
+                count[:] = 0
+
+    def _collections(self) -> tuple[np.ndarray, np.ndarray]:
+        """The sums and counts each agent selects from: its complete tuples' (own and shared),
+        or with ``partial: fallback``, where it has none, its fallback collection's."""
+        if not self.fallback:
+            return self.sum, self.count
+        none = self.count <= 0
+        return (np.where(none[:, None], self.psum, self.sum),
+                np.where(none, self.pcount, self.count))
 
     def prediction(self) -> np.ndarray:
         """(A,) label index each agent would select now; on a selection step, the one it chose
         (its collection has just been cleared)."""
         out = np.empty(self.n, np.int16)
-        _prediction(self.sum, self.count, self.selected, self._choice, out)
+        total, count = self._collections()
+        _prediction(total, count, self.selected, self._choice, out)
         return out
 
 
@@ -236,6 +266,23 @@ def _accumulate(total, count, proba, failed):
             for j in range(total.shape[1]):
                 total[r, j] += proba[r, j]
             count[r] += 1
+
+
+@_jit
+def _accumulate_split(total, count, ptotal, pcount, proba, failed, complete):
+    """`_accumulate` of the complete rows into (total, count), of the others into
+    (ptotal, pcount)."""
+    for r in range(total.shape[0]):
+        if failed[r]:
+            continue
+        if complete[r]:
+            for j in range(total.shape[1]):
+                total[r, j] += proba[r, j]
+            count[r] += 1
+        else:
+            for j in range(total.shape[1]):
+                ptotal[r, j] += proba[r, j]
+            pcount[r] += 1
 
 
 @_jit

@@ -85,6 +85,14 @@ def read_behaviour_map(model_path: str) -> dict[str, int]:
     return out
 
 
+def valid_carry(value: object) -> bool:
+    """Whether ``value`` is a carry (`RHGNController._reselect`): a number in [0, 1), not a bool.
+    The one rule behind every carry check: the behaviour map's (`read_carry`), ``desim train
+    --carry`` and the controller's options (the scenario schema states it as ``ge=0, lt=1``)."""
+    return (not isinstance(value, bool) and isinstance(value, (int, float))
+            and 0.0 <= value < 1.0)
+
+
 def read_carry(model_path: str) -> float:
     """The ``carry`` a model's behaviour map declares (``<model>.map.json``: the fraction of its
     collection an R-HGN agent keeps at a selection, `RHGNController._reselect`); 0 (the paper's
@@ -92,6 +100,6 @@ def read_carry(model_path: str) -> float:
     DesimError naming the file and the key."""
     side, data = _map_file(model_path)
     value = data.get("carry", 0.0) if isinstance(data, dict) else 0.0
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value < 1.0:
+    if not valid_carry(value):
         raise DesimError(f"{side}: carry: must be a number in [0, 1), got {json.dumps(value)[:40]}")
     return float(value)

@@ -236,14 +236,15 @@ def exact_ids(codes, cols, coff, tab, toff, order, ooff, last_codes, last_ids, i
 
 
 @_jit
-def compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, proba, failed):
+def compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, proba, failed,
+            complete):
     """Tuples of rows from their parts' ids (P, n): with `upper`, the upper HGN's tuple where
     every part recalled and the upper HGN holds their labels; else the mean of the found parts'
     tuples, summed in part order from 0.0 and divided by their number (np.mean's arithmetic).
     tuples (rows of all parts, k) and argmax (rows) are the parts' tables stacked, part i's
     from row ooff[i]; utab the upper HGN's patterns (U * P, flat) sorted by uorder. Rows with no part
     are NaN and failed, and with `whole` (``partial="none"``) so is every row some part of
-    which did not recall."""
+    which did not recall. complete[r]: every part of row r recalled."""
     n_parts, n = ids.shape
     k = tuples.shape[1]
     total = np.empty(k)
@@ -259,6 +260,7 @@ def compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, prob
                 for j in range(k):
                     total[j] += tuples[ooff[i] + pid, j]
                 labels[i] = argmax[ooff[i] + pid]
+        complete[r] = found == n_parts
         failed[r] = found == 0 or (whole and found < n_parts)
         if failed[r]:
             proba[r, :] = np.nan
@@ -276,7 +278,7 @@ def compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, prob
 @_jit
 def predict_rows(x, steps, coarse, snap, cols, snap_vals, snap_off, coff, tab, toff, order, ooff,
                  last_codes, last_ids, codes, ids, tuples, argmax, upper, utab, uorder, utuples,
-                 whole, proba, failed):
+                 whole, proba, failed, complete):
     """`quantise_rows`, each component's bin (``codes // steps`` where ``coarse``), `snap_rows`
     (where ``snap``), `exact_ids` and `compose` in one call: RHGN.predict_proba_many in exact
     and snap modes, the same operations in the same order. False, with nothing recalled, if a
@@ -290,6 +292,7 @@ def predict_rows(x, steps, coarse, snap, cols, snap_vals, snap_off, coff, tab, t
     if snap:
         snap_rows(codes, cols, snap_vals, snap_off)
     exact_ids(codes, cols, coff, tab, toff, order, ooff, last_codes, last_ids, ids)
-    compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, proba, failed)
+    compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, proba, failed,
+            complete)
     return True
 

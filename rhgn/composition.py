@@ -66,7 +66,7 @@ MODES = ("exact", "nearest", "fallback", "snap")
 COMPOSE = ("upper", "mean")
 #: What a pattern predicts when some of its parts do not recall: the mean of the parts that did
 #: ("mean"), or nothing ("none": the paper's exact recall, where NONE propagates upward).
-PARTIAL = ("mean", "none")
+PARTIAL = ("mean", "none", "fallback")
 
 _MISS = object()  # cache sentinel: None is a cached "no prediction"
 _NO_CODES = np.zeros((0, 0), dtype=np.int64)  # no last batch (predict_proba_many's memo)
@@ -102,8 +102,10 @@ class RHGN:
         0.1 everywhere). Width q = k·0.1 compares ``floor(round(10·v) / k)``, the bins
         [b·q, (b+1)·q); the sentinel −1 stays its own bin (docs/rhgn.md). Kept in the model file.
     partial: "mean" (a pattern some of whose parts fail predicts the mean of the parts that
-        recalled) or "none" (it predicts nothing, as when no part recalls: the caller keeps what
-        it had). Kept in the model file.
+        recalled), "none" (it predicts nothing, as when no part recalls: the caller keeps what
+        it had) or "fallback" (it predicts the mean, as "mean" does, and `predict_proba_many`
+        reports it as not complete: the R-HGN controller then counts it only where it has no
+        complete tuple, docs/rhgn.md). Kept in the model file.
     """
 
     def __init__(self, labels: Sequence[Label], parts: Sequence[Sequence[int]] = DEFAULT_PARTS,
@@ -165,7 +167,8 @@ class RHGN:
 
     @property
     def partial(self) -> str:
-        """What a pattern with a failed part predicts: "mean" of the others or "none"."""
+        """What a pattern with a failed part predicts: "mean" of the others, "none", or
+        "fallback" (the mean, reported as not complete)."""
         return self._partial
 
     @property
@@ -312,8 +315,9 @@ class RHGN:
         self._remember(key, result)
         return result
 
-    def predict_proba_many(self, patterns: ArrayLike,
-                           memo: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def predict_proba_many(self, patterns: ArrayLike, memo: dict | None = None,
+                           complete: np.ndarray | None = None
+                           ) -> tuple[np.ndarray, np.ndarray]:
         """Tuples for (n, n_components) patterns: (proba (n, k) float64, failed (n,) bool).
 
         failed[i] is True where there is no prediction; those rows of proba are NaN. Each part
@@ -325,6 +329,9 @@ class RHGN:
         the same part of row i of the last batch is not recalled again: agents whose
         observation barely changes from one step to the next cost a comparison instead of a
         search. Results are the same with or without it.
+
+        complete: an (n,) bool array to fill with whether every part of row i recalled (the
+        rows "fallback" composes from some parts only are False there).
         """
         x = np.asarray(patterns, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self._width:
@@ -336,7 +343,7 @@ class RHGN:
         if self._mode not in ("exact", "snap"):
             if not _kernels.quantise_rows(x, codes):
                 quantise(x)  # raises, naming the value
-            return self._predict_codes(self._coarsen(codes), memo)
+            return self._predict_codes(self._coarsen(codes), memo, complete)
         # Exact and snap: quantise, bin, snap, recall and compose in one compiled call.
         n = len(x)
         ids = np.empty((len(self._parts), n), dtype=np.int64)
@@ -348,9 +355,19 @@ class RHGN:
                 self._snap_off, self._coff, self._flat_table, self._toff, self._flat_order,
                 self._ooff, last, last_ids, codes, ids, self._flat_tuples, self._flat_argmax,
                 self._compose == "upper", self._upper_flat, self._upper._order,
-                self._upper_tuples, self._partial == "none", proba, failed):
+                self._upper_tuples, self._partial == "none", proba, failed,
+                self._complete_out(complete, n)):
             quantise(x)  # raises, naming the value
         return self._finish_batch(memo, codes, ids, proba, failed)
+
+    @staticmethod
+    def _complete_out(complete: np.ndarray | None, n: int) -> np.ndarray:
+        """The caller's ``complete`` array, checked, or a scratch one."""
+        if complete is None:
+            return np.empty(n, dtype=np.bool_)
+        if complete.shape != (n,) or complete.dtype != np.bool_:
+            raise ValueError(f"complete must be an ({n},) bool array")
+        return complete
 
     @staticmethod
     def _memo_arrays(memo: dict | None, codes: np.ndarray,
@@ -371,8 +388,8 @@ class RHGN:
             memo["codes"], memo["ids"] = codes, ids
         return proba, failed
 
-    def _predict_codes(self, codes: np.ndarray,
-                       memo: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def _predict_codes(self, codes: np.ndarray, memo: dict | None = None,
+                       complete: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """`predict_proba_many` on integer codes (n, n_components) int64 (no cache).
 
         ``codes`` is the caller's own array (both callers quantise into a fresh one): snap mode
@@ -411,7 +428,8 @@ class RHGN:
         failed = np.empty(n, dtype=np.bool_)
         _kernels.compose(ids, self._ooff, self._flat_tuples, self._flat_argmax,
                          self._compose == "upper", self._upper_flat, self._upper._order,
-                         self._upper_tuples, self._partial == "none", proba, failed)
+                         self._upper_tuples, self._partial == "none", proba, failed,
+                         self._complete_out(complete, n))
         return self._finish_batch(memo, codes, ids, proba, failed)
 
     def _remember(self, key: bytes, result: np.ndarray | None) -> None:

@@ -297,6 +297,28 @@ def test_partial_none_predicts_nothing_when_a_part_fails(tmp_path):
         RHGN(LABELS, parts=PARTS, partial="vote")
 
 
+def test_partial_fallback_predicts_the_mean_and_reports_it_incomplete(tmp_path):
+    """partial="fallback": every prediction is the "mean" model's, to the bit; ``complete`` is
+    False exactly for the rows some part of which did not recall. Kept in the model file."""
+    mean = RHGN(LABELS, parts=PARTS).fit(TRAIN, TRAIN_LABELS)
+    fall = RHGN(LABELS, parts=PARTS, partial="fallback").fit(TRAIN, TRAIN_LABELS)
+    q = np.array([[1.0, 1.0, 9.0, 9.0], [2.0, 2.0, 3.0, 3.0], [9.0, 9.0, 9.0, 9.0]])
+    pm, fm = mean.predict_proba_many(q)
+    complete = np.ones(3, np.bool_)
+    pf, ff = fall.predict_proba_many(q, complete=complete)
+    assert ff.tolist() == fm.tolist() == [False, False, True]
+    assert pf.tobytes() == pm.tobytes()
+    assert complete.tolist() == [False, True, False]
+    fall.save(tmp_path / "f.npz")
+    again = RHGN.load(tmp_path / "f.npz")
+    assert again.partial == "fallback"
+    complete[:] = True
+    again.predict_proba_many(q, {}, complete)
+    assert complete.tolist() == [False, True, False]
+    with pytest.raises(ValueError, match="complete"):
+        fall.predict_proba_many(q, complete=np.ones(2, np.bool_))
+
+
 # -- per-component quanta ---------------------------------------------------------------------
 
 def test_quanta_of_0_1_are_the_default_model() -> None:

@@ -138,3 +138,64 @@ def test_a_carried_belief_outweighs_a_weaker_new_one_and_yields_to_a_stronger() 
         assert (ctl._choice == expected).all(), (carry, new_weight)
         # The prediction on the selection step is the choice just made.
         assert (ctl.prediction() == expected).all()
+
+
+def _fallback_model(tmp_path) -> str:
+    """A copy of the shipped model (and its map) whose ``partial`` is "fallback"."""
+    from rhgn import RHGN
+
+    src = Path(default_model_path())
+    model = RHGN.load(src)
+    model._partial = "fallback"
+    dst = tmp_path / "fallback.npz"
+    model.save(dst)
+    shutil.copyfile(src.with_suffix(".map.json"), tmp_path / "fallback.map.json")
+    return str(dst)
+
+
+def test_fallback_tuples_count_only_for_an_agent_with_no_complete_tuple(tmp_path) -> None:
+    """partial: fallback. Agent 0 has complete tuples (label 0) and fallback ones (label 1):
+    it selects label 0. Agent 1 has only fallback ones (label 2): it selects label 2, and
+    predicts it before the selection. An agent with neither keeps its behaviour. A selection
+    clears both collections."""
+    ctl, obs = _controller(0.0, model=_fallback_model(tmp_path))
+    assert ctl.fallback
+    n, k = ctl.sum.shape
+    ctl.sum[:], ctl.count[:], ctl.psum[:], ctl.pcount[:] = 0.0, 0, 0.0, 0
+    ctl.sum[0, 0], ctl.count[0] = 3.0, 3
+    ctl.psum[0, 1], ctl.pcount[0] = 10.0, 10
+    ctl.psum[1, 2], ctl.pcount[1] = 5.0, 5
+    before = ctl.active.copy()
+    pred = ctl.prediction()
+    assert pred[0] == 0 and pred[1] == 2 and (pred[2:] == -1).all()
+    ctl._step = 499
+    ctl._reselect(499, obs)
+    assert ctl.active[0] == ctl.map[0] and ctl.active[1] == ctl.map[2]
+    np.testing.assert_array_equal(ctl.active[2:], before[2:])
+    for arr in (ctl.sum, ctl.count, ctl.psum, ctl.pcount):
+        assert (arr == 0).all()
+
+
+def test_fallback_keeps_the_none_model_s_collection_and_collects_the_rest(tmp_path) -> None:
+    """Before the first selection both runs are MB-1 from the same seed, so the agents see the
+    same patterns. The complete collection of a partial: fallback run (own tuples and shared
+    means) is then, to the bit, the collection of a run of the same model with partial none,
+    and the fallback collection holds the tuples that "none" drops (some part not recalled)."""
+    from rhgn import RHGN
+
+    none_path = default_model_path()
+    assert RHGN.load(none_path).partial == "none"
+    runs = []
+    for model in (none_path, _fallback_model(tmp_path)):
+        data = dict(read_mapping(ENV_1_1))
+        data["steps"] = 450
+        data["rhgn"] = {"model": model}
+        sim = Simulation(parse_scenario(data, "env-1.1.yaml"), "rhgn", 3)
+        sim.run()
+        runs.append(sim.controller)
+    none, fall = runs
+    assert none.sum.tobytes() == fall.sum.tobytes()
+    assert none.count.tobytes() == fall.count.tobytes()
+    assert fall.pcount.sum() > 0            # some agent-steps had a part that did not recall
+    assert (fall.pcount <= 450).all()
+    np.testing.assert_allclose(fall.psum.sum(axis=1), fall.pcount)  # tuples sum to 1

@@ -214,7 +214,7 @@ def test_the_memo_of_the_last_batch_changes_no_prediction(rows, batches, mode):
 @given(st.lists(st.tuples(st.lists(st.integers(0, 30), min_size=7, max_size=7),
                           st.sampled_from("abc")), min_size=1, max_size=50),
        st.lists(st.lists(st.integers(-12, 40), min_size=7, max_size=7), min_size=1, max_size=20),
-       st.sampled_from(["exact", "snap"]), st.sampled_from(["mean", "none"]),
+       st.sampled_from(["exact", "snap"]), st.sampled_from(["mean", "none", "fallback"]),
        st.lists(st.sampled_from([0.1, 0.5, 1.0, 2.0]), min_size=7, max_size=7))
 @settings(max_examples=80, deadline=None)
 def test_the_one_call_prediction_equals_the_kernels_one_by_one(rows, queries, mode, partial,
@@ -243,7 +243,8 @@ def test_the_one_call_prediction_equals_the_kernels_one_by_one(rows, queries, mo
 def test_compose_whole_equals_the_mean_rule_then_the_array_form_mask() -> None:
     """`_kernels.compose` with ``whole`` (``partial="none"``) equals composing by the mean rule
     and then masking as the numpy form did (``some = (ids < 0).any(axis=0) & ~failed``, those
-    rows NaN and failed), on random part ids (some −1) and tables: every value and flag."""
+    rows NaN and failed), on random part ids (some −1) and tables: every value and flag; and
+    ``complete`` is every part's id found."""
     from rhgn import _kernels
 
     rng = np.random.default_rng(7)
@@ -257,13 +258,15 @@ def test_compose_whole_equals_the_mean_rule_then_the_array_form_mask() -> None:
         utab, uorder, utuples = np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, k))
         upper = bool(rng.integers(2))
         want_p, want_f = np.empty((n, k)), np.empty(n, np.bool_)
+        complete = np.empty(n, np.bool_)
         _kernels.compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, False,
-                         want_p, want_f)
+                         want_p, want_f, complete)
+        np.testing.assert_array_equal(complete, (ids >= 0).all(axis=0))
         some = (ids < 0).any(axis=0) & ~want_f
         want_p[some] = np.nan
         want_f |= some
         proba, failed = np.empty((n, k)), np.empty(n, np.bool_)
         _kernels.compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, True,
-                         proba, failed)
+                         proba, failed, complete)
         np.testing.assert_array_equal(failed, want_f)
         assert proba.tobytes() == want_p.tobytes()

@@ -219,10 +219,12 @@ def _add_train(p: argparse.ArgumentParser) -> None:
                         "everywhere); may be repeated, kept in the model file")
     p.add_argument("--compose", choices=["upper", "mean"], default="upper",
                    help="the parts' composition: the upper HGN (default) or their mean")
-    p.add_argument("--partial", choices=["mean", "none"], default="mean",
+    p.add_argument("--partial", choices=["mean", "none", "fallback"], default="mean",
                    help="what a pattern with a part that does not recall predicts: the mean of "
                         "the parts that did (default), or nothing, so the agent's collection "
-                        "gets no tuple from it that step (none: the paper's exact recall)")
+                        "gets no tuple from it that step (none: the paper's exact recall), or "
+                        "the mean, counted only by an agent that has no complete tuple "
+                        "(fallback)")
     p.add_argument("--carry", type=float, default=0.0, metavar="C",
                    help="the fraction of its collection an agent keeps at a selection, written "
                         "into the behaviour map for runs that leave rhgn.carry unset (default 0: "

@@ -117,11 +117,14 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     ``compose`` is the model's composition (``upper`` or ``mean``); ``map_rule`` how the
     behaviour map is derived (`derive_map`); ``quanta`` {component name or glob: bin width}
     the components compared in coarser bins than 0.1 (`quanta_for`); ``partial`` what a pattern
-    with a part that does not recall predicts (``mean`` of the others, or ``none``); ``carry``
+    with a part that does not recall predicts (``mean`` of the others, ``none``, or
+    ``fallback``: the mean, counted only by an agent with no complete tuple); ``carry``
     the fraction of its collection an agent keeps at a selection, written into the map for
     runs that leave ``rhgn.carry`` unset (0: cleared, the paper's). Returns a small report
     (patterns used, map, model stats)."""
-    if isinstance(carry, bool) or not 0.0 <= carry < 1.0:
+    from behaviours.rhgn_model import valid_carry
+
+    if not valid_carry(carry):
         raise DesimError(f"--carry: {carry!r} must be a number in [0, 1)")
     if counting not in ("frequency", "presence"):
         raise DesimError(f"--counting: {counting!r} must be 'frequency' or 'presence'")
