@@ -122,23 +122,21 @@ class RHGNController:
         self.fallback = self.model.partial == "fallback"
         self.psum = np.zeros((n, k)) if self.fallback else None
         self.pcount = np.zeros(n) if self.fallback else None
-        self._complete = np.empty(n, np.bool_)
         self._offset = np.arange(n)
         self._choice = np.full(n, -1, np.int16)
         self._step = 0
         self._groups_of: bytes | None = None   # self.active the groups below were made for
         self._groups: list[tuple[Any, np.ndarray]] = []
-        self._memo: dict = {}  # the model's memo of this run's last patterns and part ids
+        self._stream = self.model.stream(n)  # this run's batches: memo of the last patterns
 
     def decide(self, obs: Observation) -> Decision:
         self._step = obs.step
         pattern = self.builder.update(obs)
+        proba, failed, complete = self._stream.predict(pattern)
         if self.fallback:
-            proba, failed = self.model.predict_proba_many(pattern, self._memo, self._complete)
             _accumulate_split(self.sum, self.count, self.psum, self.pcount, proba, failed,
-                              self._complete)
+                              complete)
         else:
-            proba, failed = self.model.predict_proba_many(pattern, self._memo)
             _accumulate(self.sum, self.count, proba, failed)
         groups = self._behaviour_groups()
         if len(groups) == 1:   # one behaviour for the whole swarm: its decision, as an MB's

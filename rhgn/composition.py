@@ -47,6 +47,7 @@ from rhgn.tables import (
 from . import _kernels
 from .hgn import HGN, QUANTUM, HGNStats, _smallest, quantise
 from .persist import load_rhgn, save_rhgn
+from .stream import PredictStream
 
 __all__ = ["DEFAULT_PARTS", "MODES", "RHGN", "RHGNStats"]
 
@@ -359,6 +360,13 @@ class RHGN:
                 self._complete_out(complete, n)):
             quantise(x)  # raises, naming the value
         return self._finish_batch(memo, codes, ids, proba, failed)
+
+    def stream(self, n: int) -> PredictStream:
+        """A `PredictStream` of (n, n_components) batches: `predict_proba_many` with a memo and
+        ``complete``, its arrays kept from call to call (a simulation's per-step call)."""
+        if not self._fitted:
+            raise ValueError("RHGN is not trained: call fit() or RHGN.load() first")
+        return PredictStream(self, n)
 
     @staticmethod
     def _complete_out(complete: np.ndarray | None, n: int) -> np.ndarray:

@@ -1,0 +1,74 @@
+"""A stream of batches of one fixed size through one model: `RHGN.predict_proba_many` with its
+memo, with the per-call work that does not change from one batch to the next done once.
+
+A simulation asks its model for the same number of agents' tuples every step. `PredictStream`
+keeps the output arrays and two code/id buffers (this batch's and the last one's, swapped after
+each call) and the compiled kernel's constant arguments, so a call is one compiled call in exact
+and snap modes. Results are `predict_proba_many(x, memo, complete)`'s for the same sequence of
+batches, to the bit (tests/test_rhgn_stream.py).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from . import _kernels
+from .hgn import quantise
+
+if TYPE_CHECKING:
+    from .composition import RHGN
+
+__all__ = ["PredictStream"]
+
+_EMPTY = np.zeros((0, 0), dtype=np.int64)
+
+
+class PredictStream:
+    """Tuples for a stream of (n, n_components) float64 batches through ``model``.
+
+    `predict(x)` returns (proba (n, k), failed (n,), complete (n,)) as
+    ``model.predict_proba_many(x, memo, complete)`` does for a memo that has seen the earlier
+    batches of this stream. The three arrays are the stream's own and are overwritten by the
+    next call: copy what must outlive it.
+    """
+
+    def __init__(self, model: RHGN, n: int) -> None:
+        self.model = model
+        self.n = int(n)
+        k, width, parts = len(model.labels), model.n_components, len(model.parts)
+        self.proba = np.empty((self.n, k))
+        self.failed = np.empty(self.n, dtype=np.bool_)
+        self.complete = np.empty(self.n, dtype=np.bool_)
+        self._codes = [np.empty((self.n, width), np.int64) for _ in range(2)]
+        self._ids = [np.empty((parts, self.n), np.int64) for _ in range(2)]
+        self._turn = 0            # the buffers the next batch writes into
+        self._have_last = False   # a batch has been recalled (the other buffers hold it)
+        self._memo: dict = {}     # the other modes' memo (`predict_proba_many`)
+        m = model
+        self._compiled = m.mode in ("exact", "snap")
+        self._pre = (m._steps, m._coarse, m.mode == "snap", m._cols, m._snap_vals, m._snap_off,
+                     m._coff, m._flat_table, m._toff, m._flat_order, m._ooff)
+        self._post = (m._flat_tuples, m._flat_argmax, m.compose == "upper", m._upper_flat,
+                      m._upper._order, m._upper_tuples, m.partial == "none")
+
+    def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The tuples of batch ``x`` ((n, n_components) float64, C-contiguous)."""
+        if not self._compiled:
+            proba, failed = self.model.predict_proba_many(x, self._memo, self.complete)
+            return proba, failed, self.complete
+        if x.shape != self._codes[0].shape or x.dtype != np.float64 or not x.flags.c_contiguous:
+            raise ValueError(f"a batch must be a C-contiguous ({self.n}, "
+                             f"{self._codes[0].shape[1]}) float64 array")
+        t = self._turn
+        if self._have_last:
+            last, last_ids = self._codes[1 - t], self._ids[1 - t]
+        else:
+            last, last_ids = _EMPTY, _EMPTY
+        if not _kernels.predict_rows(x, *self._pre, last, last_ids, self._codes[t], self._ids[t],
+                                     *self._post, self.proba, self.failed, self.complete):
+            quantise(x)  # raises, naming the value
+        self._turn = 1 - t
+        self._have_last = True
+        return self.proba, self.failed, self.complete
