@@ -245,8 +245,12 @@ class RHGNController:
         """(A,) label index each agent would select now; on a selection step, the one it chose
         (its collection has just been cleared)."""
         out = np.empty(self.n, np.int16)
-        total, count = self._collections()
-        _prediction(total, count, self.selected, self._choice, out)
+        if self.fallback:
+            _prediction(self.sum, self.count, self.psum, self.pcount, self.selected,
+                        self._choice, out)
+        else:
+            _prediction(self.sum, self.count, _NO_SUM, _NO_COUNT, self.selected, self._choice,
+                        out)
         return out
 
 
@@ -318,18 +322,26 @@ def _share_one(step, every, total, count, nbr):
     return 1
 
 
+_NO_SUM = np.zeros((0, 0))
+_NO_COUNT = np.zeros(0)
+
+
 @_jit
-def _prediction(total, count, selected, choice, out):
+def _prediction(total, count, ptotal, pcount, selected, choice, out):
     """out[r]: np.argmax(total[r]) (the first maximum, or the first NaN) where count[r] > 0,
+    else the same of ptotal[r] where pcount (empty: no fallback collection) has pcount[r] > 0,
     else -1; choice[r] where selected[r]."""
+    fallback = pcount.shape[0] > 0
     for r in range(total.shape[0]):
         best = -1
-        if count[r] > 0:
+        use_p = count[r] <= 0 and fallback and pcount[r] > 0
+        row = ptotal if use_p else total
+        if count[r] > 0 or use_p:
             best = 0
-            bv = total[r, 0]
+            bv = row[r, 0]
             if not math.isnan(bv):
                 for j in range(1, total.shape[1]):
-                    v = total[r, j]
+                    v = row[r, j]
                     if math.isnan(v):
                         best = j
                         break

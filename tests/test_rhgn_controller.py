@@ -168,6 +168,16 @@ def test_fallback_tuples_count_only_for_an_agent_with_no_complete_tuple(tmp_path
     before = ctl.active.copy()
     pred = ctl.prediction()
     assert pred[0] == 0 and pred[1] == 2 and (pred[2:] == -1).all()
+    # The compiled prediction is the array form's on random collections, some empty.
+    rng = np.random.default_rng(4)
+    saved = [a.copy() for a in (ctl.sum, ctl.count, ctl.psum, ctl.pcount)]
+    for _ in range(50):
+        ctl.sum[:], ctl.psum[:] = rng.random((n, k)), rng.random((n, k))
+        ctl.count[:], ctl.pcount[:] = rng.integers(0, 2, n), rng.integers(0, 2, n)
+        total, count = ctl._collections()
+        want = np.where(count > 0, np.argmax(total, axis=1), -1)
+        np.testing.assert_array_equal(ctl.prediction(), want)
+    ctl.sum[:], ctl.count[:], ctl.psum[:], ctl.pcount[:] = saved
     ctl._step = 499
     ctl._reselect(499, obs)
     assert ctl.active[0] == ctl.map[0] and ctl.active[1] == ctl.map[2]
