@@ -140,16 +140,16 @@ def test_a_carried_belief_outweighs_a_weaker_new_one_and_yields_to_a_stronger() 
         assert (ctl.prediction() == expected).all()
 
 
-def _fallback_model(tmp_path) -> str:
-    """A copy of the shipped model (and its map) whose ``partial`` is "fallback"."""
+def _fallback_model(tmp_path, partial: str = "fallback") -> str:
+    """A copy of the shipped model (and its map) whose ``partial`` is ``partial``."""
     from rhgn import RHGN
 
     src = Path(default_model_path())
     model = RHGN.load(src)
-    model._partial = "fallback"
-    dst = tmp_path / "fallback.npz"
+    model._partial = partial
+    dst = tmp_path / f"{partial}.npz"
     model.save(dst)
-    shutil.copyfile(src.with_suffix(".map.json"), tmp_path / "fallback.map.json")
+    shutil.copyfile(src.with_suffix(".map.json"), tmp_path / f"{partial}.map.json")
     return str(dst)
 
 
@@ -191,12 +191,8 @@ def test_fallback_keeps_the_none_model_s_collection_and_collects_the_rest(tmp_pa
     same patterns. The complete collection of a partial: fallback run (own tuples and shared
     means) is then, to the bit, the collection of a run of the same model with partial none,
     and the fallback collection holds the tuples that "none" drops (some part not recalled)."""
-    from rhgn import RHGN
-
-    none_path = default_model_path()
-    assert RHGN.load(none_path).partial == "none"
     runs = []
-    for model in (none_path, _fallback_model(tmp_path)):
+    for model in (_fallback_model(tmp_path, "none"), _fallback_model(tmp_path)):
         data = dict(read_mapping(ENV_1_1))
         data["steps"] = 450
         data["rhgn"] = {"model": model}

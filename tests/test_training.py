@@ -53,6 +53,22 @@ def test_train_then_run_rhgn(tmp_path, small_dict):
     assert np.array_equal(sel["behaviour"].to_numpy(), expected)
 
 
+def test_train_fits_only_the_seeds_asked_for_in_a_work_dir_that_holds_more(tmp_path, small_dict):
+    """A work directory that already holds 2 seeds' runs, trained with --seeds 1, gives the
+    model file and behaviour map of a fresh 1-seed training, byte for byte (not 2 seeds')."""
+    designed = _tiny_envs(tmp_path, small_dict)
+    work = tmp_path / "work"
+    two = train(2, str(designed), str(tmp_path / "two.npz"), str(work), workers=1, every=5)
+    again = train(1, str(designed), str(tmp_path / "again.npz"), str(work), workers=1, every=5)
+    fresh = train(1, str(designed), str(tmp_path / "fresh.npz"), str(tmp_path / "w1"),
+                  workers=1, every=5)
+    assert two["runs"] == 36 and again["runs"] == fresh["runs"] == 18
+    assert again["patterns"] == fresh["patterns"] < two["patterns"]
+    assert (tmp_path / "again.npz").read_bytes() == (tmp_path / "fresh.npz").read_bytes()
+    side = [json.loads((tmp_path / f"{n}.map.json").read_text()) for n in ("again", "fresh")]
+    assert side[0] == side[1]
+
+
 def test_behaviour_map_best_and_robust():
     """Medians shaped like the designed environments': MB-1 and MB-3 alike without a jammer,
     MB-3 far better with one. ``best`` keeps the top median (ties: the lower MB); ``robust``

@@ -148,7 +148,11 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     if report.failed:
         first = next(iter(report.failed.items()))
         raise DesimError(f"train: {len(report.failed)} runs failed, e.g. {first[0]}: {first[1]}")
-    runs = sorted(p.parent for p in Path(work_dir, "runs").glob("*/patterns.npz"))
+    # Only this call's runs: a work directory that also holds more seeds' runs (or another
+    # call's) gives the model and the map of exactly the seeds asked for.
+    asked = set(report.done) | set(report.skipped)
+    runs = sorted(p.parent for p in Path(work_dir, "runs").glob("*/patterns.npz")
+                  if p.parent.name in asked)
     X, y, groups = training_patterns(runs, every)
     widths = quanta_for(quanta or {})
     model = rhgn.RHGN(list(TRAINING_ENVIRONMENTS), mode=mode, compose=compose, partial=partial,
@@ -156,7 +160,7 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
         X, y, groups if counting == "presence" else None, balance=balance, cap=cap)
     Path(model_path).parent.mkdir(parents=True, exist_ok=True)
     model.save(model_path)
-    table = summarise(report.summary)
+    table = summarise(report.summary[report.summary["run_id"].isin(asked)])
     bmap = derive_map(table, rule=map_rule)
     side = os.path.splitext(model_path)[0] + ".map.json"
     from desim.record.results import write_atomic_text
