@@ -254,6 +254,15 @@ class RHGNController:
         return out
 
 
+def warm_up_kernels() -> None:
+    """Compile the bookkeeping kernels of both partial rules (`desim.core.jit`'s warm-up: a run
+    with the shipped model reaches only its own rule's)."""
+    total, count, proba = np.zeros((2, 2)), np.zeros(2), np.zeros((2, 2))
+    flags = np.zeros(2, np.bool_)
+    _accumulate(total, count, proba, flags)
+    _accumulate_split(total, count, np.zeros((2, 2)), np.zeros(2), proba, flags, flags)
+
+
 # Compiled per-step bookkeeping (cached on disk, no fast-math): IEEE additions, one division
 # and comparisons in the order of the array formulations they replace, so every value is the
 # same to the last bit (benchmarks/identity_check.py checks whole runs).

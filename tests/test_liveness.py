@@ -87,16 +87,18 @@ def test_env_1_2_rhgn_seed_5_completes_with_no_stalled_packet():
     held acknowledgements with no greedy hop west, and none came home in 50,000 steps.
     Recovery forwarding sends them around the wall's end.
 
-    The run carries half the collection across selections (``rhgn.carry: 0.5``): with the
-    shipped map (no carry) this seed's swarm thrashes between MB-2 and MB-3 at the wall and
-    delivers almost nothing (docs/reproduction.md §9), which would not reach the case. With it
-    the swarm gets round the wall and acknowledgements wait east of it again; the observer
-    checks that recovery forwarding was needed."""
+    The case needs a swarm that mixes MB-2 and MB-3 spells at the wall, which the model shipped
+    now does not do in this seed (it runs MB-2 throughout and completes at step 12,892 without
+    recovery). So the run uses the model of docs/reproduction.md §9
+    (tests/data/rhgn-section9.npz, the same file as that commit's shipped model) with
+    ``rhgn.carry: 0.5``: the swarm gets round the wall and acknowledgements wait east of it
+    again; the observer checks that recovery forwarding was needed."""
     from desim.scenario.loading import parse_scenario, scenario_to_dict
 
     sc = load_scenario(str(ROOT / "scenarios/designed/env-1.2.yaml"))
     data = scenario_to_dict(sc)
-    data["rhgn"] = {**(data.get("rhgn") or {}), "carry": 0.5}
+    data["rhgn"] = {**(data.get("rhgn") or {}), "carry": 0.5,
+                    "model": str(ROOT / "tests" / "data" / "rhgn-section9.npz")}
     sc = parse_scenario(data, "env-1.2.yaml")
     in_recovery = []
     sim = Simulation(sc, "rhgn", 5, debug=True, observers=[

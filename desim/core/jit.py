@@ -69,7 +69,8 @@ def _rare_paths() -> None:
     the channel's dense form takes), the swept-disc wall test (an agent
     at a wall), the jammers' mean power at arbitrary points, and nearest and per-part recall
     (``mode: nearest`` / ``fallback``) and one-pattern recall (`RHGN.predict_proba`) on the
-    shipped model's own arrays, so the dtypes match a real run's."""
+    shipped model's own arrays, so the dtypes match a real run's, and the R-HGN controller's
+    bookkeeping for either partial rule."""
     import numpy as np
 
     from behaviours.rhgn_model import default_model_path
@@ -93,3 +94,7 @@ def _rare_paths() -> None:
         model.predict_proba_many(np.zeros((2, model.n_components)))
     model = RHGN.load(default_model_path(), cache_size=0)        # its own mode (snap)
     model.predict_proba(np.zeros(model.n_components))            # one pattern, kernel by kernel
+    # The R-HGN controller's bookkeeping for the partial rule the shipped model does not use.
+    from behaviours.rhgn_controller import warm_up_kernels
+
+    warm_up_kernels()
