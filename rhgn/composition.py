@@ -273,7 +273,8 @@ class RHGN:
         flat = flat.astype(np.result_type(*tables), copy=False)
         self._flat_table = flat
         self._flat_order = np.concatenate([h._order for h in self._hgns])
-        weighted = np.concatenate(self._counts) * w
+        weighted = np.concatenate(self._counts, dtype=np.float64)   # no integer copy first
+        weighted *= w
         self._flat_argmax = np.argmax(weighted, axis=1)
         self._flat_tuples = _normalise(weighted, in_place=True)
         self._tuples, self._argmax = [], []

@@ -72,7 +72,9 @@ def load_rhgn(cls: Any, path: str | os.PathLike, mode: str | None, cache_size: i
                              f"{len(model._parts)} parts")
     counts = []
     for prefix, hgn, size in sources:
-        patterns, count = arrays[f"{prefix}_patterns"], arrays[f"{prefix}_counts"]
+        # Popped, so the file's arrays are freed as their HGNs take them rather than held
+        # through `_finish` (the load's peak memory: docs/performance.md).
+        patterns, count = arrays.pop(f"{prefix}_patterns"), arrays.pop(f"{prefix}_counts")
         check_table(name, prefix, patterns, count, size, k)
         try:
             ids = hgn._store_codes(patterns)
@@ -83,6 +85,7 @@ def load_rhgn(cls: Any, path: str | os.PathLike, mode: str | None, cache_size: i
         assert (ids == np.arange(len(patterns))).all()
         hgn._table()  # the compact table now, before the next file array is stored
         counts.append(_smallest(count))
+        del patterns, count
     model._counts = counts[:-1]
     model._upper_counts = counts[-1]
     model._finish()
