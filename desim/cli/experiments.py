@@ -202,7 +202,8 @@ def _add_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenarios", default=None, metavar="DIR",
                    help="directory of the designed environments (default: the shipped ones)")
     p.add_argument("--work", default="results/training", metavar="DIR",
-                   help="experiment directory of the pattern-recording runs (resumable)")
+                   help="experiment directory of the pattern-recording runs (resumable; "
+                        "the model is fitted on the --seeds asked for, whatever else it holds)")
     p.add_argument("--mode", choices=["exact", "nearest", "fallback", "snap"], default="exact",
                    help="the model's recall mode (default exact; docs/rhgn.md)")
     p.add_argument("--counting", choices=["frequency", "presence"], default="frequency",
