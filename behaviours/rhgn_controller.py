@@ -215,13 +215,12 @@ class RHGNController:
         period's tuples are added to it with their full weight."""
         self._selected[:] = False
         self._selected_at = step
-        total, count = self._collections()
-        have = count > 0
+        choice = self._most_probable(self._no_selection)
+        have = choice >= 0
         if have.any():
-            choice = np.argmax(total[have], axis=1)
-            self.active[have] = self.map[choice]
+            self.active[have] = self.map[choice[have]]
             self._selected[have] = True
-            self._choice[have] = choice
+            self._choice[have] = choice[have]
         for total, count in ((self.sum, self.count), (self.psum, self.pcount)):
             if total is None:
                 continue
@@ -232,25 +231,21 @@ class RHGNController:
                 total[:] = 0.0
                 count[:] = 0
 
-    def _collections(self) -> tuple[np.ndarray, np.ndarray]:
-        """The sums and counts each agent selects from: its complete tuples' (own and shared),
-        or with ``partial: fallback``, where it has none, its fallback collection's."""
-        if not self.fallback:
-            return self.sum, self.count
-        none = self.count <= 0
-        return (np.where(none[:, None], self.psum, self.sum),
-                np.where(none, self.pcount, self.count))
-
     def prediction(self) -> np.ndarray:
         """(A,) label index each agent would select now; on a selection step, the one it chose
         (its collection has just been cleared)."""
+        return self._most_probable(self.selected)
+
+    def _most_probable(self, selected: np.ndarray) -> np.ndarray:
+        """(A,) int16: each agent's most probable label, from its complete tuples (own and
+        shared) or, with ``partial: fallback`` where it has none, its fallback collection's;
+        −1 with neither; the choice made where ``selected``."""
         out = np.empty(self.n, np.int16)
         if self.fallback:
-            _prediction(self.sum, self.count, self.psum, self.pcount, self.selected,
-                        self._choice, out)
-        else:
-            _prediction(self.sum, self.count, _NO_SUM, _NO_COUNT, self.selected, self._choice,
+            _prediction(self.sum, self.count, self.psum, self.pcount, selected, self._choice,
                         out)
+        else:
+            _prediction(self.sum, self.count, _NO_SUM, _NO_COUNT, selected, self._choice, out)
         return out
 
 

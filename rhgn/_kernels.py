@@ -15,6 +15,10 @@ __all__ = ["compose", "exact_ids", "find_rows", "nearest_walk", "predict_rows",
 _jit = numba.njit(cache=True, nogil=True)
 
 
+NO_CODES = np.zeros((0, 0), dtype=np.int64)
+"""No last batch: `predict_rows`' last_codes / last_ids when there is no memo to use."""
+
+
 @_jit
 def _compare(table, row, queries, i):
     """-1, 0 or 1 as table[row] is lexicographically below, equal to or above queries[i]."""

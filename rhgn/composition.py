@@ -70,7 +70,7 @@ COMPOSE = ("upper", "mean")
 PARTIAL = ("mean", "none", "fallback")
 
 _MISS = object()  # cache sentinel: None is a cached "no prediction"
-_NO_CODES = np.zeros((0, 0), dtype=np.int64)  # no last batch (predict_proba_many's memo)
+_NO_CODES = _kernels.NO_CODES  # no last batch (predict_proba_many's memo)
 
 
 @dataclass(frozen=True)
@@ -352,15 +352,21 @@ class RHGN:
         last, last_ids = self._memo_arrays(memo, codes, ids)
         proba = np.empty((n, len(self._labels)))
         failed = np.empty(n, dtype=np.bool_)
-        if not _kernels.predict_rows(
-                x, self._steps, self._coarse, self._mode == "snap", self._cols, self._snap_vals,
-                self._snap_off, self._coff, self._flat_table, self._toff, self._flat_order,
-                self._ooff, last, last_ids, codes, ids, self._flat_tuples, self._flat_argmax,
-                self._compose == "upper", self._upper_flat, self._upper._order,
-                self._upper_tuples, self._partial == "none", proba, failed,
-                self._complete_out(complete, n)):
+        pre, post = self._rows_args()
+        if not _kernels.predict_rows(x, *pre, last, last_ids, codes, ids, *post, proba, failed,
+                                     self._complete_out(complete, n)):
             quantise(x)  # raises, naming the value
         return self._finish_batch(memo, codes, ids, proba, failed)
+
+    def _rows_args(self) -> tuple[tuple, tuple]:
+        """`_kernels.predict_rows`' model arguments: those before the batch's memo and
+        buffers, and those between them and the outputs (the model's arrays and flags)."""
+        return ((self._steps, self._coarse, self._mode == "snap", self._cols, self._snap_vals,
+                 self._snap_off, self._coff, self._flat_table, self._toff, self._flat_order,
+                 self._ooff),
+                (self._flat_tuples, self._flat_argmax, self._compose == "upper",
+                 self._upper_flat, self._upper._order, self._upper_tuples,
+                 self._partial == "none"))
 
     def stream(self, n: int) -> PredictStream:
         """A `PredictStream` of (n, n_components) batches: `predict_proba_many` with a memo and

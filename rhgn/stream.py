@@ -22,9 +22,6 @@ if TYPE_CHECKING:
 
 __all__ = ["PredictStream"]
 
-_EMPTY = np.zeros((0, 0), dtype=np.int64)
-
-
 class PredictStream:
     """Tuples for a stream of (n, n_components) float64 batches through ``model``.
 
@@ -46,12 +43,8 @@ class PredictStream:
         self._turn = 0            # the buffers the next batch writes into
         self._have_last = False   # a batch has been recalled (the other buffers hold it)
         self._memo: dict = {}     # the other modes' memo (`predict_proba_many`)
-        m = model
-        self._compiled = m.mode in ("exact", "snap")
-        self._pre = (m._steps, m._coarse, m.mode == "snap", m._cols, m._snap_vals, m._snap_off,
-                     m._coff, m._flat_table, m._toff, m._flat_order, m._ooff)
-        self._post = (m._flat_tuples, m._flat_argmax, m.compose == "upper", m._upper_flat,
-                      m._upper._order, m._upper_tuples, m.partial == "none")
+        self._compiled = model.mode in ("exact", "snap")
+        self._pre, self._post = model._rows_args()
 
     def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The tuples of batch ``x`` ((n, n_components) float64, C-contiguous)."""
@@ -65,7 +58,7 @@ class PredictStream:
         if self._have_last:
             last, last_ids = self._codes[1 - t], self._ids[1 - t]
         else:
-            last, last_ids = _EMPTY, _EMPTY
+            last, last_ids = _kernels.NO_CODES, _kernels.NO_CODES
         if not _kernels.predict_rows(x, *self._pre, last, last_ids, self._codes[t], self._ids[t],
                                      *self._post, self.proba, self.failed, self.complete):
             quantise(x)  # raises, naming the value

@@ -174,7 +174,9 @@ def test_fallback_tuples_count_only_for_an_agent_with_no_complete_tuple(tmp_path
     for _ in range(50):
         ctl.sum[:], ctl.psum[:] = rng.random((n, k)), rng.random((n, k))
         ctl.count[:], ctl.pcount[:] = rng.integers(0, 2, n), rng.integers(0, 2, n)
-        total, count = ctl._collections()
+        none = ctl.count <= 0          # the array form: complete tuples, else the fallback's
+        total = np.where(none[:, None], ctl.psum, ctl.sum)
+        count = np.where(none, ctl.pcount, ctl.count)
         want = np.where(count > 0, np.argmax(total, axis=1), -1)
         np.testing.assert_array_equal(ctl.prediction(), want)
     ctl.sum[:], ctl.count[:], ctl.psum[:], ctl.pcount[:] = saved
