@@ -9,14 +9,16 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["compose", "exact_ids", "find_rows", "nearest_walk", "predict_rows",
-           "quantise_rows", "snap_rows"]
+__all__ = ["build_slots", "compose", "exact_ids", "find_rows", "nearest_walk", "predict_rows",
+           "quantise_rows", "slot_sizes", "snap_rows"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
 
 NO_CODES = np.zeros((0, 0), dtype=np.int64)
 """No last batch: `predict_rows`' last_codes / last_ids when there is no memo to use."""
+NO_ROWS = np.zeros((0, 0), dtype=np.float64)
+"""Not a stream: `predict_rows`' last_x when no row may keep its last results."""
 
 
 @_jit
@@ -175,68 +177,182 @@ def _find_flat(tab, start, width, order, o0, n, q, cols, c0):
 
 
 @_jit
+def _quantise_row(x, r, codes):
+    """codes[r] = rint(x[r] * 10) as int64; False if a value is not finite or its code not below
+    2**53 in magnitude."""
+    for c in range(x.shape[1]):
+        q = np.rint(x[r, c] * 10.0)
+        if not abs(q) < 9007199254740992.0:
+            return False
+        codes[r, c] = np.int64(q)
+    return True
+
+
+@_jit
 def quantise_rows(x, codes):
     """codes = rint(x * 10) as int64 (half to even, as hgn.quantise); False (codes unfinished)
     if a value is not finite or its code not below 2**53 in magnitude."""
     for r in range(x.shape[0]):
-        for c in range(x.shape[1]):
-            q = np.rint(x[r, c] * 10.0)
-            if not abs(q) < 9007199254740992.0:
-                return False
-            codes[r, c] = np.int64(q)
+        if not _quantise_row(x, r, codes):
+            return False
     return True
+
+
+@_jit
+def _snap_row(codes, r, cols, vals, voff):
+    """`snap_rows` of row r."""
+    for j in range(cols.shape[0]):
+        a, b = voff[j], voff[j + 1]
+        c = cols[j]
+        v = codes[r, c]
+        lo, hi = a, b
+        while lo < hi:                 # first index with vals[i] >= v
+            mid = (lo + hi) // 2
+            if vals[mid] < v:
+                lo = mid + 1
+            else:
+                hi = mid
+        if lo == b:
+            codes[r, c] = vals[b - 1]
+        elif vals[lo] != v:
+            if lo > a and v - vals[lo - 1] <= vals[lo] - v:
+                codes[r, c] = vals[lo - 1]
+            else:
+                codes[r, c] = vals[lo]
 
 
 @_jit
 def snap_rows(codes, cols, vals, voff):
     """In place: codes[r, cols[j]] becomes the value of vals[voff[j]:voff[j+1]] (ascending, not
     empty) nearest to it; of two equally near, the lower."""
-    for j in range(cols.shape[0]):
-        a, b = voff[j], voff[j + 1]
-        c = cols[j]
-        for r in range(codes.shape[0]):
-            v = codes[r, c]
-            lo, hi = a, b
-            while lo < hi:                 # first index with vals[i] >= v
-                mid = (lo + hi) // 2
-                if vals[mid] < v:
-                    lo = mid + 1
-                else:
-                    hi = mid
-            if lo == b:
-                codes[r, c] = vals[b - 1]
-            elif vals[lo] != v:
-                if lo > a and v - vals[lo - 1] <= vals[lo] - v:
-                    codes[r, c] = vals[lo - 1]
-                else:
-                    codes[r, c] = vals[lo]
+    for r in range(codes.shape[0]):
+        _snap_row(codes, r, cols, vals, voff)
+
+
+# Exact recall by hashing: each part's stored rows in an open-addressing table (linear probing,
+# at most half full), so a lookup reads one or two slots and the one row they name, where a
+# binary search over the sorted rows reads about log2(rows) of them (18 for the shipped
+# model's network part, each a likely cache miss in a running simulation). The rows of a part
+# are distinct, so both find the same row or none: the ids are the binary search's.
+_SEED = -7046029254386353131                 # 0x9E3779B97F4A7C15 as int64
+_MUL = -49064778989728563                    # 0xFF51AFD7ED558CCD as int64
 
 
 @_jit
-def exact_ids(codes, cols, coff, tab, toff, order, ooff, last_codes, last_ids, ids):
+def _mix(h, v):
+    """One value into a row's hash (int64 arithmetic, wrapping)."""
+    h = (h ^ v) * _MUL
+    return h ^ (h >> 29)
+
+
+def slot_sizes(rows: np.ndarray) -> np.ndarray:
+    """Offsets (P + 1,) of the parts' hash tables in one flat slot array: part i's table is the
+    smallest power of two at least twice its row count (at least 2 slots)."""
+    sizes = [1 << max(1, int(2 * int(n) - 1).bit_length()) for n in rows]
+    return np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+
+
+@_jit
+def build_slots(tab, toff, coff, ooff, soff, slots):
+    """Fill ``slots`` (int32, soff[-1] entries) with each part's row ids: row r of part i (its
+    codes tab[toff[i] + r * width:][:width]) at the first free slot from its hash."""
+    slots[:] = -1
+    for i in range(coff.shape[0] - 1):
+        width = coff[i + 1] - coff[i]
+        mask = soff[i + 1] - soff[i] - 1
+        for row in range(ooff[i + 1] - ooff[i]):
+            base = toff[i] + row * width
+            h = np.int64(_SEED)
+            for c in range(width):
+                h = _mix(h, np.int64(tab[base + c]))
+            j = h & mask
+            while slots[soff[i] + j] >= 0:
+                j = (j + 1) & mask
+            slots[soff[i] + j] = row
+
+
+@_jit
+def _find_hashed(tab, start, width, slots, s0, mask, q, cols, c0):
+    """The row of a part's table equal to q[cols[c0:c0+width]], else -1 (`build_slots`)."""
+    h = np.int64(_SEED)
+    for c in range(width):
+        h = _mix(h, q[cols[c0 + c]])
+    j = h & mask
+    while True:
+        row = slots[s0 + j]
+        if row < 0:
+            return -1
+        base = start + row * width
+        same = True
+        for c in range(width):
+            if tab[base + c] != q[cols[c0 + c]]:
+                same = False
+                break
+        if same:
+            return row
+        j = (j + 1) & mask
+
+
+@_jit
+def _ids_row(codes, r, cols, coff, tab, toff, slots, soff, memo, last_codes, last_ids, ids):
+    """`exact_ids` of row r (``memo``: last_codes and last_ids hold a batch of this shape)."""
+    for i in range(coff.shape[0] - 1):
+        if memo:
+            same = True
+            for c in range(coff[i], coff[i + 1]):
+                if codes[r, cols[c]] != last_codes[r, cols[c]]:
+                    same = False
+                    break
+            if same:
+                ids[i, r] = last_ids[i, r]
+                continue
+        ids[i, r] = _find_hashed(tab, toff[i], coff[i + 1] - coff[i], slots, soff[i],
+                                 soff[i + 1] - soff[i] - 1, codes[r], cols, coff[i])
+
+
+@_jit
+def exact_ids(codes, cols, coff, tab, toff, slots, soff, last_codes, last_ids, ids):
     """Exact recall of every part of every row: ids[i, r], the id of row r's part i, else -1.
 
     Part i: its components codes[:, cols[coff[i]:coff[i+1]]]; its stored patterns the rows of
-    tab[toff[i]:toff[i+1]] (id order), sorted by order[ooff[i]:ooff[i+1]]. last_codes and
-    last_ids: a previous batch's codes and ids, (n, W) and (P, n), or (0, 0) arrays: a part
-    equal to the same part of the same row there keeps that id without a search.
+    tab[toff[i]:toff[i+1]] (id order), found through its hash table slots[soff[i]:soff[i+1]]
+    (`build_slots`). last_codes and last_ids: a previous batch's codes and ids, (n, W) and
+    (P, n), or (0, 0) arrays: a part equal to the same part of the same row there keeps that id
+    without a search.
     """
     memo = last_codes.shape[0] == codes.shape[0] and last_codes.shape[1] == codes.shape[1]
-    for i in range(coff.shape[0] - 1):
-        width = coff[i + 1] - coff[i]
-        n = ooff[i + 1] - ooff[i]
-        for r in range(codes.shape[0]):
-            if memo:
-                same = True
-                for c in range(coff[i], coff[i + 1]):
-                    if codes[r, cols[c]] != last_codes[r, cols[c]]:
-                        same = False
-                        break
-                if same:
-                    ids[i, r] = last_ids[i, r]
-                    continue
-            ids[i, r] = _find_flat(tab, toff[i], width, order, ooff[i], n, codes[r], cols,
-                                   coff[i])
+    for r in range(codes.shape[0]):
+        _ids_row(codes, r, cols, coff, tab, toff, slots, soff, memo, last_codes, last_ids, ids)
+
+
+@_jit
+def _compose_row(ids, r, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, proba,
+                 failed, complete, total, labels, allp):
+    """`compose` of row r (total (k,), labels (P,) scratch; allp = arange(P))."""
+    n_parts = ids.shape[0]
+    k = tuples.shape[1]
+    total[:] = 0.0
+    found = 0
+    for i in range(n_parts):
+        pid = ids[i, r]
+        if pid >= 0:
+            found += 1
+            for j in range(k):
+                total[j] += tuples[ooff[i] + pid, j]
+            labels[i] = argmax[ooff[i] + pid]
+    complete[r] = found == n_parts
+    failed[r] = found == 0 or (whole and found < n_parts)
+    if failed[r]:
+        proba[r, :] = np.nan
+        return
+    if upper and found == n_parts:
+        uid = _find_flat(utab, 0, n_parts, uorder, 0, uorder.shape[0], labels, allp, 0)
+        if uid >= 0:
+            for j in range(k):
+                proba[r, j] = utuples[uid, j]
+            return
+    for j in range(k):
+        proba[r, j] = total[j] / found
 
 
 @_jit
@@ -250,53 +366,61 @@ def compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, prob
     are NaN and failed, and with `whole` (``partial="none"``) so is every row some part of
     which did not recall. complete[r]: every part of row r recalled."""
     n_parts, n = ids.shape
-    k = tuples.shape[1]
-    total = np.empty(k)
+    total = np.empty(tuples.shape[1])
     labels = np.empty(n_parts, np.int64)
     allp = np.arange(n_parts)
     for r in range(n):
-        total[:] = 0.0
-        found = 0
-        for i in range(n_parts):
-            pid = ids[i, r]
-            if pid >= 0:
-                found += 1
-                for j in range(k):
-                    total[j] += tuples[ooff[i] + pid, j]
-                labels[i] = argmax[ooff[i] + pid]
-        complete[r] = found == n_parts
-        failed[r] = found == 0 or (whole and found < n_parts)
-        if failed[r]:
-            proba[r, :] = np.nan
-            continue
-        if upper and found == n_parts:
-            uid = _find_flat(utab, 0, n_parts, uorder, 0, uorder.shape[0], labels, allp, 0)
-            if uid >= 0:
-                for j in range(k):
-                    proba[r, j] = utuples[uid, j]
-                continue
-        for j in range(k):
-            proba[r, j] = total[j] / found
+        _compose_row(ids, r, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, proba,
+                     failed, complete, total, labels, allp)
 
 
 @_jit
-def predict_rows(x, steps, coarse, snap, cols, snap_vals, snap_off, coff, tab, toff, order, ooff,
-                 last_codes, last_ids, codes, ids, tuples, argmax, upper, utab, uorder, utuples,
-                 whole, proba, failed, complete):
-    """`quantise_rows`, each component's bin (``codes // steps`` where ``coarse``), `snap_rows`
-    (where ``snap``), `exact_ids` and `compose` in one call: RHGN.predict_proba_many in exact
-    and snap modes, the same operations in the same order. False, with nothing recalled, if a
-    value cannot be quantised."""
-    if not quantise_rows(x, codes):
-        return False
-    if coarse:
-        for r in range(codes.shape[0]):
-            for c in range(codes.shape[1]):
-                codes[r, c] = codes[r, c] // steps[c]
-    if snap:
-        snap_rows(codes, cols, snap_vals, snap_off)
-    exact_ids(codes, cols, coff, tab, toff, order, ooff, last_codes, last_ids, ids)
-    compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, proba, failed,
-            complete)
+def _same_row(x, y, r):
+    for c in range(x.shape[1]):
+        if x[r, c] != y[r, c]:
+            return False
     return True
 
+
+@_jit
+def predict_rows(x, last_x, steps, coarse, snap, cols, snap_vals, snap_off, coff, tab, toff,
+                 slots, soff, ooff, last_codes, last_ids, codes, ids, tuples, argmax, upper,
+                 utab, uorder, utuples, whole, proba, failed, complete):
+    """`quantise_rows`, each component's bin (``codes // steps`` where ``coarse``), `snap_rows`
+    (where ``snap``), `exact_ids` and `compose` in one call: RHGN.predict_proba_many in exact
+    and snap modes, the same operations in the same order, row by row. False, with nothing
+    recalled, if a value cannot be quantised.
+
+    A stream's call (`rhgn.stream.PredictStream`): ``last_x`` holds the last batch, whose codes
+    and ids are last_codes and last_ids and whose results proba, failed and complete still
+    hold. A row equal to its last one keeps them (its codes and ids are copied; nothing is
+    recalled), and ``last_x`` becomes this batch. Otherwise ``last_x`` is a (0, 0) array.
+    """
+    n, width = x.shape
+    memo = last_codes.shape[0] == n and last_codes.shape[1] == codes.shape[1]
+    stream = memo and last_x.shape[0] == n and last_x.shape[1] == width
+    keep = np.zeros(n, np.bool_)
+    for r in range(n):
+        if stream and _same_row(x, last_x, r):
+            keep[r] = True
+        elif not _quantise_row(x, r, codes):
+            return False
+    total = np.empty(tuples.shape[1])
+    labels = np.empty(ids.shape[0], np.int64)
+    allp = np.arange(ids.shape[0])
+    for r in range(n):
+        if keep[r]:
+            codes[r, :] = last_codes[r, :]
+            ids[:, r] = last_ids[:, r]
+            continue
+        if coarse:
+            for c in range(codes.shape[1]):
+                codes[r, c] = codes[r, c] // steps[c]
+        if snap:
+            _snap_row(codes, r, cols, snap_vals, snap_off)
+        _ids_row(codes, r, cols, coff, tab, toff, slots, soff, memo, last_codes, last_ids, ids)
+        _compose_row(ids, r, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, proba,
+                     failed, complete, total, labels, allp)
+    if last_x.shape[0] == n and last_x.shape[1] == width:
+        last_x[:, :] = x
+    return True

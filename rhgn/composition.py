@@ -40,6 +40,7 @@ from rhgn.tables import (
     _check_quanta,
     _count,
     _label_indices,
+    _label_type,
     _normalise,
     _offsets,
 )
@@ -143,7 +144,7 @@ class RHGN:
         self._tuples: list[np.ndarray] = []
         self._upper_tuples = np.zeros((0, k))
         self._argmax: list[np.ndarray] = []  # per part: id -> most probable label index
-        self._flat_argmax = np.zeros(0, dtype=np.int64)
+        self._flat_argmax = np.zeros(0, dtype=_label_type(len(self._labels)))
         self._flat_tuples = np.zeros((0, k))
         self._weights = np.ones(k)          # label weights of the tuples (fit's ``balance``)
         self._fitted = False
@@ -272,10 +273,16 @@ class RHGN:
         flat = np.concatenate([t.ravel() for t in tables])
         flat = flat.astype(np.result_type(*tables), copy=False)
         self._flat_table = flat
-        self._flat_order = np.concatenate([h._order for h in self._hgns])
+        # Row ids and label indices in the narrowest types that hold them (the shipped model's
+        # 222,443 sub-patterns: 2.5 MB less than int64; docs/performance.md).
+        self._flat_order = np.concatenate([h._order for h in self._hgns], dtype=np.int32)
+        # Exact and snap recall find a part's row through a hash table of its rows.
+        self._soff = _kernels.slot_sizes(lengths)
+        self._slots = np.empty(self._soff[-1], np.int32)
+        _kernels.build_slots(flat, self._toff, self._coff, self._ooff, self._soff, self._slots)
         weighted = np.concatenate(self._counts, dtype=np.float64)   # no integer copy first
         weighted *= w
-        self._flat_argmax = np.argmax(weighted, axis=1)
+        self._flat_argmax = np.argmax(weighted, axis=1).astype(_label_type(len(self._labels)))
         self._flat_tuples = _normalise(weighted, in_place=True)
         self._tuples, self._argmax = [], []
         for i, h in enumerate(self._hgns):
@@ -353,8 +360,8 @@ class RHGN:
         proba = np.empty((n, len(self._labels)))
         failed = np.empty(n, dtype=np.bool_)
         pre, post = self._rows_args()
-        if not _kernels.predict_rows(x, *pre, last, last_ids, codes, ids, *post, proba, failed,
-                                     self._complete_out(complete, n)):
+        if not _kernels.predict_rows(x, _kernels.NO_ROWS, *pre, last, last_ids, codes, ids,
+                                     *post, proba, failed, self._complete_out(complete, n)):
             quantise(x)  # raises, naming the value
         return self._finish_batch(memo, codes, ids, proba, failed)
 
@@ -362,8 +369,8 @@ class RHGN:
         """`_kernels.predict_rows`' model arguments: those before the batch's memo and
         buffers, and those between them and the outputs (the model's arrays and flags)."""
         return ((self._steps, self._coarse, self._mode == "snap", self._cols, self._snap_vals,
-                 self._snap_off, self._coff, self._flat_table, self._toff, self._flat_order,
-                 self._ooff),
+                 self._snap_off, self._coff, self._flat_table, self._toff, self._slots,
+                 self._soff, self._ooff),
                 (self._flat_tuples, self._flat_argmax, self._compose == "upper",
                  self._upper_flat, self._upper._order, self._upper_tuples,
                  self._partial == "none"))
@@ -421,7 +428,7 @@ class RHGN:
             _kernels.snap_rows(codes, self._cols, self._snap_vals, self._snap_off)
         if self._mode in ("exact", "snap"):
             _kernels.exact_ids(codes, self._cols, self._coff, self._flat_table, self._toff,
-                               self._flat_order, self._ooff, last, last_ids, ids)
+                               self._slots, self._soff, last, last_ids, ids)
         else:
             for i, (hgn, part, sl) in enumerate(zip(self._hgns, self._parts, self._slices)):
                 sub = codes[:, sl] if sl is not None else codes[:, list(part)]

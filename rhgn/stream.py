@@ -2,10 +2,12 @@
 memo, with the per-call work that does not change from one batch to the next done once.
 
 A simulation asks its model for the same number of agents' tuples every step. `PredictStream`
-keeps the output arrays and two code/id buffers (this batch's and the last one's, swapped after
-each call) and the compiled kernel's constant arguments, so a call is one compiled call in exact
-and snap modes. Results are `predict_proba_many(x, memo, complete)`'s for the same sequence of
-batches, to the bit (tests/test_rhgn_stream.py).
+keeps the output arrays, the last batch, two code/id buffers (this batch's and the last one's,
+swapped after each call) and the compiled kernel's constant arguments, so a call is one compiled
+call in exact and snap modes. An agent whose pattern is the same as at the last step keeps its
+tuple without being recalled again (most agents at most steps: a pattern changes when the
+agent's surroundings do). Results are `predict_proba_many(x, memo, complete)`'s for the same
+sequence of batches, to the bit (tests/test_rhgn_stream.py).
 """
 
 from __future__ import annotations
@@ -28,16 +30,18 @@ class PredictStream:
     `predict(x)` returns (proba (n, k), failed (n,), complete (n,)) as
     ``model.predict_proba_many(x, memo, complete)`` does for a memo that has seen the earlier
     batches of this stream. The three arrays are the stream's own and are overwritten by the
-    next call: copy what must outlive it.
+    next call: copy what must outlive it. They are read-only, since the next call keeps the
+    rows of agents whose pattern did not change from them.
     """
 
     def __init__(self, model: RHGN, n: int) -> None:
         self.model = model
         self.n = int(n)
         k, width, parts = len(model.labels), model.n_components, len(model.parts)
-        self.proba = np.empty((self.n, k))
-        self.failed = np.empty(self.n, dtype=np.bool_)
-        self.complete = np.empty(self.n, dtype=np.bool_)
+        self._out = (np.empty((self.n, k)), np.empty(self.n, dtype=np.bool_),
+                     np.empty(self.n, dtype=np.bool_))
+        self.proba, self.failed, self.complete = (_read_only(a) for a in self._out)
+        self._last_x = np.empty((self.n, width))
         self._codes = [np.empty((self.n, width), np.int64) for _ in range(2)]
         self._ids = [np.empty((parts, self.n), np.int64) for _ in range(2)]
         self._turn = 0            # the buffers the next batch writes into
@@ -49,7 +53,8 @@ class PredictStream:
     def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The tuples of batch ``x`` ((n, n_components) float64, C-contiguous)."""
         if not self._compiled:
-            proba, failed = self.model.predict_proba_many(x, self._memo, self.complete)
+            complete = self._out[2]
+            proba, failed = self.model.predict_proba_many(x, self._memo, complete)
             return proba, failed, self.complete
         if x.shape != self._codes[0].shape or x.dtype != np.float64 or not x.flags.c_contiguous:
             raise ValueError(f"a batch must be a C-contiguous ({self.n}, "
@@ -59,9 +64,15 @@ class PredictStream:
             last, last_ids = self._codes[1 - t], self._ids[1 - t]
         else:
             last, last_ids = _kernels.NO_CODES, _kernels.NO_CODES
-        if not _kernels.predict_rows(x, *self._pre, last, last_ids, self._codes[t], self._ids[t],
-                                     *self._post, self.proba, self.failed, self.complete):
+        if not _kernels.predict_rows(x, self._last_x, *self._pre, last, last_ids, self._codes[t],
+                                     self._ids[t], *self._post, *self._out):
             quantise(x)  # raises, naming the value
         self._turn = 1 - t
         self._have_last = True
         return self.proba, self.failed, self.complete
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    view = a.view()
+    view.setflags(write=False)
+    return view

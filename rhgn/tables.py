@@ -30,6 +30,11 @@ def _offsets(lengths: Sequence[int]) -> np.ndarray:
     return np.cumsum([0, *lengths]).astype(np.int64)
 
 
+def _label_type(k: int) -> type:
+    """The narrowest integer type of a label index among k labels."""
+    return np.int8 if k <= 127 else np.int16 if k <= 32767 else np.int32
+
+
 def _normalise(counts: np.ndarray, in_place: bool = False) -> np.ndarray:
     """Rows of counts divided by their sums, read-only (n, k) float64 (in_place: counts is
     float64 and becomes the result). The ids are dense 0 .. n-1, so this array is the

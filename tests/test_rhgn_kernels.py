@@ -270,3 +270,36 @@ def test_compose_whole_equals_the_mean_rule_then_the_array_form_mask() -> None:
                          proba, failed, complete)
         np.testing.assert_array_equal(failed, want_f)
         assert proba.tobytes() == want_p.tobytes()
+
+
+@given(st.integers(1, 6), st.lists(st.lists(st.integers(-3, 3), min_size=6, max_size=6),
+                                   min_size=1, max_size=300),
+       st.lists(st.lists(st.integers(-4, 4), min_size=6, max_size=6), min_size=1, max_size=40))
+@settings(max_examples=80, deadline=None)
+def test_hashed_exact_recall_finds_the_binary_searchs_row(width, rows, queries):
+    """`exact_ids` finds a part's row through its hash table (`build_slots`); the id is the one
+    the lexicographic binary search over the same rows (`find_rows`) gives, -1 where that finds
+    none. Up to 300 distinct rows in a table twice their number, so probes run into each other."""
+    from rhgn import _kernels
+
+    stored = np.unique(np.array([r[:width] for r in rows], np.int16), axis=0)
+    rng = np.random.default_rng(len(rows))
+    stored = stored[rng.permutation(len(stored))]           # ids in no particular order
+    order = np.lexsort(stored.T[::-1]).astype(np.int64)
+    n = len(stored)
+    coff, ooff = np.array([0, width]), np.array([0, n])
+    toff, soff = np.array([0, stored.size]), _kernels.slot_sizes([n])
+    assert soff[-1] >= 2 * n and soff[-1] & (soff[-1] - 1) == 0
+    slots = np.empty(soff[-1], np.int32)
+    _kernels.build_slots(stored.ravel(), toff, coff, ooff, soff, slots)
+    assert sorted(slots[slots >= 0].tolist()) == list(range(n))
+    q = np.concatenate([stored.astype(np.int64),
+                        np.array([r[:width] for r in queries], np.int64)])
+    ids = np.empty((1, len(q)), np.int64)
+    cols = np.arange(width, dtype=np.int64)
+    _kernels.exact_ids(q, cols, coff, stored.ravel(), toff, slots, soff,
+                       _kernels.NO_CODES, _kernels.NO_CODES, ids)
+    want, pos = np.empty(len(q), np.int64), np.empty(len(q), np.int64)
+    _kernels.find_rows(stored, order, q, want, pos)
+    assert ids[0].tolist() == want.tolist()
+    assert ids[0, :n].tolist() == list(range(n))

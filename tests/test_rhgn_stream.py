@@ -57,3 +57,28 @@ def test_a_stream_refuses_a_batch_of_another_shape_and_names_a_bad_value() -> No
     ok = np.ascontiguousarray(x[:2] / 10.0 * 3)
     got = stream.predict(ok)[0].copy()
     np.testing.assert_array_equal(got, model.predict_proba_many(ok)[0])
+
+
+@pytest.mark.parametrize("mode", ["exact", "snap"])
+def test_an_unchanged_row_keeps_its_tuple_and_the_outputs_are_read_only(mode) -> None:
+    """A row equal to its last one keeps its tuple without recall (the stream's kept rows);
+    rows that change are recalled again; the returned arrays cannot be written, since the next
+    call keeps rows from them."""
+    rows = [([1, 2, 3, 4, 5, 6, 7], "a"), ([2, 2, 3, 4, 5, 6, 7], "b"),
+            ([9, 9, 9, 1, 1, 1, 1], "c"), ([1, 2, 3, 1, 1, 6, 7], "b")]
+    model, x = _model(rows, mode, "fallback", None)
+    stream = model.stream(3)
+    first = np.ascontiguousarray(x[[0, 1, 2]])
+    p1 = stream.predict(first)[0].copy()
+    second = first.copy()
+    second[1] = x[2]                     # row 1 changes (b to c), row 0 repeats
+    second[2, 0] = 40.0                  # row 2 changes into a pattern no part holds whole
+    p2, f2, c2 = stream.predict(second)
+    want_p, want_f = model.predict_proba_many(second)
+    assert p2.tobytes() == want_p.tobytes() and f2.tolist() == want_f.tolist()
+    assert p2[0].tobytes() == p1[0].tobytes() and p2[1].tobytes() != p1[1].tobytes()
+    for out in (p2, f2, c2):
+        with pytest.raises(ValueError):
+            out[0] = 0
+    third = stream.predict(np.ascontiguousarray(x[[2, 1, 0]]))[0]
+    assert third.tobytes() == model.predict_proba_many(x[[2, 1, 0]])[0].tobytes()

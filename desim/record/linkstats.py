@@ -32,6 +32,12 @@ def _sorted_in(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return find_sorted(b, a) >= 0
 
 
+#: The per-step rows as recorded; the frame narrows them to steps.parquet's dtypes.
+_ROW = np.dtype([("step", np.int32), ("stage", np.int32), ("connected", np.bool_),
+                 ("hops", np.int32), ("components", np.int32), ("largest", np.int32),
+                 ("delivered", np.int32), ("transmissions", np.int32)])
+
+
 class LinkStats:
     """Records the `radio.link_metrics` of the mean link graph every step.
 
@@ -46,7 +52,11 @@ class LinkStats:
         self._metrics: tuple[bool, int, int, int] | None = None   # connected, hops, comps, largest
         self._metrics_pair: tuple[int, int] | None = None         # the pair they are of
         self._version = -2
-        self.rows: list[tuple] = []
+        # One row a step (_ROW: step, stage, connected, hops, components, largest, delivered,
+        # transmissions) in a structured array grown by doubling: 29 bytes a step, where a list
+        # of tuples held ~140 (7 MB over 50,000 steps: docs/performance.md).
+        self._rows = np.empty(1024, _ROW)
+        self._n_rows = 0
         # The usable links' changes (edges.parquet): (step, i, j, added, rx_dbm at the change).
         self._adj: np.ndarray | None = None   # upper triangle of the links last recorded
         self._keys: np.ndarray | None = None  # or their sorted keys i·n + j (a PairBudget's)
@@ -81,7 +91,17 @@ class LinkStats:
                         m, float(self.sensitivity), pair[0], pair[1])
                     self._metrics = (hops >= 0, hops, components, largest)
                     self._metrics_pair = pair
-        self.rows.append((step, stage, *self._metrics, delivered, transmissions))
+        i = self._n_rows
+        if i == len(self._rows):
+            self._rows = np.concatenate([self._rows, np.empty_like(self._rows)])
+        self._rows[i] = (step, stage, *self._metrics, delivered, transmissions)
+        self._n_rows = i + 1
+
+    @property
+    def rows(self) -> list[tuple]:
+        """The recorded rows as tuples (step, stage, connected, hops, components, largest,
+        delivered, transmissions) of Python ints and bools."""
+        return self._rows[: self._n_rows].tolist()
 
     def _pair_changes(self, step: int, m: PairBudget, pair: tuple[int, int]) -> None:
         """Metrics and link changes from a budget's pairs: the same figures and rows as the
@@ -163,7 +183,8 @@ class LinkStats:
     def frame(self) -> pd.DataFrame:
         cols = ["step", "stage", "connected", "hops", "components", "largest", "delivered",
                 "transmissions"]
-        df = pd.DataFrame(self.rows, columns=cols)
+        rows = self._rows[: self._n_rows]
+        df = pd.DataFrame({name: rows[name].copy() for name in cols})
         return df.astype({"step": "int32", "stage": "int8", "connected": "bool", "hops": "int16",
                           "components": "int16", "largest": "int16", "delivered": "int32",
                           "transmissions": "int16"})
