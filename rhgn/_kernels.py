@@ -9,8 +9,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["build_slots", "compose", "exact_ids", "find_rows", "nearest_walk", "predict_rows",
-           "quantise_rows", "slot_sizes", "snap_rows"]
+__all__ = ["build_slots", "compose", "exact_ids", "find_rows", "hash_tables", "nearest_walk",
+           "predict_rows", "quantise_rows", "slot_sizes", "snap_rows"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -250,6 +250,15 @@ def slot_sizes(rows: np.ndarray) -> np.ndarray:
     smallest power of two at least twice its row count (at least 2 slots)."""
     sizes = [1 << max(1, int(2 * int(n) - 1).bit_length()) for n in rows]
     return np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+
+
+def hash_tables(tab: np.ndarray, toff: np.ndarray, coff: np.ndarray,
+                ooff: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(soff, slots): every part's hash table (`slot_sizes`, `build_slots`)."""
+    soff = slot_sizes(np.diff(ooff))
+    slots = np.empty(soff[-1], np.int32)
+    build_slots(tab, toff, coff, ooff, soff, slots)
+    return soff, slots
 
 
 @_jit

@@ -145,6 +145,7 @@ class RHGN:
         self._upper_tuples = np.zeros((0, k))
         self._argmax: list[np.ndarray] = []  # per part: id -> most probable label index
         self._flat_argmax = np.zeros(0, dtype=_label_type(len(self._labels)))
+        self._slots = np.zeros(0, np.int32)     # the parts' hash tables (`_finish`)
         self._flat_tuples = np.zeros((0, k))
         self._weights = np.ones(k)          # label weights of the tuples (fit's ``balance``)
         self._fitted = False
@@ -273,13 +274,9 @@ class RHGN:
         flat = np.concatenate([t.ravel() for t in tables])
         flat = flat.astype(np.result_type(*tables), copy=False)
         self._flat_table = flat
-        # Row ids and label indices in the narrowest types that hold them (the shipped model's
-        # 222,443 sub-patterns: 2.5 MB less than int64; docs/performance.md).
+        # Row ids and labels in narrow types (docs/performance.md); hash tables for recall.
         self._flat_order = np.concatenate([h._order for h in self._hgns], dtype=np.int32)
-        # Exact and snap recall find a part's row through a hash table of its rows.
-        self._soff = _kernels.slot_sizes(lengths)
-        self._slots = np.empty(self._soff[-1], np.int32)
-        _kernels.build_slots(flat, self._toff, self._coff, self._ooff, self._soff, self._slots)
+        self._soff, self._slots = _kernels.hash_tables(flat, self._toff, self._coff, self._ooff)
         weighted = np.concatenate(self._counts, dtype=np.float64)   # no integer copy first
         weighted *= w
         self._flat_argmax = np.argmax(weighted, axis=1).astype(_label_type(len(self._labels)))
@@ -475,7 +472,7 @@ class RHGN:
         rows = sum(len(c) for c in tables)
         size = sum(p.bytes for p in parts) + upper.bytes + sum(c.nbytes for c in tables)
         size += self._flat_tuples.nbytes + self._upper_tuples.nbytes
-        size += self._flat_argmax.nbytes
+        size += self._flat_argmax.nbytes + self._slots.nbytes
         return RHGNStats(parts, upper, rows, size)
 
     # -- model files ------------------------------------------------------------------------
