@@ -252,8 +252,10 @@ class RHGNController:
 def warm_up_kernels() -> None:
     """Compile the bookkeeping kernels of both partial rules (`desim.core.jit`'s warm-up: a run
     with the shipped model reaches only its own rule's)."""
-    total, count, proba = np.zeros((2, 2)), np.zeros(2), np.zeros((2, 2))
-    flags = np.zeros(2, np.bool_)
+    proba, flags = np.zeros((2, 2)), np.zeros(2, np.bool_)
+    for a in (proba, flags):      # read-only, as `rhgn.stream.PredictStream` returns them
+        a.setflags(write=False)
+    total, count = np.zeros((2, 2)), np.zeros(2)
     _accumulate(total, count, proba, flags)
     _accumulate_split(total, count, np.zeros((2, 2)), np.zeros(2), proba, flags, flags)
 

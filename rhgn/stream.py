@@ -53,9 +53,10 @@ class PredictStream:
     def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The tuples of batch ``x`` ((n, n_components) float64, C-contiguous)."""
         if not self._compiled:
-            complete = self._out[2]
-            proba, failed = self.model.predict_proba_many(x, self._memo, complete)
-            return proba, failed, self.complete
+            proba, failed = self.model.predict_proba_many(x, self._memo, self._out[2])
+            self._out[0][:] = proba
+            self._out[1][:] = failed
+            return self.proba, self.failed, self.complete
         if x.shape != self._codes[0].shape or x.dtype != np.float64 or not x.flags.c_contiguous:
             raise ValueError(f"a batch must be a C-contiguous ({self.n}, "
                              f"{self._codes[0].shape[1]}) float64 array")
