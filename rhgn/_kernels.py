@@ -10,7 +10,7 @@ import numba
 import numpy as np
 
 __all__ = ["build_slots", "compose", "exact_ids", "find_rows", "hash_tables", "nearest_walk",
-           "predict_rows", "quantise_rows", "slot_sizes", "snap_rows"]
+           "predict_rows", "quantise_rows", "slot_sizes", "snap_rows", "snap_tables"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -199,26 +199,83 @@ def quantise_rows(x, codes):
 
 
 @_jit
+def _snap_value(vals, a, b, v):
+    """The value of vals[a:b] (ascending, not empty) nearest to v; of two equally near, the
+    lower (a binary search for the first value >= v)."""
+    lo, hi = a, b
+    while lo < hi:                 # first index with vals[i] >= v
+        mid = (lo + hi) // 2
+        if vals[mid] < v:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo == b:
+        return vals[b - 1]
+    if vals[lo] != v and lo > a and v - vals[lo - 1] <= vals[lo] - v:
+        return vals[lo - 1]
+    return vals[lo]
+
+
+@_jit
 def _snap_row(codes, r, cols, vals, voff):
     """`snap_rows` of row r."""
     for j in range(cols.shape[0]):
-        a, b = voff[j], voff[j + 1]
+        c = cols[j]
+        codes[r, c] = _snap_value(vals, voff[j], voff[j + 1], codes[r, c])
+
+
+#: The widest span of codes (last − first trained value + 1) a component's snap table covers;
+#: a wider component keeps the binary search (`snap_tables`).
+SNAP_TABLE_SPAN = 1 << 16
+
+
+def snap_tables(vals: np.ndarray, voff: np.ndarray,
+                max_span: int = SNAP_TABLE_SPAN) -> tuple[np.ndarray, np.ndarray]:
+    """(index (C, 3) int64, table (m,) int64): per component j its first and last trained
+    value lo, hi and where its entries start in ``table`` (−1: none, the span is wider than
+    ``max_span``), whose entry v − lo is `_snap_value` of v for every code lo <= v <= hi.
+
+    Snapping a code then reads one entry instead of searching (`_snap_row_table`); the entries
+    are the search's own results, so the snapped codes are the same."""
+    C = len(voff) - 1
+    index = np.empty((C, 3), np.int64)
+    spans = []
+    start = 0
+    for j in range(C):
+        lo, hi = int(vals[voff[j]]), int(vals[voff[j + 1] - 1])
+        span = hi - lo + 1
+        index[j] = lo, hi, (start if span <= max_span else -1)
+        if span <= max_span:
+            spans.append((j, lo, span, start))
+            start += span
+    table = np.empty(start, np.int64)
+    for j, lo, span, at in spans:
+        _fill_snap(vals, int(voff[j]), int(voff[j + 1]), lo, table[at:at + span])
+    return index, table
+
+
+@_jit
+def _fill_snap(vals, a, b, lo, out):
+    for i in range(out.shape[0]):
+        out[i] = _snap_value(vals, a, b, lo + i)
+
+
+@_jit
+def _snap_row_table(codes, r, cols, vals, voff, index, table):
+    """`_snap_row` by the tables of `snap_tables`: a code at or below a component's first
+    trained value snaps to it, at or above its last to that, between them to its entry."""
+    for j in range(cols.shape[0]):
         c = cols[j]
         v = codes[r, c]
-        lo, hi = a, b
-        while lo < hi:                 # first index with vals[i] >= v
-            mid = (lo + hi) // 2
-            if vals[mid] < v:
-                lo = mid + 1
-            else:
-                hi = mid
-        if lo == b:
-            codes[r, c] = vals[b - 1]
-        elif vals[lo] != v:
-            if lo > a and v - vals[lo - 1] <= vals[lo] - v:
-                codes[r, c] = vals[lo - 1]
-            else:
-                codes[r, c] = vals[lo]
+        at = index[j, 2]
+        if at < 0:
+            codes[r, c] = _snap_value(vals, voff[j], voff[j + 1], v)
+        elif v <= index[j, 0]:
+            codes[r, c] = index[j, 0]
+        elif v >= index[j, 1]:
+            codes[r, c] = index[j, 1]
+        else:
+            codes[r, c] = table[at + v - index[j, 0]]
 
 
 @_jit
@@ -392,11 +449,11 @@ def _same_row(x, y, r):
 
 
 @_jit
-def predict_rows(x, last_x, steps, coarse, snap, cols, snap_vals, snap_off, coff, tab, toff,
-                 slots, soff, ooff, last_codes, last_ids, codes, ids, tuples, argmax, upper,
-                 utab, uorder, utuples, whole, proba, failed, complete):
+def predict_rows(x, last_x, steps, coarse, snap, cols, snap_vals, snap_off, snap_index,
+                 snap_table, coff, tab, toff, slots, soff, ooff, last_codes, last_ids, codes, ids,
+                 tuples, argmax, upper, utab, uorder, utuples, whole, proba, failed, complete):
     """`quantise_rows`, each component's bin (``codes // steps`` where ``coarse``), `snap_rows`
-    (where ``snap``), `exact_ids` and `compose` in one call: RHGN.predict_proba_many in exact
+    (where ``snap``, by the tables of `snap_tables`), `exact_ids` and `compose` in one call: RHGN.predict_proba_many in exact
     and snap modes, the same operations in the same order, row by row. False, with nothing
     recalled, if a value cannot be quantised.
 
@@ -424,9 +481,10 @@ def predict_rows(x, last_x, steps, coarse, snap, cols, snap_vals, snap_off, coff
             continue
         if coarse:
             for c in range(codes.shape[1]):
-                codes[r, c] = codes[r, c] // steps[c]
+                if steps[c] != 1:                     # v // 1 is v: no division
+                    codes[r, c] = codes[r, c] // steps[c]
         if snap:
-            _snap_row(codes, r, cols, snap_vals, snap_off)
+            _snap_row_table(codes, r, cols, snap_vals, snap_off, snap_index, snap_table)
         _ids_row(codes, r, cols, coff, tab, toff, slots, soff, memo, last_codes, last_ids, ids)
         _compose_row(ids, r, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, proba,
                      failed, complete, total, labels, allp)

@@ -293,6 +293,7 @@ class RHGN:
         values = [np.unique(t[:, j]) for t in tables for j in range(t.shape[1])]
         self._snap_vals = np.concatenate(values).astype(np.int64)
         self._snap_off = _offsets([len(v) for v in values])
+        self._snap_index, self._snap_table = _kernels.snap_tables(self._snap_vals, self._snap_off)
         self._fitted = True
         self._cache = {}
 
@@ -366,8 +367,8 @@ class RHGN:
         """`_kernels.predict_rows`' model arguments: those before the batch's memo and
         buffers, and those between them and the outputs (the model's arrays and flags)."""
         return ((self._steps, self._coarse, self._mode == "snap", self._cols, self._snap_vals,
-                 self._snap_off, self._coff, self._flat_table, self._toff, self._slots,
-                 self._soff, self._ooff),
+                 self._snap_off, self._snap_index, self._snap_table, self._coff,
+                 self._flat_table, self._toff, self._slots, self._soff, self._ooff),
                 (self._flat_tuples, self._flat_argmax, self._compose == "upper",
                  self._upper_flat, self._upper._order, self._upper_tuples,
                  self._partial == "none"))
@@ -472,7 +473,7 @@ class RHGN:
         rows = sum(len(c) for c in tables)
         size = sum(p.bytes for p in parts) + upper.bytes + sum(c.nbytes for c in tables)
         size += self._flat_tuples.nbytes + self._upper_tuples.nbytes
-        size += self._flat_argmax.nbytes + self._slots.nbytes
+        size += self._flat_argmax.nbytes + self._slots.nbytes + self._snap_table.nbytes
         return RHGNStats(parts, upper, rows, size)
 
     # -- model files ------------------------------------------------------------------------

@@ -303,3 +303,32 @@ def test_hashed_exact_recall_finds_the_binary_searchs_row(width, rows, queries):
     _kernels.find_rows(stored, order, q, want, pos)
     assert ids[0].tolist() == want.tolist()
     assert ids[0, :n].tolist() == list(range(n))
+
+
+@given(st.lists(st.lists(st.integers(-60, 60), min_size=1, max_size=12), min_size=1,
+                max_size=6),
+       st.lists(st.integers(-90, 90), min_size=1, max_size=60), st.integers(1, 130))
+@settings(max_examples=80, deadline=None)
+def test_snap_by_tables_equals_the_nearest_value_rule(columns, queries, max_span):
+    """`predict_rows` snaps a code by one read of its component's table (`snap_tables`), or by
+    the binary search where the span is wider than ``max_span``. Either gives the trained
+    value nearest the code, the lower of two equally near, below the first and above the last
+    value included: checked against that rule written out, for every query in every column."""
+    from rhgn import _kernels
+
+    values = [np.unique(np.array(c, np.int64)) for c in columns]
+    voff = np.concatenate([[0], np.cumsum([len(v) for v in values])]).astype(np.int64)
+    vals = np.concatenate(values)
+    index, table = _kernels.snap_tables(vals, voff, max_span)
+    spans = [int(v[-1] - v[0] + 1) for v in values]
+    assert (index[:, 2] >= 0).tolist() == [s <= max_span for s in spans]
+    assert len(table) == sum(s for s in spans if s <= max_span)
+    C = len(values)
+    codes = np.array([[q] * C for q in queries], np.int64)
+    cols = np.arange(C, dtype=np.int64)
+    for r in range(len(codes)):
+        _kernels._snap_row_table(codes, r, cols, vals, voff, index, table)
+    for j, v in enumerate(values):
+        for r, q in enumerate(queries):
+            gap = np.abs(v - q)
+            assert codes[r, j] == v[np.flatnonzero(gap == gap.min())[0]]
