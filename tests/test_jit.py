@@ -52,7 +52,7 @@ _INSIDE_KERNELS = {
     "radio._wall_kernels._motion_distance", "radio._wall_kernels._link_loss",
     "rhgn._kernels._quantise_row", "rhgn._kernels._snap_row", "rhgn._kernels._mix",
     "rhgn._kernels._find_hashed", "rhgn._kernels._ids_row", "rhgn._kernels._compose_row",
-    "rhgn._kernels._same_row",
+    "rhgn._kernels._same_row", "rhgn._kernels._snap_value", "rhgn._kernels._snap_row_table",
 }
 #: `Observation.next_hops` is API for behaviours written by users; no shipped run calls it.
 _NOT_ON_A_RUN = {"desim.net.kernels.next_hops"}
