@@ -10,7 +10,8 @@ import numba
 import numpy as np
 
 __all__ = ["build_slots", "compose", "exact_ids", "find_rows", "hash_tables", "nearest_walk",
-           "predict_rows", "quantise_rows", "slot_sizes", "snap_rows", "snap_tables"]
+           "pack_ints", "predict_rows", "predict_stream", "quantise_rows", "slot_sizes",
+           "snap_rows", "snap_tables"]
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -453,9 +454,9 @@ def predict_rows(x, last_x, steps, coarse, snap, cols, snap_vals, snap_off, snap
                  snap_table, coff, tab, toff, slots, soff, ooff, last_codes, last_ids, codes, ids,
                  tuples, argmax, upper, utab, uorder, utuples, whole, proba, failed, complete):
     """`quantise_rows`, each component's bin (``codes // steps`` where ``coarse``), `snap_rows`
-    (where ``snap``, by the tables of `snap_tables`), `exact_ids` and `compose` in one call: RHGN.predict_proba_many in exact
-    and snap modes, the same operations in the same order, row by row. False, with nothing
-    recalled, if a value cannot be quantised.
+    (where ``snap``, by the tables of `snap_tables`), `exact_ids` and `compose` in one call:
+    RHGN.predict_proba_many in exact and snap modes, the same operations in the same order,
+    row by row. False, with nothing recalled, if a value cannot be quantised.
 
     A stream's call (`rhgn.stream.PredictStream`): ``last_x`` holds the last batch, whose codes
     and ids are last_codes and last_ids and whose results proba, failed and complete still
@@ -491,3 +492,33 @@ def predict_rows(x, last_x, steps, coarse, snap, cols, snap_vals, snap_off, snap
     if last_x.shape[0] == n and last_x.shape[1] == width:
         last_x[:, :] = x
     return True
+
+
+def pack_ints(arrays) -> np.ndarray:
+    """One int64 array of ``arrays`` (int64, any shape, each flattened) after a header of the
+    k + 1 offsets where each starts: array i is packed[packed[i]:packed[i + 1]] (`_part`)."""
+    sizes = [int(a.size) for a in arrays]
+    head = np.cumsum([len(arrays) + 1] + sizes)
+    return np.concatenate([head, *[np.asarray(a, np.int64).ravel() for a in arrays]]
+                          ).astype(np.int64)
+
+
+@_jit
+def _part(ints, i):
+    return ints[ints[i]:ints[i + 1]]
+
+
+@_jit
+def predict_stream(x, last_x, ints, tab, slots, tuples, argmax, utab, utuples, coarse, snap,
+                   upper, whole, last_codes, last_ids, codes, ids, proba, failed, complete):
+    """`predict_rows` with the model's eleven small int64 arrays in one (`pack_ints` of steps,
+    cols, snap_vals, snap_off, snap_index, snap_table, coff, toff, soff, ooff and the upper
+    HGN's order): a stream's per-step call passes 20 arguments instead of 30, and each array
+    argument costs its unboxing on every call."""
+    cols = _part(ints, 1)
+    return predict_rows(x, last_x, _part(ints, 0), coarse, snap, cols, _part(ints, 2),
+                        _part(ints, 3), _part(ints, 4).reshape((cols.shape[0], 3)),
+                        _part(ints, 5), _part(ints, 6), tab, _part(ints, 7), slots,
+                        _part(ints, 8), _part(ints, 9), last_codes, last_ids, codes, ids,
+                        tuples, argmax, upper, utab, _part(ints, 10), utuples, whole, proba,
+                        failed, complete)

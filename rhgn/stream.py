@@ -3,8 +3,9 @@ memo, with the per-call work that does not change from one batch to the next don
 
 A simulation asks its model for the same number of agents' tuples every step. `PredictStream`
 keeps the output arrays, the last batch, two code/id buffers (this batch's and the last one's,
-swapped after each call) and the compiled kernel's constant arguments, so a call is one compiled
-call in exact and snap modes. An agent whose pattern is the same as at the last step keeps its
+swapped after each call) and the compiled kernel's constant arguments (the model's small int64
+arrays packed into one, `_kernels.pack_ints`), so a call is one compiled call in exact and snap
+modes. An agent whose pattern is the same as at the last step keeps its
 tuple without being recalled again (most agents at most steps: a pattern changes when the
 agent's surroundings do). Results are `predict_proba_many(x, memo, complete)`'s for the same
 sequence of batches, to the bit (tests/test_rhgn_stream.py).
@@ -44,11 +45,22 @@ class PredictStream:
         self._last_x = np.empty((self.n, width))
         self._codes = [np.empty((self.n, width), np.int64) for _ in range(2)]
         self._ids = [np.empty((parts, self.n), np.int64) for _ in range(2)]
-        self._turn = 0            # the buffers the next batch writes into
-        self._have_last = False   # a batch has been recalled (the other buffers hold it)
         self._memo: dict = {}     # the other modes' memo (`predict_proba_many`)
         self._compiled = model.mode in ("exact", "snap")
-        self._pre, self._post = model._rows_args()
+        (steps, coarse, snap, cols, vals, voff, sidx, stab, coff, tab, toff, slots, soff, ooff), \
+            (tuples, argmax, upper, utab, uorder, utuples, whole) = model._rows_args()
+        ints = _kernels.pack_ints([steps, cols, vals, voff, sidx, stab, coff, toff, soff, ooff,
+                                   uorder])
+        model_args = (ints, tab, slots, tuples, argmax, utab, utuples, coarse, snap, upper, whole)
+        self._shape = (self.n, width)
+        # The compiled call's arguments after the batch: the first batch's (no last batch),
+        # then by turns, writing into one pair of code/id buffers with the other as the last.
+        c, i = self._codes, self._ids
+        self._calls = tuple((self._last_x, *model_args, c[1 - t], i[1 - t], c[t], i[t], *self._out)
+                            for t in (0, 1))
+        self._turn = 0            # the buffers the next batch writes into
+        self._next = (self._last_x, *model_args, _kernels.NO_CODES, _kernels.NO_CODES, c[0], i[0],
+                      *self._out)
 
     def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The tuples of batch ``x`` ((n, n_components) float64, C-contiguous)."""
@@ -57,19 +69,12 @@ class PredictStream:
             self._out[0][:] = proba
             self._out[1][:] = failed
             return self.proba, self.failed, self.complete
-        if x.shape != self._codes[0].shape or x.dtype != np.float64 or not x.flags.c_contiguous:
-            raise ValueError(f"a batch must be a C-contiguous ({self.n}, "
-                             f"{self._codes[0].shape[1]}) float64 array")
-        t = self._turn
-        if self._have_last:
-            last, last_ids = self._codes[1 - t], self._ids[1 - t]
-        else:
-            last, last_ids = _kernels.NO_CODES, _kernels.NO_CODES
-        if not _kernels.predict_rows(x, self._last_x, *self._pre, last, last_ids, self._codes[t],
-                                     self._ids[t], *self._post, *self._out):
+        if x.shape != self._shape or x.dtype != np.float64 or not x.flags.c_contiguous:
+            raise ValueError(f"a batch must be a C-contiguous {self._shape} float64 array")
+        if not _kernels.predict_stream(x, *self._next):
             quantise(x)  # raises, naming the value
-        self._turn = 1 - t
-        self._have_last = True
+        self._turn = t = 1 - self._turn
+        self._next = self._calls[t]
         return self.proba, self.failed, self.complete
 
 
