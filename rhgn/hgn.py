@@ -58,7 +58,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _kernels
+from . import _kernels, _nearest
 
 __all__ = ["HGN", "HGNStats", "QUANTUM", "quantise"]
 
@@ -247,7 +247,7 @@ class HGN:
         agree = np.empty(m, dtype=np.int64)
         if m:
             g = self._graph_arrays()
-            _kernels.nearest_walk(self._padded(codes), self._width, g.gvals, g.gslots, g.goff,
+            _nearest.nearest_walk(self._padded(codes), self._width, g.gvals, g.gslots, g.goff,
                                   g.keys, g.nodes, g.koff, g.starts, g.soff, g.gnodes, g.greps,
                                   g.wlo, g.whi, g.patterns, self._size, ids, agree)
         return ids, agree / self._size
@@ -327,7 +327,7 @@ class HGN:
 
 class _Graph:
     """The GNs and bias arrays of an HGN as flat numpy arrays, derived from its patterns, with
-    what nearest recall needs beyond them (see `_kernels.nearest_walk` for the layout).
+    what nearest recall needs beyond them (see `_nearest.nearest_walk` for the layout).
 
     table: (patterns, width) padded codes in id order. One vectorised pass, as storing them one
     after another would number slots and nodes: in order of first occurrence. Raises

@@ -48,11 +48,12 @@ _INSIDE_KERNELS = {
     "desim.net.kernels._hop", "desim.net.kernels._route", "desim.sensing.kernels._assumed",
     "desim.sensing.pattern_kernels.pattern_network", "radio._wall_kernels._point_segment_sq",
     "behaviours._kernels.mb3_avoid", "behaviours._kernels._ward", "rhgn._kernels._compare",
-    "rhgn._kernels._search", "rhgn._kernels._find_flat", "radio._kernels._weaker",
+    "rhgn._nearest._search", "rhgn._kernels._find_flat", "radio._kernels._weaker",
     "radio._wall_kernels._motion_distance", "radio._wall_kernels._link_loss",
     "rhgn._kernels._quantise_row", "rhgn._kernels._snap_row", "rhgn._kernels._mix",
     "rhgn._kernels._find_hashed", "rhgn._kernels._ids_row", "rhgn._kernels._compose_row",
     "rhgn._kernels._same_row", "rhgn._kernels._snap_value", "rhgn._kernels._snap_row_table",
+    "rhgn._kernels._part", "rhgn._kernels.predict_rows",
 }
 #: `Observation.next_hops` is API for behaviours written by users; no shipped run calls it.
 _NOT_ON_A_RUN = {"desim.net.kernels.next_hops"}
