@@ -69,6 +69,31 @@ def test_train_fits_only_the_seeds_asked_for_in_a_work_dir_that_holds_more(tmp_p
     assert side[0] == side[1]
 
 
+def test_a_second_round_adds_the_rhgn_runs_of_the_first_rounds_model(tmp_path, small_dict):
+    """``rounds=2``: the first round's model (kept in the work directory) is byte for byte the
+    one a 1-round training gives; the second round runs R-HGN with it once per environment and
+    seed (6 runs more, pattern files of their own) and fits on all 24 runs' patterns, so its
+    model has more patterns; the behaviour map stays the MB runs'."""
+    import pandas as pd
+
+    designed = _tiny_envs(tmp_path, small_dict)
+    one = train(1, str(designed), str(tmp_path / "one.npz"), str(tmp_path / "w1"), workers=1,
+                every=5)
+    two = train(1, str(designed), str(tmp_path / "two.npz"), str(tmp_path / "w2"), workers=1,
+                every=5, rounds=2)
+    assert one["runs"] == 18 and two["runs"] == 24 and two["patterns"] > one["patterns"]
+    first = tmp_path / "w2" / "round-1.npz"
+    assert first.read_bytes() == (tmp_path / "one.npz").read_bytes()
+    assert (tmp_path / "two.npz").read_bytes() != first.read_bytes()
+    summary = pd.read_parquet(tmp_path / "w2" / "summary.parquet")
+    rhgn = summary[summary["controller"] == "rhgn"]
+    assert len(rhgn) == 6 and set(rhgn["rhgn.model"]) == {str(first.absolute())}
+    maps = [json.loads((tmp_path / f"{n}.map.json").read_text()) for n in ("one", "two")]
+    assert maps[0]["map"] == maps[1]["map"] and (maps[0]["rounds"], maps[1]["rounds"]) == (1, 2)
+    with pytest.raises(desim.DesimError, match="--rounds"):
+        train(1, str(designed), str(tmp_path / "x.npz"), str(tmp_path / "w3"), rounds=0)
+
+
 def test_behaviour_map_best_and_robust():
     """Medians shaped like the designed environments': MB-1 and MB-3 alike without a jammer,
     MB-3 far better with one. ``best`` keeps the top median (ties: the lower MB); ``robust``

@@ -230,6 +230,10 @@ def _add_train(p: argparse.ArgumentParser) -> None:
                    help="the fraction of its collection an agent keeps at a selection, written "
                         "into the behaviour map for runs that leave rhgn.carry unset (default 0: "
                         "cleared, the paper's rule)")
+    p.add_argument("--rounds", type=int, default=1, metavar="N",
+                   help="after the MB runs' model, N - 1 rounds that each add the patterns of "
+                        "R-HGN runs with the last round's model (same environments and seeds) "
+                        "and fit again (default 1: the MB runs only)")
     p.add_argument("--map", choices=["robust", "best"], default="robust", dest="map_rule",
                    help="behaviour map: best median per environment (best), or of the MBs within "
                         "5%% of it the one best over all environments (robust, the default)")
@@ -267,7 +271,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                 every=args.every, mode=args.mode, client=client, progress=_show_progress(args),
                 counting=args.counting, cap=args.cap, balance=not args.no_balance,
                 compose=args.compose, map_rule=args.map_rule, quanta=quanta,
-                partial=args.partial, carry=args.carry)
+                partial=args.partial, carry=args.carry, rounds=args.rounds)
     print(f"{args.model}: trained on {rep['patterns']} patterns from {rep['runs']} runs; "
           f"behaviour map {rep['map']}")
     return 0

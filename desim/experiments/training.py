@@ -106,7 +106,7 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
           counting: str = "frequency", cap: int = 1, balance: bool = True,
           compose: str = "upper", map_rule: str = "robust", stale: str = "refuse",
           quanta: dict[str, float] | None = None, partial: str = "mean",
-          carry: float = 0.0) -> dict[str, Any]:
+          carry: float = 0.0, rounds: int = 1) -> dict[str, Any]:
     """Run MB-1..MB-3 on the six labelled designed environments over ``seeds`` seeds with
     pattern recording (through the experiment runner, so it resumes), fit an `rhgn.RHGN` on
     every ``every``-th step's patterns of every agent, and save it to ``model_path`` with the
@@ -120,55 +120,88 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     with a part that does not recall predicts (``mean`` of the others, ``none``, or
     ``fallback``: the mean, counted only by an agent with no complete tuple); ``carry``
     the fraction of its collection an agent keeps at a selection, written into the map for
-    runs that leave ``rhgn.carry`` unset (0: cleared, the paper's). Returns a small report
+    runs that leave ``rhgn.carry`` unset (0: cleared, the paper's). ``rounds`` > 1: after
+    the MB runs' model (round 1), each round runs R-HGN with the last round's model on the
+    same environments and seeds with pattern recording, and fits again on the MB runs' patterns
+    and every round's R-HGN runs' (docs/reproduction.md §11); each round's model is kept in
+    the work directory. The behaviour map is always the MB runs'. Returns a small report
     (patterns used, map, model stats)."""
     from behaviours.rhgn_model import valid_carry
 
     if not valid_carry(carry):
         raise DesimError(f"--carry: {carry!r} must be a number in [0, 1)")
+    if rounds < 1:
+        raise DesimError(f"--rounds: {rounds!r} must be >= 1")
     if counting not in ("frequency", "presence"):
         raise DesimError(f"--counting: {counting!r} must be 'frequency' or 'presence'")
     import rhgn
     from desim.experiments.calibration import MBS, summarise
     from desim.experiments.sweep import run_specs
     from desim.experiments.tasks import RunOptions
-    from desim.scenario.loading import load_scenario
-    from desim.scenario.study import RunSpec
+    from desim.scenario.loading import load_scenario, parse_scenario, scenario_to_dict
+    from desim.scenario.study import RunSpec, apply_overrides
 
-    specs = []
+    scenarios = []
     for env in TRAINING_ENVIRONMENTS:
         path = os.path.join(scenario_dir, f"env-{env}.yaml")
         if not os.path.exists(path):
             raise DesimError(f"{path}: file not found (train needs the designed environments)")
-        sc = load_scenario(path)
-        specs += [RunSpec(sc, path, c, s, {}) for c in MBS for s in range(seeds)]
-    report = run_specs(specs, work_dir, workers=workers, client=client, progress=progress,
-                       options=RunOptions(record_patterns=True, trace_every=100),
-                       desc="training runs", study="training", stale=stale)
-    if report.failed:
-        first = next(iter(report.failed.items()))
-        raise DesimError(f"train: {len(report.failed)} runs failed, e.g. {first[0]}: {first[1]}")
-    # Only this call's runs: a work directory that also holds more seeds' runs (or another
-    # call's) gives the model and the map of exactly the seeds asked for.
-    asked = set(report.done) | set(report.skipped)
-    runs = sorted(p.parent for p in Path(work_dir, "runs").glob("*/patterns.npz")
-                  if p.parent.name in asked)
-    X, y, groups = training_patterns(runs, every)
-    widths = quanta_for(quanta or {})
-    model = rhgn.RHGN(list(TRAINING_ENVIRONMENTS), mode=mode, compose=compose, partial=partial,
-                      quanta=widths if any(w != QUANTUM for w in widths) else None).fit(
-        X, y, groups if counting == "presence" else None, balance=balance, cap=cap)
-    Path(model_path).parent.mkdir(parents=True, exist_ok=True)
-    model.save(model_path)
-    table = summarise(report.summary[report.summary["run_id"].isin(asked)])
+        scenarios.append((path, load_scenario(path)))
+    specs = [RunSpec(sc, path, c, s, {}) for path, sc in scenarios for c in MBS
+             for s in range(seeds)]
+    options = RunOptions(record_patterns=True, trace_every=100)
+
+    def record(specs: list, desc: str, add: bool = False) -> tuple[set[str], Any]:
+        """Make (or find) the runs: the ids of exactly these runs, and the directory's summary."""
+        report = run_specs(specs, work_dir, workers=workers, client=client, progress=progress,
+                           options=options, desc=desc, study="training", stale=stale, add=add)
+        if report.failed:
+            first = next(iter(report.failed.items()))
+            raise DesimError(f"train: {len(report.failed)} runs failed, e.g. {first[0]}: "
+                             f"{first[1]}")
+        return set(report.done) | set(report.skipped), report.summary
+
+    def fit(asked: set[str]):
+        # Only the runs asked for: a work directory that also holds more seeds' runs (or
+        # another call's) gives the model of exactly the seeds asked for.
+        runs = sorted(p.parent for p in Path(work_dir, "runs").glob("*/patterns.npz")
+                      if p.parent.name in asked)
+        X, y, groups = training_patterns(runs, every)
+        widths = quanta_for(quanta or {})
+        model = rhgn.RHGN(list(TRAINING_ENVIRONMENTS), mode=mode, compose=compose,
+                          partial=partial,
+                          quanta=widths if any(w != QUANTUM for w in widths) else None).fit(
+            X, y, groups if counting == "presence" else None, balance=balance, cap=cap)
+        return model, len(X), len(runs)
+
+    mb_runs, summary = record(specs, "training runs")
+    table = summarise(summary[summary["run_id"].isin(mb_runs)])
     bmap = derive_map(table, rule=map_rule)
-    side = os.path.splitext(model_path)[0] + ".map.json"
+    side = {"map": bmap, "seeds": seeds, "every": every, "counting": counting, "cap": cap,
+            "balance": balance, "compose": compose, "partial": partial, "mode": mode,
+            "map_rule": map_rule, "quanta": dict(quanta or {}), "carry": float(carry),
+            "rounds": rounds, "note": MAP_NOTES[map_rule]}
+    asked = set(mb_runs)
+    model, n_patterns, n_runs = fit(asked)
+    for k in range(2, rounds + 1):
+        last = Path(work_dir, f"round-{k - 1}.npz")
+        _save(model, last, {**side, "rounds": k - 1})
+        # The last round's model on the same environments and seeds (its map is the MBs').
+        point = {"rhgn.model": str(last.absolute())}
+        with_model = []
+        for path, sc in scenarios:
+            over = parse_scenario(apply_overrides(scenario_to_dict(sc), point, path), path)
+            with_model += [RunSpec(over, path, "rhgn", s, dict(point)) for s in range(seeds)]
+        asked |= record(with_model, f"round {k} R-HGN runs", add=True)[0]
+        model, n_patterns, n_runs = fit(asked)
+    _save(model, Path(model_path), side)
+    return {"patterns": int(n_patterns), "runs": n_runs, "map": bmap, "stats": model.stats()}
+
+
+def _save(model: Any, path: Path, side: dict[str, Any]) -> None:
+    """The model file and its behaviour map beside it (``<model>.map.json``), atomically."""
     from desim.record.results import write_atomic_text
 
-    write_atomic_text(Path(side), json.dumps(
-        {"map": bmap, "seeds": seeds, "every": every, "counting": counting, "cap": cap,
-         "balance": balance, "compose": compose, "partial": partial, "mode": mode,
-         "map_rule": map_rule, "quanta": dict(quanta or {}), "carry": float(carry),
-         "note": MAP_NOTES[map_rule]},
-        indent=2) + "\n")
-    return {"patterns": int(len(X)), "runs": len(runs), "map": bmap, "stats": model.stats()}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(path)
+    write_atomic_text(path.with_suffix(".map.json"), json.dumps(side, indent=2) + "\n")
