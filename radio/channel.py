@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from radio._kernels import (
     beacon_rows,
@@ -23,6 +23,9 @@ from radio.linkgraph import PairBudget
 from radio.propagation import Db, Dbm, LogDistance, Metres, PathLoss, Shadowing, finite
 from radio.reception import BROADCAST, StepChannel
 from radio.walls import Walls
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 __all__ = ["BROADCAST", "Channel"]
 
@@ -437,6 +440,9 @@ class Channel:
             return self._budget[s] - shadow
         p = self._pos
         if not self._all_in_range and self._tree is None:
+            # Imported here: only a sparse channel (a large swarm) needs it, and scipy.spatial
+            # adds ~21 MB to every run's peak memory (docs/performance.md, "Memory").
+            from scipy.spatial import cKDTree
             self._tree = cKDTree(p)
         idx = np.arange(n) if self._all_in_range else np.asarray(self._tree.query_ball_point(
             p[s], self.interference_range_m, return_sorted=True), dtype=np.intp)

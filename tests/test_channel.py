@@ -1,6 +1,9 @@
 """Tests for radio.channel: beacon links, carrier sense and SNIR reception."""
 
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -349,3 +352,35 @@ def test_budget_kernels_equal_the_array_formulation(d0):
                           0.0 - pl.reference_loss_db, power)
         d_pq = np.hypot(P[:n, 0:1] - q[:, 0], P[:n, 1:2] - q[:, 1])
         assert np.array_equal(got, pl._rx(0.0, d_pq) + power)
+
+
+
+def test_only_the_sparse_form_imports_the_kd_tree() -> None:
+    """scipy.spatial (about 10 MB of every run's peak memory, docs/performance.md) is imported
+    only by the sparse form a large swarm uses: a designed run in a fresh interpreter ends
+    without it, and a sparse channel imports it on the first transmission it resolves."""
+    root = Path(__file__).resolve().parents[1]
+    designed = (
+        "import sys\n"
+        "from desim.scenario.loading import load_scenario\n"
+        "from desim.core.simulation import Simulation\n"
+        "sc = load_scenario('scenarios/designed/env-1.2.yaml')\n"
+        "Simulation(sc, 'mb1', 0, steps=30, early_stop=False).run()\n"
+        "print('scipy.spatial' in sys.modules)\n"
+    )
+    sparse = (
+        "import sys, numpy as np\n"
+        "from radio import BROADCAST, Channel, LogDistance, Shadowing\n"
+        "ch = Channel(LogDistance(), None, None, shadowing=Shadowing(0.0), dense_max_n=0,\n"
+        "             cutoff_margin_db=0.0)\n"
+        "ch.update(np.random.default_rng(0).uniform(0, 2000, (80, 2)))\n"
+        "before = 'scipy.spatial' in sys.modules\n"
+        "st = ch.begin_step(np.random.default_rng(1), [])\n"
+        "st.start(0, BROADCAST)\n"
+        "st.resolve()\n"
+        "print(before, 'scipy.spatial' in sys.modules)\n"
+    )
+    outs = [subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True,
+                           text=True, check=True).stdout.split() for code in (designed, sparse)]
+    assert outs[0] == ["False"]
+    assert outs[1] == ["False", "True"]
