@@ -6,9 +6,11 @@ peak memory of each run, each in a fresh process (the worst case users pay, not 
     python benchmarks/designed_matrix.py --docs docs/performance.md   # and write the table there
 
 The baseline is measured in the same child process as its run: 8 SimPy processes × the same
-steps of unit timeouts. Peak RSS is the child's own (`resource.getrusage`), so it includes the
-interpreter and libraries (~300 MB). R-HGN's overhead is against the mean of the three MBs in the
-same environment. Asserts nothing.
+steps of unit timeouts. Each run is made as `desim run` makes it (`desim.core.runner.run`, then
+`write_run` into a temporary directory); the seconds are its simulation's. Peak RSS is the
+child's own (`resource.getrusage`), so it includes the interpreter and libraries: "sim" when the
+simulation ends, "run" once the results are written (the peak a user's run reaches). R-HGN's
+overhead is against the mean of the three MBs in the same environment. Asserts nothing.
 """
 
 from __future__ import annotations
@@ -24,18 +26,31 @@ ENVS = ["env-1.1", "env-1.2", "env-1.3", "env-2.1", "env-2.2", "env-2.3", "env-3
 CONTROLLERS = ["mb1", "mb2", "mb3", "rand", "rhgn"]
 
 _CHILD = """
-import json, resource, sys, time
+import json, resource, sys, tempfile, time
 sys.path.insert(0, {bench!r})
+import os; os.environ.setdefault("ARROW_DEFAULT_MEMORY_POOL", "system")   # as the command line
 from run_speed import bare_simpy
-from desim.scenario.loading import load_scenario
+from desim.core import runner
 from desim.core.simulation import Simulation
+from desim.record.results import write_run
+from desim.scenario.loading import load_scenario
+def hwm():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 sc = load_scenario({path!r})
 Simulation(sc, {ctl!r}, 0, steps=50, early_stop=False).run()      # compiled kernels loaded
 base = bare_simpy(8, {steps})
-sim = Simulation(sc, {ctl!r}, 0, steps={steps}, early_stop=False)
-t0 = time.perf_counter(); sim.run(); t = time.perf_counter() - t0
-print(json.dumps({{"seconds": t, "baseline": base,
-                   "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}}))
+timed = {{}}
+run = Simulation.run
+def measured(self, *a, **k):
+    t0 = time.perf_counter(); out = run(self, *a, **k)
+    timed.update(seconds=time.perf_counter() - t0, sim_mb=hwm())
+    return out
+Simulation.run = measured
+# The whole run as `desim run` makes it: simulate, build the traces, write the results.
+result = runner.run({path!r}, {ctl!r}, 0, steps={steps}, early_stop=False)
+with tempfile.TemporaryDirectory() as out:
+    write_run(result, out)
+print(json.dumps({{**timed, "baseline": base, "rss_mb": hwm()}}))
 """
 
 
@@ -48,7 +63,7 @@ def main() -> None:
                     help="also write the table between the designed-matrix markers of FILE")
     args = ap.parse_args()
     rows = {}
-    print(f"{'env':8} {'ctl':5} {'seconds':>8} {'ratio':>6} {'peak MB':>8}")
+    print(f"{'env':8} {'ctl':5} {'seconds':>8} {'ratio':>6} {'sim MB':>7} {'run MB':>7}")
     for env in args.envs:
         for ctl in args.controllers:
             code = _CHILD.format(bench=str(ROOT / "benchmarks"),
@@ -59,7 +74,7 @@ def main() -> None:
             r = json.loads(out)
             rows[(env, ctl)] = r
             print(f"{env:8} {ctl:5} {r['seconds']:8.2f} {r['seconds'] / r['baseline']:6.1f} "
-                  f"{r['rss_mb']:8.0f}", flush=True)
+                  f"{r['sim_mb']:7.0f} {r['rss_mb']:7.0f}", flush=True)
     if "rhgn" in args.controllers:
         print("\nR-HGN against the mean of MB-1..MB-3 in the same environment:")
         for env in args.envs:
@@ -81,14 +96,16 @@ def write_docs(path: Path, rows: dict, steps: int) -> None:
     envs = sorted({e for e, _ in rows})
     ctls = [c for c in CONTROLLERS if any((e, c) in rows for e in envs)]
     head = "| env | " + " | ".join(ctls) + " | R-HGN ÷ MB mean |"
-    lines = [f"{steps:,} steps, early stop off; seconds (ratio to the bare SimPy loop, peak MB).", "",
+    lines = [f"{steps:,} steps, early stop off; seconds (ratio to the bare SimPy loop, peak MB "
+             "when the simulation ends / once the results are written).", "",
              head, "|" + "---|" * (len(ctls) + 2)]
     for e in envs:
         cells = []
         for c in ctls:
             r = rows.get((e, c))
             cells.append("" if r is None else
-                         f"{r['seconds']:.2f} ({r['seconds'] / r['baseline']:.0f}, {r['rss_mb']:.0f})")
+                         f"{r['seconds']:.2f} ({r['seconds'] / r['baseline']:.0f}, "
+                         f"{r['sim_mb']:.0f} / {r['rss_mb']:.0f})")
         mbs = [rows[(e, c)]["seconds"] for c in ("mb1", "mb2", "mb3") if (e, c) in rows]
         over = (f"×{rows[(e, 'rhgn')]['seconds'] / (sum(mbs) / len(mbs)):.2f}"
                 if mbs and (e, "rhgn") in rows else "")

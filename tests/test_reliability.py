@@ -984,3 +984,33 @@ def dataclasses_replace(obj: Any, **changes: Any) -> Any:
     import dataclasses
 
     return dataclasses.replace(obj, **changes)
+
+
+def test_a_long_trace_is_written_in_row_groups_and_reads_back_the_same(tmp_path: Path) -> None:
+    """`write_parquet` writes a frame longer than its row-group size one group at a time; the
+    file reads back as the frame, categorical, nullable and narrow dtypes included, and as
+    the frame a one-shot `to_parquet` writes."""
+    import pyarrow.parquet as pq
+
+    from desim.record.results import write_parquet
+
+    n = 1_003
+    rng = np.random.default_rng(4)
+    held = pd.array(rng.integers(0, 9, n), dtype="Int64")
+    held[rng.random(n) < 0.3] = pd.NA
+    df = pd.DataFrame({
+        "step": np.arange(n, dtype=np.int32),
+        "agent": (np.arange(n) % 8).astype(np.int16),
+        "prediction": pd.Categorical.from_codes(rng.integers(-1, 6, n),
+                                                categories=["1.1", "1.2", "1.3", "2.1", "2.2", "2.3"]),
+        "selected": rng.random(n) < 0.1,
+        "x": rng.random(n).astype(np.float32),
+        "held_by": held,
+    })
+    write_parquet(df, tmp_path / "groups.parquet", rows=100)
+    df.to_parquet(tmp_path / "whole.parquet", index=False)
+    assert pq.ParquetFile(tmp_path / "groups.parquet").num_row_groups == 11
+    assert pq.ParquetFile(tmp_path / "whole.parquet").num_row_groups == 1
+    back = pd.read_parquet(tmp_path / "groups.parquet")
+    pd.testing.assert_frame_equal(back, df)
+    pd.testing.assert_frame_equal(back, pd.read_parquet(tmp_path / "whole.parquet"))

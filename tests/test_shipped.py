@@ -4,6 +4,7 @@ directory, listed by `desim list`."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -113,3 +114,18 @@ def test_calibrate_and_train_default_to_the_shipped_environments(tmp_path: Path,
     assert (Path(designed) / "env-1.1.yaml").is_file() and _designed_dir("mine") == "mine"
     specs = calibration_specs(1, designed)
     assert len(specs) == 24 and {s.controller for s in specs} == {"mb1", "mb2", "mb3"}
+
+
+@pytest.mark.parametrize("preset, expected", [(None, "system"), ("mimalloc", "mimalloc")])
+def test_the_command_line_writes_results_with_the_system_allocator(preset, expected) -> None:
+    """The command line makes Arrow allocate from the system allocator (mimalloc keeps about
+    20 MB of arenas after a run's results are written, docs/performance.md), and keeps an
+    allocator the user chose."""
+    env = {k: v for k, v in os.environ.items() if k != "ARROW_DEFAULT_MEMORY_POOL"}
+    if preset:
+        env["ARROW_DEFAULT_MEMORY_POOL"] = preset
+    code = ("import desim.cli.main, pyarrow\n"
+            "print(pyarrow.default_memory_pool().backend_name)")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == [expected]

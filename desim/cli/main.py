@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -36,6 +37,12 @@ from desim.cli.runs import (
 from desim.errors import DesimError
 
 __all__ = ["build_parser", "main"]
+
+# Arrow's default allocator (mimalloc) keeps about 20 MB of arenas once a run's results are
+# written, on top of the run's own peak; the system allocator does not (docs/performance.md,
+# "Memory"). Set before anything imports pyarrow, so the command and the worker processes it
+# starts use it; a value the user set is kept.
+os.environ.setdefault("ARROW_DEFAULT_MEMORY_POOL", "system")
 
 # A subcommand is three things: a one-line help, a function adding its arguments to its
 # sub-parser, and a handler ``_cmd_<name>(args) -> exit status``. Library modules are imported

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import gc
 import logging
 import os
 import time
@@ -191,6 +192,11 @@ def run(
         frame = r.frame()
         if frame is not None:
             traces[r.name] = frame
+    # The simulation holds reference cycles (SimPy's processes and their events), so it would
+    # outlive this call until the collector next ran. Freed now, its memory is reused by what
+    # the caller does next (writing the results) instead of adding to the run's peak.
+    del sim
+    gc.collect()
     return RunResult(summary, traces, scenario_to_dict(scenario), recorder)
 
 

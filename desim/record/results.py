@@ -13,7 +13,7 @@ from typing import Any
 import pandas as pd
 
 __all__ = ["RunResult", "check_out_dir", "check_out_file", "run_id", "write_run", "read_run",
-           "write_atomic_bytes", "write_atomic_text"]
+           "write_atomic_bytes", "write_atomic_text", "write_parquet"]
 
 
 def _umask() -> int:
@@ -159,6 +159,34 @@ def write_atomic_bytes(path: str | os.PathLike, data: bytes) -> None:
         raise
 
 
+#: Rows per row group of a written trace. A long trace (agents.parquet of 50,000 steps holds
+#: 400,000 rows) is converted and written one row group at a time, so writing it needs memory
+#: for one group, not for a converted copy of the whole frame (docs/performance.md, "Memory").
+ROW_GROUP_ROWS = 65_536
+
+
+def write_parquet(df: pd.DataFrame, path: str | os.PathLike,
+                  rows: int = ROW_GROUP_ROWS) -> None:
+    """``df.to_parquet(path, index=False)``, written ``rows`` rows at a time: each slice is
+    converted to Arrow and written as one row group. The file reads back as the same frame
+    (the same columns, values and dtypes, categorical and nullable ones included); only its
+    row groups differ from a one-shot write."""
+    if len(df) <= rows:
+        df.to_parquet(path, index=False)
+        return
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    first = pa.Table.from_pandas(df.iloc[:rows], preserve_index=False)
+    with pq.ParquetWriter(path, first.schema, compression="snappy") as writer:
+        writer.write_table(first)
+        del first
+        for start in range(rows, len(df), rows):
+            writer.write_table(pa.Table.from_pandas(df.iloc[start:start + rows],
+                                                    preserve_index=False,
+                                                    schema=writer.schema))
+
+
 def write_run(result: RunResult, out_dir: str | os.PathLike, name: str | None = None) -> Path:
     """Write ``summary.json``, ``agents.parquet``, ``steps.parquet`` and ``scenario.yaml`` into
     ``out_dir/<run id>/`` atomically: everything goes to a hidden temporary directory that is
@@ -178,7 +206,7 @@ def write_run(result: RunResult, out_dir: str | os.PathLike, name: str | None = 
         public(tmp, directory=True)
         (tmp / "summary.json").write_text(json.dumps(s, indent=2, sort_keys=True) + "\n")
         for key, df in result.traces.items():
-            df.to_parquet(tmp / f"{key}.parquet", index=False)
+            write_parquet(df, tmp / f"{key}.parquet")
         (tmp / "scenario.yaml").write_text(yaml.safe_dump(result.scenario, sort_keys=False))
         if result.patterns is not None:
             result.patterns.save(tmp / "patterns.npz")

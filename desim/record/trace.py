@@ -66,4 +66,4 @@ class Trace:
             "selected": self.selected[:r].ravel(),
             "x": self.xy[:r, :, 0].ravel(),
             "y": self.xy[:r, :, 1].ravel(),
-        })
+        }, copy=False)   # the columns above are already this frame's own arrays or views
