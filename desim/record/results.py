@@ -161,8 +161,9 @@ def write_atomic_bytes(path: str | os.PathLike, data: bytes) -> None:
 
 #: Rows per row group of a written trace. A long trace (agents.parquet of 50,000 steps holds
 #: 400,000 rows) is converted and written one row group at a time, so writing it needs memory
-#: for one group, not for a converted copy of the whole frame (docs/performance.md, "Memory").
-ROW_GROUP_ROWS = 65_536
+#: for one group: the Parquet writer's dictionary encoders hold a group's distinct values
+#: (24 MB for the agents' positions of Env 2.3 in one group; docs/performance.md, "Memory").
+ROW_GROUP_ROWS = 16_384
 
 
 def write_parquet(df: pd.DataFrame, path: str | os.PathLike,
