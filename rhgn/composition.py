@@ -29,24 +29,27 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from rhgn.tables import (
+    RHGNStats,
     _check_labels,
     _check_parts,
     _check_quanta,
+    _check_uncertain,
     _count,
     _label_indices,
     _label_type,
+    _model_stats,
     _normalise,
     _offsets,
+    _part_labels,
 )
 
 from . import _kernels
-from .hgn import HGN, QUANTUM, HGNStats, _smallest, quantise
+from .hgn import HGN, QUANTUM, _smallest, quantise
 from .persist import load_rhgn, save_rhgn
 from .stream import PredictStream
 
@@ -74,18 +77,6 @@ _MISS = object()  # cache sentinel: None is a cached "no prediction"
 _NO_CODES = _kernels.NO_CODES  # no last batch (predict_proba_many's memo)
 
 
-@dataclass(frozen=True)
-class RHGNStats:
-    """Size of a trained R-HGN: each part's HGN (in `parts` order) and the upper HGN; tuples:
-    rows of the id -> tuple tables (all parts and the upper HGN); bytes: approximate memory of
-    the HGNs and the tables (float64 tuples, integer counts), excluding the recall cache."""
-
-    parts: tuple[HGNStats, ...]
-    upper: HGNStats
-    tuples: int
-    bytes: int
-
-
 class RHGN:
     """R-HGN classifier over patterns of `n_components` numbers (49 for the observation).
 
@@ -108,11 +99,15 @@ class RHGN:
         it had) or "fallback" (it predicts the mean, as "mean" does, and `predict_proba_many`
         reports it as not complete: the R-HGN controller then counts it only where it has no
         complete tuple, docs/rhgn.md). Kept in the model file.
+    uncertain: per part, a share in [0, 1): where the part's most probable label holds less
+        of its tuple, the upper HGN sees the label k ("uncertain") for it instead, in training
+        and in recall (None: never; docs/rhgn.md). Kept in the model file.
     """
 
     def __init__(self, labels: Sequence[Label], parts: Sequence[Sequence[int]] = DEFAULT_PARTS,
                  mode: str = "exact", cache_size: int = 1 << 17, compose: str = "upper",
-                 quanta: Sequence[float] | None = None, partial: str = "mean") -> None:
+                 quanta: Sequence[float] | None = None, partial: str = "mean",
+                 uncertain: Sequence[float] | None = None) -> None:
         self._labels = _check_labels(labels)
         if partial not in PARTIAL:
             raise ValueError(f"partial {partial!r} must be one of {', '.join(PARTIAL)}")
@@ -133,6 +128,7 @@ class RHGN:
                         for p in self._parts]
         self._steps = _check_quanta(quanta, self._width)
         self._coarse = bool((self._steps > 1).any())
+        self._uncertain = _check_uncertain(uncertain, len(self._parts))
         self._reset()
 
     def _reset(self) -> None:
@@ -178,6 +174,12 @@ class RHGN:
     def mode(self) -> str:
         """Recall mode of the parts: "exact" or "nearest"."""
         return self._mode
+
+    @property
+    def uncertain(self) -> tuple[float, ...]:
+        """Per part, the share below which its most probable label is "uncertain" for the upper
+        HGN (label index k, one past the last); 0: always its most probable label."""
+        return self._uncertain
 
     @property
     def n_components(self) -> int:
@@ -251,8 +253,8 @@ class RHGN:
             ids = self._hgns[i]._store_codes(codes)
             part_ids.append(ids)
             self._counts[i] = _smallest(_count(ids, y, len(self._hgns[i]), k, g, cap))
-        upper = np.stack([np.argmax(c * self._weights, axis=1)[ids]
-                          for c, ids in zip(self._counts, part_ids)], axis=1)
+        upper = np.stack([_part_labels(c * self._weights, t)[ids]
+                          for c, ids, t in zip(self._counts, part_ids, self._uncertain)], axis=1)
         uid = self._upper._store_codes(upper)
         self._upper_counts = _smallest(_count(uid, y, len(self._upper), k, g, cap))
         self._finish()
@@ -279,7 +281,9 @@ class RHGN:
         self._soff, self._slots = _kernels.hash_tables(flat, self._toff, self._coff, self._ooff)
         weighted = np.concatenate(self._counts, dtype=np.float64)   # no integer copy first
         weighted *= w
-        self._flat_argmax = np.argmax(weighted, axis=1).astype(_label_type(len(self._labels)))
+        self._flat_argmax = np.concatenate(
+            [_part_labels(weighted[self._ooff[i]: self._ooff[i + 1]], t)
+             for i, t in enumerate(self._uncertain)]).astype(_label_type(len(self._labels)))
         self._flat_tuples = _normalise(weighted, in_place=True)
         self._tuples, self._argmax = [], []
         for i, h in enumerate(self._hgns):
@@ -467,14 +471,7 @@ class RHGN:
 
     def stats(self) -> RHGNStats:
         """GNs, entries and bytes per part and layer, and of the upper HGN."""
-        parts = tuple(h.stats() for h in self._hgns)
-        upper = self._upper.stats()
-        tables = self._counts + [self._upper_counts]
-        rows = sum(len(c) for c in tables)
-        size = sum(p.bytes for p in parts) + upper.bytes + sum(c.nbytes for c in tables)
-        size += self._flat_tuples.nbytes + self._upper_tuples.nbytes
-        size += self._flat_argmax.nbytes + self._slots.nbytes + self._snap_table.nbytes
-        return RHGNStats(parts, upper, rows, size)
+        return _model_stats(self)
 
     # -- model files ------------------------------------------------------------------------
 
@@ -497,3 +494,4 @@ class RHGN:
         missing, truncated, altered, of another format version, or inconsistent.
         """
         return load_rhgn(cls, path, mode, cache_size)
+

@@ -201,10 +201,11 @@ def check_label_weights(name: str, weights: Any, k: int) -> np.ndarray:
 
 
 def check_table(name: str, prefix: str, patterns: np.ndarray, count: np.ndarray, size: int,
-                k: int) -> None:
+                k: int, upper_codes: int | None = None) -> None:
     """One HGN's stored patterns (n, size) and label counts (n, k) as a model file holds them:
-    shapes, counts >= 0 with one at least per pattern, label indices for the upper HGN, codes
-    below 2**53. ModelFileError (one line) otherwise."""
+    shapes, counts >= 0 with one at least per pattern, the upper HGN's components in
+    [0, upper_codes) (default k: label indices; k + 1 with the uncertain label k), codes below
+    2**53. ModelFileError (one line) otherwise."""
     if patterns.ndim != 2 or patterns.shape[1] != size:
         raise ModelFileError(f"{name}: {prefix}_patterns: shape {patterns.shape} must "
                              f"be (n, {size})")
@@ -214,8 +215,9 @@ def check_table(name: str, prefix: str, patterns: np.ndarray, count: np.ndarray,
     if len(patterns) == 0 or (count < 0).any() or (count.sum(axis=1) < 1).any():
         raise ModelFileError(f"{name}: {prefix}_counts: every pattern needs counts >= 0 "
                              f"with at least one")
-    if prefix == "upper" and ((patterns < 0) | (patterns >= k)).any():
+    codes = k if upper_codes is None else upper_codes
+    if prefix == "upper" and ((patterns < 0) | (patterns >= codes)).any():
         raise ModelFileError(f"{name}: upper_patterns: components must be label "
-                             f"indices in [0, {k})")
+                             f"indices in [0, {codes})")
     if np.abs(patterns).max() >= 2**53:
         raise ModelFileError(f"{name}: {prefix}_patterns: codes must be below 2**53")

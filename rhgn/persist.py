@@ -39,6 +39,8 @@ def save_rhgn(model: Any, path: str | os.PathLike) -> None:
         header["label_weights"] = [float(v) for v in model._weights]
     if model._coarse:
         header["quanta"] = list(model.quanta)
+    if any(model._uncertain):
+        header["uncertain"] = list(model._uncertain)
     arrays = {}
     for i, (hgn, counts) in enumerate(zip(model._hgns, model._counts)):
         arrays[f"part{i}_patterns"] = hgn._table()
@@ -55,7 +57,7 @@ def load_rhgn(cls: Any, path: str | os.PathLike, mode: str | None, cache_size: i
     try:
         model = cls(header["labels"], header["parts"], header["mode"] if mode is None else mode,
                     cache_size, header.get("compose", "upper"), header.get("quanta"),
-                    header.get("partial", "mean"))
+                    header.get("partial", "mean"), header.get("uncertain"))
     except KeyError as err:
         raise ModelFileError(f"{name}: header: missing {err}") from None
     except (ValueError, TypeError) as err:
@@ -75,7 +77,7 @@ def load_rhgn(cls: Any, path: str | os.PathLike, mode: str | None, cache_size: i
         # Popped, so the file's arrays are freed as their HGNs take them rather than held
         # through `_finish` (the load's peak memory: docs/performance.md).
         patterns, count = arrays.pop(f"{prefix}_patterns"), arrays.pop(f"{prefix}_counts")
-        check_table(name, prefix, patterns, count, size, k)
+        check_table(name, prefix, patterns, count, size, k, k + any(model._uncertain))
         try:
             ids = hgn._store_codes(patterns)
         except ValueError as err:

@@ -4,8 +4,12 @@ normalisation into probability tuples, part offsets, and the label and part rule
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+
+from .hgn import HGNStats
 
 __all__: list[str] = []   # helpers of rhgn.composition
 
@@ -110,3 +114,49 @@ def _check_quanta(quanta: Sequence[float] | None, width: int) -> np.ndarray:
         except ValueError as err:
             raise ValueError(f"quanta[{j}]: {err}") from None
     return steps
+
+def _check_uncertain(uncertain: Sequence[float] | None, n_parts: int) -> tuple[float, ...]:
+    """Per-part thresholds of the uncertain label: None (all 0), or n_parts numbers in [0, 1)."""
+    if uncertain is None:
+        return (0.0,) * n_parts
+    values = tuple(uncertain)
+    if len(values) != n_parts or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v < 1
+            for v in values):
+        raise ValueError(f"uncertain {list(values)!r} must be {n_parts} numbers in [0, 1), "
+                         "one per part")
+    return tuple(float(v) for v in values)
+
+
+def _part_labels(weighted: np.ndarray, threshold: float) -> np.ndarray:
+    """(n,) label index per row of a part's weighted counts (n, k): the most probable label
+    (the first maximum), or k where that label's share of the row is below ``threshold``."""
+    labels = np.argmax(weighted, axis=1)
+    if threshold > 0:
+        top = weighted[np.arange(len(labels)), labels]
+        labels = np.where(top >= threshold * weighted.sum(axis=1), labels, weighted.shape[1])
+    return labels
+
+
+@dataclass(frozen=True)
+class RHGNStats:
+    """Size of a trained R-HGN: each part's HGN (in `parts` order) and the upper HGN; tuples:
+    rows of the id -> tuple tables (all parts and the upper HGN); bytes: approximate memory of
+    the HGNs and the tables (float64 tuples, integer counts), excluding the recall cache."""
+
+    parts: tuple[HGNStats, ...]
+    upper: HGNStats
+    tuples: int
+    bytes: int
+
+
+def _model_stats(model: Any) -> RHGNStats:
+    """`RHGN.stats`."""
+    parts = tuple(h.stats() for h in model._hgns)
+    upper = model._upper.stats()
+    tables = model._counts + [model._upper_counts]
+    rows = sum(len(c) for c in tables)
+    size = sum(p.bytes for p in parts) + upper.bytes + sum(c.nbytes for c in tables)
+    size += model._flat_tuples.nbytes + model._upper_tuples.nbytes
+    size += model._flat_argmax.nbytes + model._slots.nbytes + model._snap_table.nbytes
+    return RHGNStats(parts, upper, rows, size)

@@ -401,3 +401,50 @@ def test_snap_is_exact_on_trained_values_and_still_fails_unseen_combinations() -
     np.testing.assert_array_equal(fe, fs)
     np.testing.assert_array_equal(pe[~fe], ps[~fs])
     np.testing.assert_array_equal(ps[len(TRAIN)], [0.0, 0.0, 1.0])
+
+
+def test_an_uncertain_part_gives_the_upper_hgn_the_label_k(tmp_path) -> None:
+    """uncertain=(0.7, 0): both of part 0's tuples, (2/3, 1/3, 0) and (0, 1/3, 2/3), hold less
+    than 0.7 at their argmax, so the upper HGN learns (k, a), (k, c) and (k, b) (k = 3) from
+    the table above. A query whose parts read a and c has no upper pattern (a, c) in the plain
+    model (the parts' mean, (1/3, 1/6, 1/2)) but recalls (k, c) in this one: (0, 0, 1)."""
+    plain = RHGN(LABELS, parts=PARTS).fit(TRAIN, TRAIN_LABELS)
+    model = RHGN(LABELS, parts=PARTS, uncertain=(0.7, 0)).fit(TRAIN, TRAIN_LABELS)
+    assert model.uncertain == (0.7, 0.0) and plain.uncertain == (0.0, 0.0)
+    query = np.array([1, 1, 2, 2], float)
+    np.testing.assert_allclose(plain.predict_proba(query), [1 / 3, 1 / 6, 1 / 2])
+    np.testing.assert_array_equal(model.predict_proba(query), [0, 0, 1])
+    for row, expected in (([1, 1, 1, 1], [2 / 3, 1 / 3, 0]), ([2, 2, 3, 3], [0, 1, 0])):
+        np.testing.assert_allclose(model.predict_proba(np.array(row, float)), expected)
+    batch = np.array([[1, 1, 2, 2], [1, 1, 1, 1], [2, 2, 3, 3]], float)
+    proba, failed = model.predict_proba_many(batch)
+    assert not failed.any()
+    np.testing.assert_array_equal(proba, [model.predict_proba(r) for r in batch])
+    # Kept in the model file, with the same predictions after loading.
+    model.save(tmp_path / "u.npz")
+    back = RHGN.load(tmp_path / "u.npz")
+    assert back.uncertain == (0.7, 0.0)
+    np.testing.assert_array_equal(back.predict_proba_many(batch)[0], proba)
+    # A threshold of 0 everywhere is the model without it, to the byte.
+    plain.save(tmp_path / "plain.npz")
+    RHGN(LABELS, parts=PARTS, uncertain=(0, 0)).fit(TRAIN, TRAIN_LABELS).save(tmp_path / "zero.npz")
+    assert (tmp_path / "plain.npz").read_bytes() == (tmp_path / "zero.npz").read_bytes()
+
+
+@pytest.mark.parametrize("bad", [(0.5,), (0.5, 1.0), (-0.1, 0), (True, 0), ("0.5", 0)])
+def test_uncertain_needs_one_share_in_0_1_per_part(bad) -> None:
+    with pytest.raises(ValueError, match="uncertain"):
+        RHGN(LABELS, parts=PARTS, uncertain=bad)
+
+
+def test_the_model_file_admits_the_uncertain_label_only_with_uncertain_parts() -> None:
+    """An upper pattern holding k (one past the last label) is refused unless the file's
+    model has uncertain parts; k + 1 is refused either way."""
+    from rhgn.modelfile import ModelFileError, check_table
+
+    counts = np.ones((1, 3), np.int64)
+    with pytest.raises(ModelFileError, match=r"indices in \[0, 3\)"):
+        check_table("f.npz", "upper", np.array([[3, 0]]), counts, 2, 3)
+    check_table("f.npz", "upper", np.array([[3, 0]]), counts, 2, 3, 4)
+    with pytest.raises(ModelFileError, match=r"indices in \[0, 4\)"):
+        check_table("f.npz", "upper", np.array([[4, 0]]), counts, 2, 3, 4)

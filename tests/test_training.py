@@ -144,6 +144,26 @@ def test_train_refuses_a_bad_quantum_before_any_run(tmp_path, capsys):
     assert not work.exists() or not any(work.iterdir())
 
 
+def test_train_refuses_a_bad_uncertain_part_before_any_run(tmp_path, capsys):
+    """``--uncertain PART=SHARE``: an unknown part, a share outside [0, 1) or a missing share
+    is one line and exit 2 before any training run; a good one is the model's per-part
+    tuple."""
+    from desim.cli.main import main
+    from desim.experiments.training import uncertain_for
+
+    work = tmp_path / "w"
+    for bad, words in (("space=0.5", "is not a part"), ("distance=1", "in [0, 1)"),
+                       ("distance=nan", "in [0, 1)"), ("distance", "PART=SHARE")):
+        code = main(["train", "--uncertain", bad, "--work", str(work),
+                     "--model", str(tmp_path / "m.npz")])
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and words in err and "\n" not in err, err
+    assert not work.exists() or not any(work.iterdir())
+    assert uncertain_for({"distance": 0.6}) == (0.0, 0.0, 0.6)
+    assert uncertain_for({"network": 0.5, "packets": 0.25}) == (0.5, 0.25, 0.0)
+    assert uncertain_for({}) is None
+
+
 @pytest.mark.parametrize("width", [0.1, 0.2, 1, 2.5, 1e6, 0.15, 0, -1, 1e6 + 0.1, float("nan"),
                                    float("inf")])
 def test_train_and_the_model_accept_the_same_widths(width):

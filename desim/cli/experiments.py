@@ -226,6 +226,10 @@ def _add_train(p: argparse.ArgumentParser) -> None:
                         "gets no tuple from it that step (none: the paper's exact recall), or "
                         "the mean, counted only by an agent that has no complete tuple "
                         "(fallback)")
+    p.add_argument("--uncertain", action="append", default=[], metavar="PART=SHARE",
+                   help="the upper HGN sees PART's (network, packets or distance) most probable "
+                        "label as 'uncertain' where it holds less than SHARE of the part's "
+                        "tuple (default: never); may be repeated, kept in the model file")
     p.add_argument("--carry", type=float, default=0.0, metavar="C",
                    help="the fraction of its collection an agent keeps at a selection, written "
                         "into the behaviour map for runs that leave rhgn.carry unset (default 0: "
@@ -271,10 +275,28 @@ def _cmd_train(args: argparse.Namespace) -> int:
                 every=args.every, mode=args.mode, client=client, progress=_show_progress(args),
                 counting=args.counting, cap=args.cap, balance=not args.no_balance,
                 compose=args.compose, map_rule=args.map_rule, quanta=quanta,
-                partial=args.partial, carry=args.carry, rounds=args.rounds)
+                partial=args.partial, carry=args.carry, rounds=args.rounds,
+                uncertain=_uncertain(args.uncertain))
     print(f"{args.model}: trained on {rep['patterns']} patterns from {rep['runs']} runs; "
           f"behaviour map {rep['map']}")
     return 0
+
+
+def _uncertain(items: list[str]) -> dict[str, float]:
+    """{part: share} from ``--uncertain PART=SHARE`` items (checked here, one line each)."""
+    from desim.experiments.training import uncertain_for
+
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep or not name:
+            raise DesimError(f"--uncertain: {item!r} must be PART=SHARE (e.g. 'distance=0.6')")
+    uncertain_for(out)  # every name a part, every share in [0, 1)
+    return out
 
 
 def _quanta(items: list[str]) -> dict[str, float]:

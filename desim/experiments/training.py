@@ -11,7 +11,8 @@ import numpy as np
 
 from desim.errors import DesimError
 
-__all__ = ["TRAINING_ENVIRONMENTS", "derive_map", "quanta_for", "train", "training_patterns"]
+__all__ = ["PART_NAMES", "TRAINING_ENVIRONMENTS", "derive_map", "quanta_for", "train",
+           "training_patterns", "uncertain_for"]
 
 QUANTUM = 0.1  # the observation's resolution (rhgn.QUANTUM), without importing rhgn here
 
@@ -66,6 +67,23 @@ def derive_map(table: Any, rule: str = "robust", tolerance: float = 0.05) -> dic
     return out
 
 
+#: The names of the observation's three parts (`rhgn.DEFAULT_PARTS`, DESIGN §4.9), in order.
+PART_NAMES = ("network", "packets", "distance")
+
+
+def uncertain_for(spec: dict[str, float]) -> tuple[float, ...] | None:
+    """`rhgn.RHGN`'s ``uncertain`` from {part name: share} (None for no part); DesimError for an
+    unknown part or a share outside [0, 1)."""
+    out = [0.0] * len(PART_NAMES)
+    for name, share in spec.items():
+        if name not in PART_NAMES:
+            raise DesimError(f"--uncertain: {name!r} is not a part ({', '.join(PART_NAMES)})")
+        if not isinstance(share, (int, float)) or isinstance(share, bool) or not 0 <= share < 1:
+            raise DesimError(f"--uncertain: {name}={share!r} must be a share in [0, 1)")
+        out[PART_NAMES.index(name)] = float(share)
+    return tuple(out) if any(out) else None
+
+
 def quanta_for(spec: dict[str, float]) -> list[float]:
     """The 49 components' bin widths from {component name or fnmatch glob: width} (the names of
     `desim.sensing.patterns.PATTERN_COMPONENTS`, e.g. ``*_distance``); later keys win, every
@@ -106,7 +124,8 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
           counting: str = "frequency", cap: int = 1, balance: bool = True,
           compose: str = "upper", map_rule: str = "robust", stale: str = "refuse",
           quanta: dict[str, float] | None = None, partial: str = "mean",
-          carry: float = 0.0, rounds: int = 1) -> dict[str, Any]:
+          carry: float = 0.0, rounds: int = 1,
+          uncertain: dict[str, float] | None = None) -> dict[str, Any]:
     """Run MB-1..MB-3 on the six labelled designed environments over ``seeds`` seeds with
     pattern recording (through the experiment runner, so it resumes), fit an `rhgn.RHGN` on
     every ``every``-th step's patterns of every agent, and save it to ``model_path`` with the
@@ -120,7 +139,10 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     with a part that does not recall predicts (``mean`` of the others, ``none``, or
     ``fallback``: the mean, counted only by an agent with no complete tuple); ``carry``
     the fraction of its collection an agent keeps at a selection, written into the map for
-    runs that leave ``rhgn.carry`` unset (0: cleared, the paper's). ``rounds`` > 1: after
+    runs that leave ``rhgn.carry`` unset (0: cleared, the paper's). ``uncertain`` {part name:
+    share}: the parts (`PART_NAMES`) whose most probable label the upper HGN sees as
+    "uncertain" where it holds less than that share (`rhgn.RHGN`'s ``uncertain``, docs/rhgn.md;
+    docs/reproduction.md §12). ``rounds`` > 1: after
     the MB runs' model (round 1), each round runs R-HGN with the last round's model on the
     same environments and seeds with pattern recording, and fits again on the MB runs' patterns
     and every round's R-HGN runs' (docs/reproduction.md §11); each round's model is kept in
@@ -169,17 +191,19 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
         X, y, groups = training_patterns(runs, every)
         widths = quanta_for(quanta or {})
         model = rhgn.RHGN(list(TRAINING_ENVIRONMENTS), mode=mode, compose=compose,
-                          partial=partial,
+                          partial=partial, uncertain=thresholds,
                           quanta=widths if any(w != QUANTUM for w in widths) else None).fit(
             X, y, groups if counting == "presence" else None, balance=balance, cap=cap)
         return model, len(X), len(runs)
 
+    thresholds = uncertain_for(uncertain or {})
     mb_runs, summary = record(specs, "training runs")
     table = summarise(summary[summary["run_id"].isin(mb_runs)])
     bmap = derive_map(table, rule=map_rule)
     side = {"map": bmap, "seeds": seeds, "every": every, "counting": counting, "cap": cap,
             "balance": balance, "compose": compose, "partial": partial, "mode": mode,
             "map_rule": map_rule, "quanta": dict(quanta or {}), "carry": float(carry),
+            "uncertain": dict(uncertain or {}),
             "rounds": rounds, "note": MAP_NOTES[map_rule]}
     asked = set(mb_runs)
     model, n_patterns, n_runs = fit(asked)
