@@ -494,4 +494,3 @@ class RHGN:
         missing, truncated, altered, of another format version, or inconsistent.
         """
         return load_rhgn(cls, path, mode, cache_size)
-

@@ -115,6 +115,7 @@ def _check_quanta(quanta: Sequence[float] | None, width: int) -> np.ndarray:
             raise ValueError(f"quanta[{j}]: {err}") from None
     return steps
 
+
 def _check_uncertain(uncertain: Sequence[float] | None, n_parts: int) -> tuple[float, ...]:
     """Per-part thresholds of the uncertain label: None (all 0), or n_parts numbers in [0, 1)."""
     if uncertain is None:
