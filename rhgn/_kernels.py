@@ -301,8 +301,8 @@ def exact_ids(codes, cols, coff, tab, toff, slots, soff, last_codes, last_ids, i
 
 
 @_jit
-def _compose_row(ids, r, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, proba,
-                 failed, complete, total, labels, allp):
+def _compose_row(ids, r, ooff, tuples, tindex, argmax, upper, utab, uorder, utuples, whole,
+                 proba, failed, complete, total, labels, allp):
     """`compose` of row r (total (k,), labels (P,) scratch; allp = arange(P))."""
     n_parts = ids.shape[0]
     k = tuples.shape[1]
@@ -313,7 +313,7 @@ def _compose_row(ids, r, ooff, tuples, argmax, upper, utab, uorder, utuples, who
         if pid >= 0:
             found += 1
             for j in range(k):
-                total[j] += tuples[ooff[i] + pid, j]
+                total[j] += tuples[tindex[ooff[i] + pid], j]
             labels[i] = argmax[ooff[i] + pid]
     complete[r] = found == n_parts
     failed[r] = found == 0 or (whole and found < n_parts)
@@ -331,13 +331,13 @@ def _compose_row(ids, r, ooff, tuples, argmax, upper, utab, uorder, utuples, who
 
 
 @_jit
-def compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, proba, failed,
-            complete):
+def compose(ids, ooff, tuples, tindex, argmax, upper, utab, uorder, utuples, whole, proba,
+            failed, complete):
     """Tuples of rows from their parts' ids (P, n): with `upper`, the upper HGN's tuple where
     every part recalled and the upper HGN holds their labels; else the mean of the found parts'
     tuples, summed in part order from 0.0 and divided by their number (np.mean's arithmetic).
-    tuples (rows of all parts, k) and argmax (rows) are the parts' tables stacked, part i's
-    from row ooff[i]; utab the upper HGN's patterns (U * P, flat) sorted by uorder. Rows with no part
+    tuples (distinct tuples, k), tindex (rows of all parts: the row's tuple in tuples) and argmax
+    (rows) are the parts' tables stacked, part i's from row ooff[i]; utab the upper HGN's patterns (U * P, flat) sorted by uorder. Rows with no part
     are NaN and failed, and with `whole` (``partial="none"``) so is every row some part of
     which did not recall. complete[r]: every part of row r recalled."""
     n_parts, n = ids.shape
@@ -345,8 +345,8 @@ def compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, prob
     labels = np.empty(n_parts, np.int64)
     allp = np.arange(n_parts)
     for r in range(n):
-        _compose_row(ids, r, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, proba,
-                     failed, complete, total, labels, allp)
+        _compose_row(ids, r, ooff, tuples, tindex, argmax, upper, utab, uorder, utuples, whole,
+                     proba, failed, complete, total, labels, allp)
 
 
 @_jit
@@ -360,7 +360,8 @@ def _same_row(x, y, r):
 @_jit
 def predict_rows(x, last_x, steps, coarse, snap, cols, snap_vals, snap_off, snap_index,
                  snap_table, coff, tab, toff, slots, soff, ooff, last_codes, last_ids, codes, ids,
-                 tuples, argmax, upper, utab, uorder, utuples, whole, proba, failed, complete):
+                 tuples, tindex, argmax, upper, utab, uorder, utuples, whole, proba, failed,
+                 complete):
     """`quantise_rows`, each component's bin (``codes // steps`` where ``coarse``), `snap_rows`
     (where ``snap``, by the tables of `snap_tables`), `exact_ids` and `compose` in one call:
     RHGN.predict_proba_many in exact and snap modes, the same operations in the same order,
@@ -395,8 +396,8 @@ def predict_rows(x, last_x, steps, coarse, snap, cols, snap_vals, snap_off, snap
         if snap:
             _snap_row_table(codes, r, cols, snap_vals, snap_off, snap_index, snap_table)
         _ids_row(codes, r, cols, coff, tab, toff, slots, soff, memo, last_codes, last_ids, ids)
-        _compose_row(ids, r, ooff, tuples, argmax, upper, utab, uorder, utuples, whole, proba,
-                     failed, complete, total, labels, allp)
+        _compose_row(ids, r, ooff, tuples, tindex, argmax, upper, utab, uorder, utuples, whole,
+                     proba, failed, complete, total, labels, allp)
     if last_x.shape[0] == n and last_x.shape[1] == width:
         last_x[:, :] = x
     return True
@@ -417,16 +418,16 @@ def _part(ints, i):
 
 
 @_jit
-def predict_stream(x, last_x, ints, tab, slots, tuples, argmax, utab, utuples, coarse, snap,
-                   upper, whole, last_codes, last_ids, codes, ids, proba, failed, complete):
+def predict_stream(x, last_x, ints, tab, slots, tuples, tindex, argmax, utab, utuples, coarse,
+                   snap, upper, whole, last_codes, last_ids, codes, ids, proba, failed, complete):
     """`predict_rows` with the model's eleven small int64 arrays in one (`pack_ints` of steps,
     cols, snap_vals, snap_off, snap_index, snap_table, coff, toff, soff, ooff and the upper
-    HGN's order): a stream's per-step call passes 20 arguments instead of 30, and each array
+    HGN's order): a stream's per-step call passes 21 arguments instead of 31, and each array
     argument costs its unboxing on every call."""
     cols = _part(ints, 1)
     return predict_rows(x, last_x, _part(ints, 0), coarse, snap, cols, _part(ints, 2),
                         _part(ints, 3), _part(ints, 4).reshape((cols.shape[0], 3)),
                         _part(ints, 5), _part(ints, 6), tab, _part(ints, 7), slots,
                         _part(ints, 8), _part(ints, 9), last_codes, last_ids, codes, ids,
-                        tuples, argmax, upper, utab, _part(ints, 10), utuples, whole, proba,
-                        failed, complete)
+                        tuples, tindex, argmax, upper, utab, _part(ints, 10), utuples, whole,
+                        proba, failed, complete)

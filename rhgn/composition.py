@@ -46,6 +46,7 @@ from rhgn.tables import (
     _normalise,
     _offsets,
     _part_labels,
+    _tuple_tables,
 )
 
 from . import _kernels
@@ -137,12 +138,11 @@ class RHGN:
         self._upper = HGN(len(self._parts))
         self._counts = [np.zeros((0, k), dtype=np.int64) for _ in self._parts]
         self._upper_counts = np.zeros((0, k), dtype=np.int64)
-        self._tuples: list[np.ndarray] = []
         self._upper_tuples = np.zeros((0, k))
-        self._argmax: list[np.ndarray] = []  # per part: id -> most probable label index
         self._flat_argmax = np.zeros(0, dtype=_label_type(len(self._labels)))
         self._slots = np.zeros(0, np.int32)     # the parts' hash tables (`_finish`)
-        self._flat_tuples = np.zeros((0, k))
+        self._flat_tuples = np.zeros((0, k))   # the parts' distinct tuples (`_finish`)
+        self._tuple_index = np.zeros(0, np.int32)   # per stacked id: its row in _flat_tuples
         self._weights = np.ones(k)          # label weights of the tuples (fit's ``balance``)
         self._fitted = False
         self._cache: dict[bytes, np.ndarray | None] = {}
@@ -266,7 +266,7 @@ class RHGN:
         w = self._weights
         self._upper_tuples = _normalise(self._upper_counts * w)
         # The parts' pattern tables, orders, tuples and argmax labels, each stacked into one
-        # array; the HGNs and the per-part lists keep views of them (nothing is copied twice).
+        # array; the HGNs keep views of them (nothing is copied twice).
         tables = [h._table() for h in self._hgns]
         lengths = [len(t) for t in tables]
         self._coff = _offsets([len(p) for p in self._parts])
@@ -279,19 +279,13 @@ class RHGN:
         # Row ids and labels in narrow types (docs/performance.md); hash tables for recall.
         self._flat_order = np.concatenate([h._order for h in self._hgns], dtype=np.int32)
         self._soff, self._slots = _kernels.hash_tables(flat, self._toff, self._coff, self._ooff)
-        weighted = np.concatenate(self._counts, dtype=np.float64)   # no integer copy first
-        weighted *= w
-        self._flat_argmax = np.concatenate(
-            [_part_labels(weighted[self._ooff[i]: self._ooff[i + 1]], t)
-             for i, t in enumerate(self._uncertain)]).astype(_label_type(len(self._labels)))
-        self._flat_tuples = _normalise(weighted, in_place=True)
-        self._tuples, self._argmax = [], []
+        # Each distinct tuple kept once, and the counts as distinct rows (docs/performance.md).
+        self._flat_tuples, self._tuple_index, self._flat_argmax, self._counts = _tuple_tables(
+            self._counts, w, self._ooff, self._uncertain, _label_type(len(self._labels)))
         for i, h in enumerate(self._hgns):
             a, b = self._ooff[i], self._ooff[i + 1]
             h._share(flat[self._toff[i]: self._toff[i + 1]].reshape(tables[i].shape),
                      self._flat_order[a:b])
-            self._tuples.append(self._flat_tuples[a:b])
-            self._argmax.append(self._flat_argmax[a:b])
         self._upper_flat = np.ascontiguousarray(self._upper._table()).ravel()
         # Per component, the ascending codes it took in training ("snap" mode's values).
         values = [np.unique(t[:, j]) for t in tables for j in range(t.shape[1])]
@@ -373,7 +367,8 @@ class RHGN:
         return ((self._steps, self._coarse, self._mode == "snap", self._cols, self._snap_vals,
                  self._snap_off, self._snap_index, self._snap_table, self._coff,
                  self._flat_table, self._toff, self._slots, self._soff, self._ooff),
-                (self._flat_tuples, self._flat_argmax, self._compose == "upper",
+                (self._flat_tuples, self._tuple_index, self._flat_argmax,
+                 self._compose == "upper",
                  self._upper_flat, self._upper._order, self._upper_tuples,
                  self._partial == "none"))
 
@@ -450,10 +445,10 @@ class RHGN:
                     ids[i, rows] = got
         proba = np.empty((n, k))
         failed = np.empty(n, dtype=np.bool_)
-        _kernels.compose(ids, self._ooff, self._flat_tuples, self._flat_argmax,
-                         self._compose == "upper", self._upper_flat, self._upper._order,
-                         self._upper_tuples, self._partial == "none", proba, failed,
-                         self._complete_out(complete, n))
+        _kernels.compose(ids, self._ooff, self._flat_tuples, self._tuple_index,
+                         self._flat_argmax, self._compose == "upper", self._upper_flat,
+                         self._upper._order, self._upper_tuples, self._partial == "none", proba,
+                         failed, self._complete_out(complete, n))
         return self._finish_batch(memo, codes, ids, proba, failed)
 
     def _remember(self, key: bytes, result: np.ndarray | None) -> None:

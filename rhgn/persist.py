@@ -44,7 +44,7 @@ def save_rhgn(model: Any, path: str | os.PathLike) -> None:
     arrays = {}
     for i, (hgn, counts) in enumerate(zip(model._hgns, model._counts)):
         arrays[f"part{i}_patterns"] = hgn._table()
-        arrays[f"part{i}_counts"] = counts
+        arrays[f"part{i}_counts"] = np.asarray(counts)
     arrays["upper_patterns"] = model._upper._table()
     arrays["upper_counts"] = model._upper_counts
     write_model(path, header, arrays)

@@ -48,10 +48,11 @@ class PredictStream:
         self._memo: dict = {}     # the other modes' memo (`predict_proba_many`)
         self._compiled = model.mode in ("exact", "snap")
         (steps, coarse, snap, cols, vals, voff, sidx, stab, coff, tab, toff, slots, soff, ooff), \
-            (tuples, argmax, upper, utab, uorder, utuples, whole) = model._rows_args()
+            (tuples, tindex, argmax, upper, utab, uorder, utuples, whole) = model._rows_args()
         ints = _kernels.pack_ints([steps, cols, vals, voff, sidx, stab, coff, toff, soff, ooff,
                                    uorder])
-        model_args = (ints, tab, slots, tuples, argmax, utab, utuples, coarse, snap, upper, whole)
+        model_args = (ints, tab, slots, tuples, tindex, argmax, utab, utuples, coarse, snap, upper,
+                      whole)
         self._shape = (self.n, width)
         # The compiled call's arguments after the batch: the first batch's (no last batch),
         # then by turns, writing into one pair of code/id buffers with the other as the last.

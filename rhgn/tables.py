@@ -30,6 +30,65 @@ def _count(ids: np.ndarray, labels: np.ndarray, n_ids: int, k: int,
                        minlength=n_ids * k).astype(np.int64).reshape(n_ids, k)
 
 
+def _distinct(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows of a C-contiguous (n, k) array, read-only, in order of first occurrence
+    (compared as bytes), and an (n,) int32 index: ``a`` equals ``rows[index]``, to the bit."""
+    n, k = a.shape
+    if n == 0:
+        return a.copy(), np.zeros(0, np.int32)
+    view = np.ascontiguousarray(a).view(np.dtype((np.void, a.itemsize * k))).ravel()
+    _, first, inverse = np.unique(view, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")
+    rank = np.empty(len(order), np.int32)
+    rank[order] = np.arange(len(order))
+    rows = a[first[order]]
+    rows.flags.writeable = False
+    return rows, rank[inverse.ravel()]
+
+
+class _CountTable:
+    """A part's label counts (n, k) once trained, kept as rows of the distinct count rows of all
+    parts and an int32 index (the shipped model's 222,443 ids have 4,971 distinct count rows:
+    0.9 MB instead of 5.1 MB). ``np.asarray`` gives the table back; ``len`` and ``nbytes`` are
+    the kept form's (the shared rows counted in every part)."""
+
+    def __init__(self, rows: np.ndarray, index: np.ndarray) -> None:
+        self.rows, self.index = rows, index
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+        table = self.rows[self.index]
+        return table if dtype is None else table.astype(dtype)
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    @property
+    def nbytes(self) -> int:
+        return self.rows.nbytes + self.index.nbytes
+
+
+def _tuple_tables(counts: Sequence[Any], weights: np.ndarray, ooff: np.ndarray,
+                  thresholds: Sequence[float], label_type: type
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[_CountTable]]:
+    """The stacked tables of the parts' counts (each (n_i, k), ids in order; part i's rows
+    from ooff[i]): the distinct tuples, each id's row among them (int32), each id's upper-HGN
+    label (`_part_labels` with the part's threshold), and the counts as `_CountTable`s.
+
+    Every row's tuple and label depend on its counts alone, so they are computed once per
+    distinct count row, with the arithmetic `_normalise` and `_part_labels` use on the whole
+    table: the values are the same to the bit, without the (ids, k) float64 tables."""
+    stacked = np.concatenate([np.asarray(c) for c in counts])
+    rows, index = _distinct(stacked)
+    del stacked
+    weighted = rows * weights
+    labels = [_part_labels(weighted, t).astype(label_type) for t in thresholds]
+    tuples, of_row = _distinct(_normalise(weighted))
+    argmax = np.concatenate([labels[i][index[ooff[i]: ooff[i + 1]]]
+                             for i in range(len(thresholds))])
+    tables = [_CountTable(rows, index[ooff[i]: ooff[i + 1]]) for i in range(len(thresholds))]
+    return tuples, of_row[index], argmax, tables
+
+
 def _offsets(lengths: Sequence[int]) -> np.ndarray:
     return np.cumsum([0, *lengths]).astype(np.int64)
 
@@ -158,6 +217,6 @@ def _model_stats(model: Any) -> RHGNStats:
     tables = model._counts + [model._upper_counts]
     rows = sum(len(c) for c in tables)
     size = sum(p.bytes for p in parts) + upper.bytes + sum(c.nbytes for c in tables)
-    size += model._flat_tuples.nbytes + model._upper_tuples.nbytes
+    size += model._flat_tuples.nbytes + model._tuple_index.nbytes + model._upper_tuples.nbytes
     size += model._flat_argmax.nbytes + model._slots.nbytes + model._snap_table.nbytes
     return RHGNStats(parts, upper, rows, size)

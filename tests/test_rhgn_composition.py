@@ -448,3 +448,28 @@ def test_the_model_file_admits_the_uncertain_label_only_with_uncertain_parts() -
     check_table("f.npz", "upper", np.array([[3, 0]]), counts, 2, 3, 4)
     with pytest.raises(ModelFileError, match=r"indices in \[0, 4\)"):
         check_table("f.npz", "upper", np.array([[4, 0]]), counts, 2, 3, 4)
+
+
+def test_tuples_and_counts_are_kept_once_per_distinct_row(tmp_path) -> None:
+    """A trained model keeps each distinct tuple once and its counts as distinct rows: through
+    the index, every id's tuple is its own normalised label counts, to the bit, the counts read
+    back are the ones counted here from the training rows, and a file round trip keeps them."""
+    rng = np.random.default_rng(3)
+    parts = [[0, 1, 2], [3, 4], [5, 6]]
+    x = rng.integers(0, 6, size=(400, 7)).astype(float)   # few rows per id: tuples repeat
+    y = rng.integers(0, 2, size=400)
+    model = RHGN(["a", "b"], parts=parts).fit(x, np.array(["a", "b"])[y])
+    n_ids = sum(len(h) for h in model._hgns)
+    assert len(model._flat_tuples) < n_ids / 2
+    assert len(np.unique(model._flat_tuples, axis=0)) == len(model._flat_tuples)
+    model.save(tmp_path / "m.npz")
+    again = RHGN.load(tmp_path / "m.npz")
+    for i, part in enumerate(parts):
+        ids = model._hgns[i].recall_many(x[:, part])
+        want = np.zeros((len(model._hgns[i]), 2), dtype=np.int64)
+        np.add.at(want, (ids, y), 1)
+        for m in (model, again):
+            np.testing.assert_array_equal(np.asarray(m._counts[i]), want)
+            rows = m._tuple_index[m._ooff[i] + np.arange(len(want))]
+            assert m._flat_tuples[rows].tobytes() == (want / want.sum(axis=1,
+                                                                      keepdims=True)).tobytes()

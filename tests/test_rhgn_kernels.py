@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rhgn import HGN, RHGN, quantise
+from rhgn.tables import _normalise, _part_labels
 
 BITS = 21
 
@@ -155,9 +156,10 @@ def _reference_predict(model: RHGN, row: np.ndarray):
         pid = int(hgn._recall_codes_many(sub)[0])
         if model.mode == "nearest" or (pid < 0 and model.mode == "fallback"):
             pid = int(hgn._recall_nearest_codes_many(sub)[0][0])
-        if pid >= 0:
-            found.append(model._tuples[i][pid])
-            labels.append(int(model._argmax[i][pid]))
+        if pid >= 0:   # the tuple and label from the part's counts, as training defines them
+            weighted = np.asarray(model._counts[i]) * model._weights
+            found.append(_normalise(weighted)[pid])
+            labels.append(int(_part_labels(weighted, model.uncertain[i])[pid]))
     if len(labels) == len(model.parts) and model.compose == "upper":
         uid = int(model._upper._recall_codes_many(np.array([labels]))[0])
         if uid >= 0:
@@ -253,20 +255,21 @@ def test_compose_whole_equals_the_mean_rule_then_the_array_form_mask() -> None:
         n, parts = int(rng.integers(1, 30)), int(rng.integers(1, 5))
         ids = rng.integers(-1, 4, size=(parts, n))
         ooff = np.arange(parts, dtype=np.int64) * 4
-        tuples = rng.random((parts * 4, k))
-        argmax = tuples.argmax(axis=1)
+        tuples = rng.random((3, k))                       # distinct tuples, shared by ids
+        tindex = rng.integers(0, 3, size=parts * 4).astype(np.int32)
+        argmax = tuples.argmax(axis=1)[tindex]
         utab, uorder, utuples = np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, k))
         upper = bool(rng.integers(2))
         want_p, want_f = np.empty((n, k)), np.empty(n, np.bool_)
         complete = np.empty(n, np.bool_)
-        _kernels.compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, False,
+        _kernels.compose(ids, ooff, tuples, tindex, argmax, upper, utab, uorder, utuples, False,
                          want_p, want_f, complete)
         np.testing.assert_array_equal(complete, (ids >= 0).all(axis=0))
         some = (ids < 0).any(axis=0) & ~want_f
         want_p[some] = np.nan
         want_f |= some
         proba, failed = np.empty((n, k)), np.empty(n, np.bool_)
-        _kernels.compose(ids, ooff, tuples, argmax, upper, utab, uorder, utuples, True,
+        _kernels.compose(ids, ooff, tuples, tindex, argmax, upper, utab, uorder, utuples, True,
                          proba, failed, complete)
         np.testing.assert_array_equal(failed, want_f)
         assert proba.tobytes() == want_p.tobytes()
