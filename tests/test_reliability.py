@@ -848,7 +848,13 @@ def _wait_done(out: Path, proc: subprocess.Popen[str], n: int = 1, timeout: floa
 def test_sigterm_and_repeated_ctrl_c_keep_runs_and_rebuild_the_summary(tmp_path: Path, how: str) -> None:
     """SIGTERM, two Ctrl-C 50 ms apart, and a burst of Ctrl-C and SIGTERM with no gap (the
     later ones can arrive while the first is still being handled): the sweep stops with the
-    first signal's status, keeps every finished run and rebuilds the summary."""
+    first handled signal's status, keeps every finished run and rebuilds the summary.
+
+    In the burst, which signal is handled first is the kernel's choice, not the sender's
+    order: a process-directed signal goes to any of the sweep's threads, and a thread that
+    took SIGINT can be descheduled before its C handler runs while another thread's SIGTERM
+    is handled (seen once on a loaded 2-core machine: 143). So the burst's status is 130 or
+    143, and everything else is asserted as for a single signal."""
     study = _study(tmp_path, SLOW, controllers=["mb1"], seeds=12)
     out = tmp_path / "out"
     proc = _sweep(study, out)
@@ -863,7 +869,8 @@ def test_sigterm_and_repeated_ctrl_c_keep_runs_and_rebuild_the_summary(tmp_path:
         for sig in (signal.SIGINT, signal.SIGINT, signal.SIGTERM, signal.SIGINT, signal.SIGTERM):
             proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == (143 if how == "sigterm" else 130), stderr
+    want = {"sigterm": {143}, "double-ctrl-c": {130}, "burst": {130, 143}}[how]
+    assert proc.returncode in want, stderr
     assert "interrupted after" in stdout and "Traceback" not in stderr
     finished = [d for d in (out / "runs").iterdir() if (d / "summary.json").is_file()]
     table = pd.read_parquet(out / "summary.parquet")

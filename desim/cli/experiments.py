@@ -133,7 +133,7 @@ def _hold_signals() -> None:
     (``exit_on_interrupt``), but the interpreter's finalisation resets every Python-level
     handler to the default, and a second Ctrl-C arriving then kills the process (status −2).
     Ignored at the OS level (SIG_IGN, which finalisation leaves alone) they die with the
-    process, which exits with the first signal's status."""
+    process, which exits with the status of the first signal it handled."""
     import signal
 
     for s in (signal.SIGINT, signal.SIGTERM):
