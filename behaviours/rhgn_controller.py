@@ -25,9 +25,11 @@ from .rhgn_model import (
     PAPER_MAP,
     check_model,
     default_model_path,
+    expected_choice,
     model_path,
     read_behaviour_map,
     read_carry,
+    read_selection,
     valid_carry,
 )
 
@@ -68,7 +70,9 @@ class RHGNController:
     sharing is simultaneous. With ``share: frame`` it is a dedicated broadcast that replaces the
     agent's data transmission that step and contends like data (`broadcasting`). Every ``select_every`` steps the agent takes the most probable environment of its
     collection, switches to the behaviour mapped to it and clears the collection (with ``carry``
-    c > 0 it keeps the fraction c of it instead, `_reselect`). Before its first
+    c > 0 it keeps the fraction c of it instead, `_reselect`). With ``select: expected`` it
+    switches instead to the behaviour of the best expected fitness under its collection's mean
+    (`behaviours.rhgn_model.expected_choice`, over the map's fitness table). Before its first
     selection it runs ``initial_behaviour``. Its prediction at a step is the environment it would
     select then (−1 while the collection is empty).
 
@@ -104,6 +108,16 @@ class RHGNController:
         self.carry = float(read_carry(path) if carry is None else carry)
         if not valid_carry(self.carry):
             raise DesimError(f"rhgn.carry: {self.carry!r} must be in [0, 1)")
+        # rhgn.select, else the rule the behaviour map declares (else "label": the paper's)
+        select, table = read_selection(path)
+        self.select = str(opts.get("select") or select)
+        if self.select == "expected" and table is None:
+            raise DesimError(f"rhgn.select: expected needs a behaviour map with a fitness "
+                             f"table beside {path} (`desim train` writes one)")
+        if self.select == "expected":
+            numbers = sorted(next(iter(table.values())))
+            self._fit_numbers = np.array(numbers, np.int8)
+            self._fitness = np.array([[table[lab][b] for b in numbers] for lab in self.labels])
         first = _NUMBER[opts.get("initial_behaviour") or "mb1"]
         self.active = np.full(n, first, np.int8)
         self._selected = np.zeros(n, bool)       # the agents that selected at _selected_at
@@ -217,8 +231,12 @@ class RHGNController:
         self._selected_at = step
         choice = self._most_probable(self._no_selection)
         have = choice >= 0
-        if have.any():
+        if have.any() and self.select == "expected":
+            self.active[have] = self._fit_numbers[expected_choice(self._means(have),
+                                                                  self._fitness)]
+        elif have.any():
             self.active[have] = self.map[choice[have]]
+        if have.any():
             self._selected[have] = True
             self._choice[have] = choice[have]
         for total, count in ((self.sum, self.count), (self.psum, self.pcount)):
@@ -230,6 +248,16 @@ class RHGNController:
             else:
                 total[:] = 0.0
                 count[:] = 0
+
+    def _means(self, rows: np.ndarray) -> np.ndarray:
+        """(m, k) mean collection of the agents ``rows`` selects, from the collection
+        `_most_probable` reads (the complete tuples, else the fallback ones)."""
+        total, count = self.sum[rows], self.count[rows]
+        if self.fallback:
+            own = count > 0
+            total = np.where(own[:, None], total, self.psum[rows])
+            count = np.where(own, count, self.pcount[rows])
+        return total / count[:, None]
 
     def prediction(self) -> np.ndarray:
         """(A,) label index each agent would select now; on a selection step, the one it chose

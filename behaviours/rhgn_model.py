@@ -7,11 +7,22 @@ import json
 import os
 from typing import Any
 
+import numpy as np
+
 from desim.core.behaviour import behaviour_numbers
 from desim.errors import DesimError
 
-__all__ = ["PAPER_MAP", "check_model", "default_model_path", "model_path", "read_behaviour_map",
-           "read_carry"]
+__all__ = ["PAPER_MAP", "SELECTIONS", "TOLERANCE", "check_model", "default_model_path",
+           "expected_choice", "model_path", "read_behaviour_map", "read_carry", "read_selection"]
+
+#: How an R-HGN agent turns its collection into a behaviour (`read_selection`): "label" maps
+#: its most probable environment (the paper's); "expected" takes the behaviour of the best
+#: expected fitness under the collection's distribution (`expected_choice`).
+SELECTIONS = ("label", "expected")
+
+#: The leniency of the robust map and of the expected rule: within 5 % of the best (the reports'
+#: "≥ 95 % of f").
+TOLERANCE = 0.05
 
 #: The paper's environment → behaviour map (Table 2), used when a model has no map beside it.
 PAPER_MAP = {"1.1": 1, "1.2": 2, "1.3": 1, "2.1": 1, "2.2": 1, "2.3": 3}
@@ -41,6 +52,7 @@ def check_model(options: dict[str, Any], scenario_dir: str | None) -> str:
         raise DesimError(f"rhgn.model: {path}: {what} (train one with `python -m desim train`)")
     read_behaviour_map(path)
     read_carry(path)
+    read_selection(path)
     return path
 
 
@@ -103,3 +115,58 @@ def read_carry(model_path: str) -> float:
     if not valid_carry(value):
         raise DesimError(f"{side}: carry: must be a number in [0, 1), got {json.dumps(value)[:40]}")
     return float(value)
+
+
+def read_selection(model_path: str) -> tuple[str, dict[str, dict[int, float]] | None]:
+    """The selection rule a model's behaviour map declares (``select``, default "label": the
+    paper's) and its ``fitness`` table {label: {behaviour number: median fitness of that MB's
+    training runs}} (written by ``desim train``; None where the map has none), which "expected"
+    needs. A table must give every label of the map the same behaviour numbers, each a
+    registered behaviour, with finite numbers; anything else is a one-line DesimError naming
+    the file and the key."""
+    side, data = _map_file(model_path)
+    select = data.get("select", "label") if isinstance(data, dict) else "label"
+    if select not in SELECTIONS:
+        raise DesimError(f"{side}: select: must be one of {', '.join(SELECTIONS)}, got "
+                         f"{json.dumps(select)[:40]}")
+    table = data.get("fitness") if isinstance(data, dict) else None
+    if table is None and select == "label":
+        return "label", None
+    labels = list(read_behaviour_map(model_path))
+    if not isinstance(table, dict) or sorted(table) != sorted(labels):
+        raise DesimError(f"{side}: fitness: select: expected needs a table of every map label "
+                         f"({', '.join(labels)}) to {{behaviour number: median fitness}}")
+    numbers = behaviour_numbers()
+    out: dict[str, dict[int, float]] = {}
+    first: list[int] | None = None
+    for label in labels:
+        row = table[label]
+        try:
+            got = {int(b): float(v) for b, v in row.items()
+                   if not isinstance(v, bool) and isinstance(v, (int, float))}
+        except (AttributeError, TypeError, ValueError):
+            got = {}
+        if (not got or len(got) != len(row) or any(b not in numbers for b in got)
+                or not all(np.isfinite(list(got.values())))
+                or (first is not None and sorted(got) != first)):
+            raise DesimError(f"{side}: fitness.{label}: must map the same behaviour numbers "
+                             f"as every other label to finite numbers, got "
+                             f"{json.dumps(row)[:60]}")
+        first = sorted(got)
+        out[label] = got
+    return select, out
+
+
+def expected_choice(proba: np.ndarray, fitness: np.ndarray,
+                    tolerance: float = TOLERANCE) -> np.ndarray:
+    """(m,) column of ``fitness`` (k labels, B behaviours) each row of ``proba`` (m, k: an
+    agent's mean collection) selects: the robust map's rule applied to the expected fitness
+    E = proba @ fitness. Of the behaviours within ``tolerance``·|E_max| of the best E, the one
+    with the highest mean fitness over the k labels (ties: the lower column). For a collection
+    certain of one label this is that label's robust map entry
+    (`desim.experiments.training.derive_map`)."""
+    expected = proba @ fitness
+    top = expected.max(axis=1, keepdims=True)
+    near = expected >= top - tolerance * np.abs(top)
+    overall = fitness.mean(axis=0)
+    return np.argmax(np.where(near, overall, -np.inf), axis=1)

@@ -9,7 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from behaviours.rhgn_model import check_model, default_model_path, read_carry
+from behaviours.rhgn_model import (
+    check_model,
+    default_model_path,
+    expected_choice,
+    read_carry,
+    read_selection,
+)
 from desim.core.simulation import Simulation
 from desim.errors import DesimError
 from desim.scenario.errors import ScenarioError
@@ -207,3 +213,107 @@ def test_fallback_keeps_the_none_model_s_collection_and_collects_the_rest(tmp_pa
     assert fall.pcount.sum() > 0            # some agent-steps had a part that did not recall
     assert (fall.pcount <= 450).all()
     np.testing.assert_allclose(fall.psum.sum(axis=1), fall.pcount)  # tuples sum to 1
+
+
+# -- select: expected ------------------------------------------------------------------------
+
+_LABELS = ["1.1", "1.2", "1.3", "2.1", "2.2", "2.3"]
+
+
+def _shipped_table() -> dict:
+    return json.loads(Path(default_model_path()).with_suffix(".map.json").read_text())
+
+
+def test_expected_choice_of_a_certain_collection_is_the_robust_map() -> None:
+    """A collection certain of one environment selects that environment's entry of the robust
+    map, derived by `derive_map` from the same medians."""
+    import pandas as pd
+
+    from desim.experiments.training import derive_map
+
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        f = rng.choice([-1.0, -0.5, 0.3, 0.6, 0.62, 0.8], size=(6, 3))
+        rows = [(lab, f"mb{b + 1}", f[i, b]) for i, lab in enumerate(_LABELS) for b in range(3)]
+        table = pd.DataFrame(rows, columns=["env", "controller", "median"])
+        robust = derive_map(table, rule="robust")
+        got = expected_choice(np.eye(6), f) + 1
+        assert got.tolist() == [robust[lab] for lab in _LABELS]
+
+
+def test_expected_choice_weighs_every_environment_of_the_collection() -> None:
+    """A collection 60 % Env 2.2 and 40 % Env 1.2 under the shipped medians: the most probable
+    label maps to MB-3, but MB-3's expected fitness is 0.6·0.779 − 0.4 = 0.067 against MB-2's
+    0.6·0.743 + 0.4·0.746 = 0.744, so the expected rule selects MB-2. The rule by hand: the
+    behaviours within 5 % of the best expected fitness, then the best mean over labels."""
+    fit = _shipped_table()["fitness"]
+    f = np.array([[fit[lab][str(b)] for b in (1, 2, 3)] for lab in _LABELS])
+    p = np.zeros((1, 6))
+    p[0, _LABELS.index("2.2")], p[0, _LABELS.index("1.2")] = 0.6, 0.4
+    assert expected_choice(p, f).tolist() == [1]          # column 1: MB-2
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        q = rng.dirichlet(np.full(6, 0.3), size=1)
+        e = (q @ f)[0]
+        near = [b for b in range(3) if e[b] >= e.max() - 0.05 * abs(e.max())]
+        want = max(near, key=lambda b: (f[:, b].mean(), -b))
+        assert expected_choice(q, f).tolist() == [want]
+
+
+def test_select_expected_switches_agents_by_their_collections(tmp_path) -> None:
+    """In a run with ``select: expected`` a selection takes each agent's behaviour from its
+    mean collection by `expected_choice`; with the label rule, from its most probable label."""
+    model = _model_with_map(tmp_path)
+    ctl, obs = _controller(None, model=model, select="expected")
+    lab, _ = _controller(None, model=model)
+    assert ctl.select == "expected" and lab.select == _shipped_table().get("select", "label")
+    n, k = ctl.sum.shape
+    sums = np.zeros((n, k))
+    sums[:, _LABELS.index("2.2")] = 30.0
+    sums[: n // 2, _LABELS.index("1.2")] = 20.0       # first half: 60 / 40, second: all 2.2
+    for c in (ctl, lab):
+        _fill(c, sums, np.full(n, 50.0))
+        c._reselect(499, obs)
+    assert ctl.active[: n // 2].tolist() == [2] * (n // 2)
+    assert ctl.active[n // 2:].tolist() == [lab.map[_LABELS.index("2.2")]] * (n - n // 2)
+    assert lab.active.tolist() == [lab.map[_LABELS.index("2.2")]] * n
+    assert (ctl.prediction() == lab.prediction()).all()     # the prediction is the label's
+
+
+@pytest.mark.parametrize("extra, key", [
+    ({"select": "vote"}, "select"),
+    ({"select": "expected", "fitness": None}, "fitness"),
+    ({"select": "label", "fitness": [0.5]}, "fitness"),
+    ({"select": "expected", "fitness": {"1.1": {"1": 0.5}}}, "fitness"),
+    ({"select": "expected", "fitness": {lab: {"1": 0.5, "2": "x"} for lab in _LABELS}},
+     r"fitness\.1\.1"),
+    ({"select": "expected", "fitness": {lab: {"1": 0.5, "9": 0.1} for lab in _LABELS}},
+     r"fitness\.1\.1"),
+    ({"select": "expected", "fitness": {**{lab: {"1": 0.5, "2": 0.1} for lab in _LABELS},
+                                        "2.3": {"1": 0.5}}}, r"fitness\.2\.3"),
+])
+def test_a_bad_selection_in_the_behaviour_map_names_the_file_and_key(tmp_path, extra,
+                                                                        key) -> None:
+    model = _model_with_map(tmp_path, **extra)
+    with pytest.raises(DesimError, match=rf"model\.map\.json: {key}"):
+        check_model({"model": model}, None)
+
+
+def test_select_expected_without_a_fitness_table_is_refused(tmp_path) -> None:
+    model = _model_with_map(tmp_path, select="label")
+    side = tmp_path / "model.map.json"
+    data = json.loads(side.read_text())
+    data.pop("fitness", None)
+    side.write_text(json.dumps(data))
+    assert read_selection(model) == ("label", None)
+    with pytest.raises(DesimError, match=r"rhgn\.select: expected needs a behaviour map"):
+        _controller(None, model=model, select="expected")
+
+
+def test_an_unset_select_is_left_out_of_the_canonical_form() -> None:
+    plain, label = _scenario(), _scenario(select="label")
+    assert "select" not in scenario_to_dict(plain)["rhgn"]
+    assert scenario_to_dict(label)["rhgn"]["select"] == "label"
+    assert scenario_hash(plain) != scenario_hash(label)
+    with pytest.raises(ScenarioError, match=r"env-1\.1\.yaml: rhgn\.select"):
+        _scenario(select="vote")

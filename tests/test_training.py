@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pandas as pd
 import pytest
 import yaml
 
@@ -38,6 +39,12 @@ def test_train_then_run_rhgn(tmp_path, small_dict):
     bmap = side["map"]
     assert side["carry"] == 0.25      # read by runs that leave rhgn.carry unset
     assert set(bmap) == set(TRAINING_ENVIRONMENTS) and set(bmap.values()) <= {1, 2, 3}
+    # The map's fitness table is each MB's median fitness in each environment of these runs.
+    runs = pd.read_parquet(tmp_path / "work" / "summary.parquet")
+    med = runs.groupby(["label", "controller"]).fitness.median()
+    assert side["select"] == "label" and set(side["fitness"]) == set(TRAINING_ENVIRONMENTS)
+    for env, row in side["fitness"].items():
+        assert row == {str(b): float(med[(env, f"mb{b}")]) for b in (1, 2, 3)}
 
     sc_dict = yaml.safe_load((designed / "env-1.1.yaml").read_text())
     sc_dict["rhgn"] = {"model": str(model)}

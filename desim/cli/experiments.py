@@ -241,6 +241,11 @@ def _add_train(p: argparse.ArgumentParser) -> None:
     p.add_argument("--map", choices=["robust", "best"], default="robust", dest="map_rule",
                    help="behaviour map: best median per environment (best), or of the MBs within "
                         "5%% of it the one best over all environments (robust, the default)")
+    p.add_argument("--select", choices=["label", "expected"], default="label",
+                   help="the selection rule written into the behaviour map for runs that leave "
+                        "rhgn.select unset: the most probable environment's behaviour (label, "
+                        "the paper's and the default), or the behaviour of the best expected "
+                        "fitness under the agent's collection (expected; docs/rhgn.md)")
     p.add_argument("--model", default="models/rhgn-designed.npz", metavar="PATH",
                    help="model file to write, its behaviour map beside it (default "
                         "models/rhgn-designed.npz in the current directory; use it with "
@@ -276,7 +281,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                 counting=args.counting, cap=args.cap, balance=not args.no_balance,
                 compose=args.compose, map_rule=args.map_rule, quanta=quanta,
                 partial=args.partial, carry=args.carry, rounds=args.rounds,
-                uncertain=_uncertain(args.uncertain))
+                uncertain=_uncertain(args.uncertain), select=args.select)
     print(f"{args.model}: trained on {rep['patterns']} patterns from {rep['runs']} runs; "
           f"behaviour map {rep['map']}")
     return 0

@@ -11,7 +11,7 @@ import numpy as np
 
 from desim.errors import DesimError
 
-__all__ = ["PART_NAMES", "TRAINING_ENVIRONMENTS", "derive_map", "quanta_for", "train",
+__all__ = ["PART_NAMES", "TRAINING_ENVIRONMENTS", "derive_map", "fitness_table", "quanta_for", "train",
            "training_patterns", "uncertain_for"]
 
 QUANTUM = 0.1  # the observation's resolution (rhgn.QUANTUM), without importing rhgn here
@@ -65,6 +65,16 @@ def derive_map(table: Any, rule: str = "robust", tolerance: float = 0.05) -> dic
             pick = min(near, key=lambda m: (-overall[m], int(m[-1])))
         out[env] = int(pick[-1])
     return out
+
+
+def fitness_table(table: Any) -> dict[str, dict[str, float]]:
+    """{environment: {behaviour number: median fitness}} of the MB runs' summary
+    (`calibration.summarise`), the behaviour map's ``fitness`` (read by ``select: expected``)."""
+    out: dict[str, dict[str, float]] = {}
+    for r in table.itertuples():
+        if str(r.env) in TRAINING_ENVIRONMENTS:
+            out.setdefault(str(r.env), {})[str(r.controller)[2:]] = float(r.median)
+    return {env: dict(sorted(row.items())) for env, row in sorted(out.items())}
 
 
 #: The names of the observation's three parts (`rhgn.DEFAULT_PARTS`, DESIGN §4.9), in order.
@@ -125,7 +135,7 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
           compose: str = "upper", map_rule: str = "robust", stale: str = "refuse",
           quanta: dict[str, float] | None = None, partial: str = "mean",
           carry: float = 0.0, rounds: int = 1,
-          uncertain: dict[str, float] | None = None) -> dict[str, Any]:
+          uncertain: dict[str, float] | None = None, select: str = "label") -> dict[str, Any]:
     """Run MB-1..MB-3 on the six labelled designed environments over ``seeds`` seeds with
     pattern recording (through the experiment runner, so it resumes), fit an `rhgn.RHGN` on
     every ``every``-th step's patterns of every agent, and save it to ``model_path`` with the
@@ -142,16 +152,20 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
     runs that leave ``rhgn.carry`` unset (0: cleared, the paper's). ``uncertain`` {part name:
     share}: the parts (`PART_NAMES`) whose most probable label the upper HGN sees as
     "uncertain" where it holds less than that share (`rhgn.RHGN`'s ``uncertain``, docs/rhgn.md;
-    docs/reproduction.md §12). ``rounds`` > 1: after
+    docs/reproduction.md §12). ``select``: the selection rule written into the map for runs
+    that leave ``rhgn.select`` unset ("label" or "expected"); the map always holds the MB runs'
+    median fitness per environment and MB (``fitness``), which "expected" reads. ``rounds`` > 1: after
     the MB runs' model (round 1), each round runs R-HGN with the last round's model on the
     same environments and seeds with pattern recording, and fits again on the MB runs' patterns
     and every round's R-HGN runs' (docs/reproduction.md §11); each round's model is kept in
     the work directory. The behaviour map is always the MB runs'. Returns a small report
     (patterns used, map, model stats)."""
-    from behaviours.rhgn_model import valid_carry
+    from behaviours.rhgn_model import SELECTIONS, valid_carry
 
     if not valid_carry(carry):
         raise DesimError(f"--carry: {carry!r} must be a number in [0, 1)")
+    if select not in SELECTIONS:
+        raise DesimError(f"--select: {select!r} must be one of {', '.join(SELECTIONS)}")
     if rounds < 1:
         raise DesimError(f"--rounds: {rounds!r} must be >= 1")
     if counting not in ("frequency", "presence"):
@@ -204,7 +218,8 @@ def train(seeds: int, scenario_dir: str, model_path: str, work_dir: str, *,
             "balance": balance, "compose": compose, "partial": partial, "mode": mode,
             "map_rule": map_rule, "quanta": dict(quanta or {}), "carry": float(carry),
             "uncertain": dict(uncertain or {}),
-            "rounds": rounds, "note": MAP_NOTES[map_rule]}
+            "rounds": rounds, "note": MAP_NOTES[map_rule],
+            "select": select, "fitness": fitness_table(table)}
     asked = set(mb_runs)
     model, n_patterns, n_runs = fit(asked)
     for k in range(2, rounds + 1):

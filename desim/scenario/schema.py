@@ -293,13 +293,18 @@ class RhgnSettings(_Frozen):
     # c > 0 multiplies its sums and count by c, so earlier periods weigh c, c², ... of the last.
     # None: the one the model's behaviour map declares (0 if it declares none).
     carry: Annotated[_Num, Field(ge=0, lt=1)] | None = None
+    # How an agent turns its collection into a behaviour: "label" maps its most probable
+    # environment (the paper's); "expected" takes the best expected fitness under the
+    # collection (docs/rhgn.md). None: the rule the model's behaviour map declares.
+    select: Literal["label", "expected"] | None = None
 
     @model_serializer(mode="wrap")
     def _drop_unset_carry(self, handler: Any) -> dict[str, Any]:
-        # Left out of the canonical form when unset, so scenarios without it keep their hash.
+        # Left out of the canonical form when unset, so scenarios without them keep their hash.
         out = handler(self)
-        if out.get("carry", 0) is None:
-            out.pop("carry")
+        for key in ("carry", "select"):
+            if key in out and out[key] is None:
+                out.pop(key)
         return out
 
 
