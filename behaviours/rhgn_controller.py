@@ -115,6 +115,9 @@ class RHGNController:
             raise DesimError(f"rhgn.select: expected needs a behaviour map with a fitness "
                              f"table beside {path} (`desim train` writes one)")
         if self.select == "expected":
+            if missing := [lab for lab in self.labels if lab not in table]:
+                raise DesimError(f"rhgn.select: expected: the fitness table beside {path} has "
+                                 f"no row for the model's labels {', '.join(missing)}")
             numbers = sorted(next(iter(table.values())))
             self._fit_numbers = np.array(numbers, np.int8)
             self._fitness = np.array([[table[lab][b] for b in numbers] for lab in self.labels])

@@ -134,7 +134,7 @@ def read_selection(model_path: str) -> tuple[str, dict[str, dict[int, float]] | 
         return "label", None
     labels = list(read_behaviour_map(model_path))
     if not isinstance(table, dict) or sorted(table) != sorted(labels):
-        raise DesimError(f"{side}: fitness: select: expected needs a table of every map label "
+        raise DesimError(f"{side}: fitness: must map every label of the map "
                          f"({', '.join(labels)}) to {{behaviour number: median fitness}}")
     numbers = behaviour_numbers()
     out: dict[str, dict[int, float]] = {}
