@@ -234,12 +234,12 @@ class RHGNController:
         self._selected_at = step
         choice = self._most_probable(self._no_selection)
         have = choice >= 0
-        if have.any() and self.select == "expected":
-            self.active[have] = self._fit_numbers[expected_choice(self._means(have),
-                                                                  self._fitness)]
-        elif have.any():
-            self.active[have] = self.map[choice[have]]
         if have.any():
+            if self.select == "expected":
+                picks = expected_choice(self._means(have), self._fitness)
+                self.active[have] = self._fit_numbers[picks]
+            else:
+                self.active[have] = self.map[choice[have]]
             self._selected[have] = True
             self._choice[have] = choice[have]
         for total, count in ((self.sum, self.count), (self.psum, self.pcount)):

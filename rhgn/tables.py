@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .hgn import HGNStats
+from .hgn import HGNStats, _unique_rows
 
 __all__: list[str] = []   # helpers of rhgn.composition
 
@@ -31,19 +31,13 @@ def _count(ids: np.ndarray, labels: np.ndarray, n_ids: int, k: int,
 
 
 def _distinct(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The distinct rows of a C-contiguous (n, k) array, read-only, in order of first occurrence
-    (compared as bytes), and an (n,) int32 index: ``a`` equals ``rows[index]``, to the bit."""
-    n, k = a.shape
-    if n == 0:
-        return a.copy(), np.zeros(0, np.int32)
-    view = np.ascontiguousarray(a).view(np.dtype((np.void, a.itemsize * k))).ravel()
-    _, first, inverse = np.unique(view, return_index=True, return_inverse=True)
-    order = np.argsort(first, kind="stable")
-    rank = np.empty(len(order), np.int32)
-    rank[order] = np.arange(len(order))
-    rows = a[first[order]]
+    """The distinct rows of an (n, k) array, read-only, in order of first occurrence (compared
+    as bytes: `rhgn.hgn._unique_rows`), and an (n,) int32 index: ``a`` equals ``rows[index]``,
+    to the bit."""
+    rows, inverse, _ = _unique_rows(a)
+    rows = rows.view()
     rows.flags.writeable = False
-    return rows, rank[inverse.ravel()]
+    return rows, inverse.astype(np.int32)
 
 
 class _CountTable:

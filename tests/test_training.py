@@ -136,36 +136,36 @@ def test_quanta_come_from_component_names_and_globs():
     assert sum(v != 0.1 for v in w) == 15      # the distance part: 8 distances, 7 powers
 
 
-def test_train_refuses_a_bad_quantum_before_any_run(tmp_path, capsys):
-    """A glob that matches nothing, or a width that is not a multiple of 0.1, is one line and
-    exit 2, before a single training run (the work directory stays empty)."""
+def _refused_before_any_run(tmp_path, capsys, flag: str, cases) -> None:
+    """`desim train FLAG VALUE` for each (VALUE, words) of ``cases``: exit 2 with one line that
+    holds ``words``, and no training run made (the work directory stays empty)."""
     from desim.cli.main import main
 
     work = tmp_path / "w"
-    for bad, words in (("nosuch_*=1", "matches no pattern component"),
-                       ("*_distance=0.15", "multiple of 0.1"), ("*_distance", "COMPONENT=WIDTH")):
-        code = main(["train", "--quantum", bad, "--work", str(work),
-                     "--model", str(tmp_path / "m.npz")])
+    for bad, words in cases:
+        code = main(["train", flag, bad, "--work", str(work), "--model", str(tmp_path / "m.npz")])
         err = capsys.readouterr().err.strip()
         assert code == 2 and words in err and "\n" not in err, err
     assert not work.exists() or not any(work.iterdir())
+
+
+def test_train_refuses_a_bad_quantum_before_any_run(tmp_path, capsys):
+    """A glob that matches nothing, or a width that is not a multiple of 0.1, is one line and
+    exit 2, before a single training run (the work directory stays empty)."""
+    _refused_before_any_run(tmp_path, capsys, "--quantum", (
+        ("nosuch_*=1", "matches no pattern component"), ("*_distance=0.15", "multiple of 0.1"),
+        ("*_distance", "COMPONENT=WIDTH")))
 
 
 def test_train_refuses_a_bad_uncertain_part_before_any_run(tmp_path, capsys):
     """``--uncertain PART=SHARE``: an unknown part, a share outside [0, 1) or a missing share
     is one line and exit 2 before any training run; a good one is the model's per-part
     tuple."""
-    from desim.cli.main import main
     from desim.experiments.training import uncertain_for
 
-    work = tmp_path / "w"
-    for bad, words in (("space=0.5", "is not a part"), ("distance=1", "in [0, 1)"),
-                       ("distance=nan", "in [0, 1)"), ("distance", "PART=SHARE")):
-        code = main(["train", "--uncertain", bad, "--work", str(work),
-                     "--model", str(tmp_path / "m.npz")])
-        err = capsys.readouterr().err.strip()
-        assert code == 2 and words in err and "\n" not in err, err
-    assert not work.exists() or not any(work.iterdir())
+    _refused_before_any_run(tmp_path, capsys, "--uncertain", (
+        ("space=0.5", "is not a part"), ("distance=1", "in [0, 1)"),
+        ("distance=nan", "in [0, 1)"), ("distance", "PART=SHARE")))
     assert uncertain_for({"distance": 0.6}) == (0.0, 0.0, 0.6)
     assert uncertain_for({"network": 0.5, "packets": 0.25}) == (0.5, 0.25, 0.0)
     assert uncertain_for({}) is None
