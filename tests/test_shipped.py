@@ -106,8 +106,8 @@ def test_progress_defaults_follow_the_terminal(monkeypatch: pytest.MonkeyPatch) 
 
 def test_calibrate_and_train_default_to_the_shipped_environments(tmp_path: Path,
                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
-    from desim.experiments.calibration import calibration_specs
     from desim.cli.common import _designed_dir
+    from desim.experiments.calibration import calibration_specs
 
     monkeypatch.chdir(tmp_path)            # no scenarios/ here
     designed = _designed_dir(None)
@@ -129,3 +129,28 @@ def test_the_command_line_writes_results_with_the_system_allocator(preset, expec
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          check=True).stdout.split()
     assert out == [expected]
+
+
+def test_experiment_two_at_three_seeds_is_experiment_two_plus_two_seeds() -> None:
+    """paper-exp2-seeds.yaml makes exactly paper-exp2.yaml's runs (the same run ids, so a sweep
+    into a directory that holds them skips them) and the same environments × controllers at run
+    seeds 1 and 2: a drift between the two files (a scenario, a controller, an option) fails."""
+    from desim.record.results import run_id
+    from desim.scenario.loading import scenario_hash
+    from desim.scenario.study import load_study
+
+    def ids(name: str) -> dict[tuple[str, str, int], str]:
+        specs = load_study(resolve(name, ("studies",))).expand()
+        return {(s.scenario.name, s.controller, s.seed):
+                run_id(s.scenario.name, scenario_hash(s.scenario), s.controller, s.seed)
+                for s in specs}
+
+    one, three = ids("paper-exp2"), ids("paper-exp2-seeds")
+    assert len(one) == 250 and len(three) == 750
+    assert {k: v for k, v in three.items() if k[2] == 0} == one
+    assert {k[2] for k in three} == {0, 1, 2}
+    for seed in (1, 2):
+        assert {k[:2] for k in three if k[2] == seed} == {k[:2] for k in one}
+        # the other seeds' runs differ from seed 0's only in the seed
+        assert all(three[(e, c, seed)] == one[(e, c, 0)][: -len("s0")] + f"s{seed}"
+                   for e, c, _ in one)
