@@ -42,7 +42,7 @@ from analysis.report_writer import (
     _slug,
     _Writer,
 )
-from analysis.statistics import OVERALL, at_least_95, mann_whitney
+from analysis.statistics import OVERALL, at_least_95, mann_whitney, mb_ceiling
 from analysis.studies import plot_study, study_table
 
 __all__ = []
@@ -137,6 +137,21 @@ def _comparisons(w: _Writer, runs: pd.DataFrame, reference: str | None) -> None:
             "controller's fitness f satisfies f ≥ g − 0.05·|g|, g the fitness of the named MB or "
             "of the best MB of that instance (max); in brackets passed/instances. Row "
             "'overall' pools every environment's instances.")
+    # What the MBs themselves score by the same rule: the shares above in context.
+    ceiling = mb_ceiling(runs)
+    if not ceiling.empty:
+        cells = ceiling.assign(cell=[f"{_pct(s)} ({p}/{n})" for s, p, n in
+                                     zip(ceiling["share"], ceiling["passed"], ceiling["n"])])
+        shown = cells.pivot(index="environment", columns="controller", values="cell")
+        shown = shown.reindex(index=[e for e in environment_order(ceiling["environment"])
+                                     if e != OVERALL] + [OVERALL],
+                              columns=list(dict.fromkeys(ceiling["controller"]))).fillna("")
+        w.table("mb_ceiling", ceiling, shown.reset_index(),
+                "The same rule for the MBs themselves: the share of instances in which each MB "
+                "reaches ≥ 95% of the instance's best MB, and in which 'median-best MB' does "
+                "(each scenario's MB of best median fitness over its seeds, its own run at each "
+                "seed: the ceiling of a selector that picks the right MB before the first step, "
+                "and knows every seed's outcome to do so).")
 
 
 def _accuracy(w: _Writer, parts: list[RunPredictions]) -> None:

@@ -11,7 +11,7 @@ from scipy.stats import mannwhitneyu
 
 from analysis.loading import controller_order, environment_order
 
-__all__ = ["mann_whitney", "reaches_95", "at_least_95", "mb_controllers", "OVERALL"]
+__all__ = ["mann_whitney", "reaches_95", "at_least_95", "mb_ceiling", "mb_controllers", "OVERALL"]
 
 #: Environment value of the rows that pool every environment.
 OVERALL = "overall"
@@ -103,3 +103,53 @@ def at_least_95(runs: pd.DataFrame, reference: str, others: Sequence[str] = ("ra
     pooled["share"] = pooled["passed"] / pooled["n"]
     pooled.insert(0, "environment", OVERALL)
     return pd.concat([table, pooled[table.columns]], ignore_index=True)
+
+
+#: The `mb_ceiling` row of the selector that runs each scenario's MB of best median fitness.
+MEDIAN_BEST = "median-best MB"
+
+
+def mb_ceiling(runs: pd.DataFrame) -> pd.DataFrame:
+    """What the MBs themselves score by `at_least_95`'s rule: the share of instances in which
+    each fixed MB reaches ≥ 95% of the instance's best MB, and the same for a selector that
+    runs each scenario's MB of best median fitness over that scenario's seeds (ties: the
+    lower-numbered MB), its own run at each seed ("median-best MB").
+
+    The instances are those every MB of the environment ran (as for "max" in `at_least_95`).
+    The median-best row is the ceiling of a selector that picks the right MB before the first
+    step and so repeats that MB's run; it knows every seed's outcome, so it is a bound, not a
+    controller. Rows per environment, then "overall" pooling every instance. Columns:
+    environment, controller, n, passed, share.
+    """
+    key = ["environment", "scenario_hash", "seed"] if "scenario_hash" in runs else [
+        "environment", "seed"]
+    wide = runs.pivot_table(index=key, columns="controller", values="fitness", aggfunc="first")
+    mbs = [m for m in mb_controllers(list(set(runs["controller"]))) if m in wide]
+    rows = []
+    for env in environment_order(runs["environment"]):
+        sub = wide.xs(env, level="environment")
+        env_mbs = [m for m in mbs if sub[m].notna().any()]
+        sub = sub[env_mbs].dropna()
+        if sub.empty:
+            continue
+        best = sub.max(axis=1).to_numpy()
+        for m in env_mbs:
+            passed = int(reaches_95(sub[m].to_numpy(), best).sum())
+            rows.append({"environment": env, "controller": m, "n": len(sub), "passed": passed})
+        # The scenario of each instance: its hash (or the environment when runs carry none).
+        scen = sub.index.get_level_values(0) if key[1] == "scenario_hash" else np.zeros(len(sub))
+        medians = sub.groupby(scen).median()
+        # idxmax takes the first maximum: the lower-numbered MB on a tie (columns in MB order).
+        pick = medians.idxmax(axis=1)
+        chosen = np.array([sub.iloc[i][pick[s]] for i, s in enumerate(scen)], dtype=float)
+        passed = int(reaches_95(chosen, best).sum())
+        rows.append({"environment": env, "controller": MEDIAN_BEST, "n": len(sub),
+                     "passed": passed})
+    table = pd.DataFrame(rows, columns=["environment", "controller", "n", "passed"])
+    if table.empty:
+        return table.assign(share=pd.Series(dtype=float))
+    pooled = table.groupby("controller", sort=False, as_index=False)[["n", "passed"]].sum()
+    pooled.insert(0, "environment", OVERALL)
+    table = pd.concat([table, pooled[table.columns]], ignore_index=True)
+    table["share"] = table["passed"] / table["n"]
+    return table

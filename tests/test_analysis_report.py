@@ -24,8 +24,8 @@ def test_every_promised_file_exists_and_is_not_empty(rendered) -> None:
     assert rendered.markdown in rendered.files and rendered.html in rendered.files
     for path in rendered.files:
         assert path.is_file() and path.stat().st_size > 0, path
-    for name in ("runs", "failed_runs", "fitness", "mann_whitney", "at_least_95", "accuracy",
-                 "confusion", "error_rate", "network"):
+    for name in ("runs", "failed_runs", "fitness", "mann_whitney", "at_least_95", "mb_ceiling",
+                 "accuracy", "confusion", "error_rate", "network"):
         assert (rendered.out_dir / "tables" / f"{name}.csv").is_file(), name
     figures = set(rendered.figures)
     assert {"fitness_1.1", "fitness_1.2", "fitness_gen-a", "fitness_all", "error_rate_rhgn",
