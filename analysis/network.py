@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from bisect import bisect_left, bisect_right
 from typing import Any
 
 import numpy as np
@@ -105,6 +106,10 @@ def run_graph_metrics(edges: pd.DataFrame, steps: pd.DataFrame, n_agents: int,
     n = n_agents + len(scenario.get("nodes", []))
     pairs = _pairs(scenario)
     stage_of = steps["stage"].to_numpy(np.int64) if "stage" in steps else np.zeros(T, np.int64)
+    # Where the stage changes (steps i with stage_of[i] != stage_of[i − 1]), found once: a
+    # change's interval [start, end) is cut into stage spells at the ones inside it.
+    stage_at = stage_of.tolist()
+    breaks = (np.flatnonzero(np.diff(stage_of)) + 1).tolist()
     g = nx.Graph()
     g.add_nodes_from(range(n))
     adj = np.zeros((n, n), np.int8)          # the same graph as g, for the Laplacian
@@ -150,11 +155,14 @@ def run_graph_metrics(edges: pd.DataFrame, steps: pd.DataFrame, n_agents: int,
             known = seen[key] = (fiedler, [v for v in nx.articulation_points(g) if v < n_agents])
         fiedler, cut = known
         fiedler_time += max(fiedler, 0.0) * (end - start)
-        # Critical relays, per stage spell inside [start, end).
-        spells = np.split(np.arange(start, end), np.flatnonzero(np.diff(stage_of[start:end])) + 1)
-        for spell in spells:
-            st = int(stage_of[spell[0]]) if len(spell) else 0
-            if not cut or st >= len(pairs):
+        if not cut:
+            continue
+        # Critical relays, per stage spell inside [start, end): cut at the stage changes b
+        # with start < b < end.
+        ends = [start] + breaks[bisect_right(breaks, start):bisect_left(breaks, end)] + [end]
+        for s0, s1 in zip(ends, ends[1:]):
+            st = stage_at[s0]
+            if st >= len(pairs):
                 continue
             a, b = (n_agents + pairs[st][0], n_agents + pairs[st][1])
             crit = critical_of.get((key, a, b))
@@ -162,9 +170,9 @@ def run_graph_metrics(edges: pd.DataFrame, steps: pd.DataFrame, n_agents: int,
                 crit = critical_of[(key, a, b)] = [] if not nx.has_path(g, a, b) else [
                     v for v in cut if not nx.has_path(nx.restricted_view(g, [v], []), a, b)]
             if crit:
-                critical_time += len(spell)
+                critical_time += s1 - s0
                 for v in crit:
-                    per_agent[v] = per_agent.get(v, 0) + len(spell)
+                    per_agent[v] = per_agent.get(v, 0) + s1 - s0
     return {"churn_per_100": len(edges) * CHURN_STEPS / T if T else math.nan,
             "algebraic_connectivity_mean": fiedler_time / T if T else math.nan,
             "critical_fraction": critical_time / T if T else math.nan,

@@ -68,9 +68,10 @@ def test_a_link_break_splits_the_graph_and_ends_criticality() -> None:
 
 
 def _metrics_from_scratch(edges: pd.DataFrame, steps: pd.DataFrame, n_agents: int,
-                          scenario: dict) -> dict:
+                          scenario: dict, pairs: list[tuple[int, int]] | None = None) -> dict:
     """The metrics by the definition, per step: networkx's Laplacian and articulation points of
-    the graph replayed up to that step (slow; the reference)."""
+    the graph replayed up to that step (slow; the reference). ``pairs``: each stage's (origin,
+    destination) node indices, read at every step from its stage (default: nodes 0 → 1)."""
     n = n_agents + len(scenario["nodes"])
     T = len(steps)
     g = nx.Graph()
@@ -78,8 +79,10 @@ def _metrics_from_scratch(edges: pd.DataFrame, steps: pd.DataFrame, n_agents: in
     fiedler = 0.0
     per_agent: dict[int, int] = {}
     critical = 0
-    src, dst = n_agents, n_agents + 1
+    stage = steps["stage"].to_numpy()
     for t in range(T):
+        o, d = pairs[stage[t]] if pairs else (0, 1)
+        src, dst = n_agents + o, n_agents + d
         for row in edges[edges["step"] == t].itertuples():
             if row.added:
                 g.add_edge(row.i, row.j)
@@ -97,20 +100,25 @@ def _metrics_from_scratch(edges: pd.DataFrame, steps: pd.DataFrame, n_agents: in
             "critical_fraction": critical / T, "critical_steps": per_agent}
 
 
-def test_metrics_of_flickering_links_equal_the_per_step_definition() -> None:
-    """Random link changes among 5 agents and 2 nodes, with links that come and go (so graphs
-    recur and are looked up, not recomputed): every metric equals the per-step definition,
-    the Fiedler value to a few ulps (per-step sums against per-spell products)."""
-    rng = np.random.default_rng(5)
-    n_agents, n = 5, 7
+def _flickering_edges(rng: np.random.Generator, n: int, times, low: int, high: int) -> pd.DataFrame:
+    """Random link changes among n devices: at each step of ``times``, ``integers(low, high)``
+    pairs drawn, each added if absent and removed if present (so links come and go)."""
     rows, present = [], set()
-    for t in range(0, 300, 3):
-        for _ in range(int(rng.integers(0, 3))):
+    for t in times:
+        for _ in range(int(rng.integers(low, high))):
             i, j = sorted(rng.choice(n, 2, replace=False).tolist())
             added = (i, j) not in present
             present.symmetric_difference_update({(i, j)})
             rows.append((t, i, j, added, -60.0 if added else np.nan))
-    edges = pd.DataFrame(rows, columns=["step", "i", "j", "added", "rx_dbm"])
+    return pd.DataFrame(rows, columns=["step", "i", "j", "added", "rx_dbm"])
+
+
+def test_metrics_of_flickering_links_equal_the_per_step_definition() -> None:
+    """Random link changes among 5 agents and 2 nodes, with links that come and go (so graphs
+    recur and are looked up, not recomputed): every metric equals the per-step definition,
+    the Fiedler value to a few ulps (per-step sums against per-spell products)."""
+    n_agents, n = 5, 7
+    edges = _flickering_edges(np.random.default_rng(5), n, range(0, 300, 3), 0, 3)
     steps = pd.DataFrame({"step": np.arange(300), "stage": np.zeros(300, int)})
     got = run_graph_metrics(edges, steps, n_agents, _scenario())
     want = _metrics_from_scratch(edges, steps, n_agents, _scenario())
@@ -155,3 +163,34 @@ def test_recorded_link_changes_replay_to_each_steps_graph_with_odd_budgets() -> 
         want = {(min(a, b), max(a, b)): np.float32(d["rx_dbm"]) for a, b, d in g.edges(data=True)}
         assert live == set(want), f"step {step}"
         assert made and made == {k: want[k] for k in made}, f"step {step}"
+
+
+def test_critical_relays_follow_the_stage_of_every_step() -> None:
+    """Three nodes, three stages with different pairs (a → b, b → c, c → a); links change every
+    20 steps, the stage inside those intervals, at a link change, and at consecutive steps:
+    critical steps per agent and the critical fraction equal the per-step definition, each
+    step counted with its own stage's pair (the stage at an interval's start for the whole
+    interval gives other figures here)."""
+    n_agents, n = 4, 7
+    edges = _flickering_edges(np.random.default_rng(11), n, range(0, 400, 20), 1, 4)
+    stage = np.zeros(400, int)
+    stage[70:120] = 1          # 70: inside an interval
+    stage[120:121] = 2         # 120: at a link change, a one-step spell
+    stage[121:250] = 1         # back to stage 1 at the next step
+    stage[250:330] = 2
+    stage[330:] = 0
+    steps = pd.DataFrame({"step": np.arange(400), "stage": stage})
+    scenario = {"nodes": [{"id": "a"}, {"id": "b"}, {"id": "c"}],
+                "stages": [{"traffic": {"a": {"out": 100}, "b": {"in": 100}}},
+                           {"traffic": {"b": {"out": 100}, "c": {"in": 100}}},
+                           {"traffic": {"c": {"out": 100}, "a": {"in": 100}}}]}
+    pairs = [(0, 1), (1, 2), (2, 0)]
+    got = run_graph_metrics(edges, steps, n_agents, scenario)
+    want = _metrics_from_scratch(edges, steps, n_agents, scenario, pairs)
+    assert want["critical_steps"] and 0 < want["critical_fraction"] < 1
+    assert got["critical_steps"] == want["critical_steps"]
+    assert got["critical_fraction"] == want["critical_fraction"]
+    # The test can tell: with each interval's first stage throughout, the figures differ.
+    starts = steps.assign(stage=pd.Series(stage).groupby((np.arange(400) // 20)).transform("first"))
+    assert _metrics_from_scratch(edges, starts, n_agents, scenario, pairs)["critical_steps"] != \
+        want["critical_steps"]
