@@ -126,13 +126,7 @@ def _comparisons(w: _Writer, runs: pd.DataFrame, reference: str | None) -> None:
         return
     share = share.assign(column=[f"{c} ≥95% {v}" for c, v in
                                  zip(share["controller"], share["versus"])])
-    cells = share.assign(cell=[f"{_pct(s)} ({p}/{n})" for s, p, n in
-                               zip(share["share"], share["passed"], share["n"])])
-    shown = cells.pivot(index="environment", columns="column", values="cell")
-    shown = shown.reindex(index=[e for e in environment_order(share["environment"])
-                                 if e != OVERALL] + [OVERALL],
-                          columns=list(dict.fromkeys(share["column"]))).fillna("")
-    w.table("at_least_95", share.drop(columns="column"), shown.reset_index(),
+    w.table("at_least_95", share.drop(columns="column"), _shares_shown(share, "column"),
             "Share of paired instances (same environment, scenario and seed) in which the "
             "controller's fitness f satisfies f ≥ g − 0.05·|g|, g the fitness of the named MB or "
             "of the best MB of that instance (max); in brackets passed/instances. Row "
@@ -140,18 +134,26 @@ def _comparisons(w: _Writer, runs: pd.DataFrame, reference: str | None) -> None:
     # What the MBs themselves score by the same rule: the shares above in context.
     ceiling = mb_ceiling(runs)
     if not ceiling.empty:
-        cells = ceiling.assign(cell=[f"{_pct(s)} ({p}/{n})" for s, p, n in
-                                     zip(ceiling["share"], ceiling["passed"], ceiling["n"])])
-        shown = cells.pivot(index="environment", columns="controller", values="cell")
-        shown = shown.reindex(index=[e for e in environment_order(ceiling["environment"])
-                                     if e != OVERALL] + [OVERALL],
-                              columns=list(dict.fromkeys(ceiling["controller"]))).fillna("")
-        w.table("mb_ceiling", ceiling, shown.reset_index(),
+        w.table("mb_ceiling", ceiling, _shares_shown(ceiling, "controller"),
                 "The same rule for the MBs themselves: the share of instances in which each MB "
                 "reaches ≥ 95% of the instance's best MB, and in which 'median-best MB' does "
                 "(each scenario's MB of best median fitness over its seeds, its own run at each "
                 "seed: the ceiling of a selector that picks the right MB before the first step, "
                 "and knows every seed's outcome to do so).")
+
+
+
+def _shares_shown(share: pd.DataFrame, column: str) -> pd.DataFrame:
+    """A table of shares (environment, n, passed, share) as shown: one row per environment
+    (``overall`` last), one column per value of ``column`` in first-seen order, cells
+    "share (passed/n)"."""
+    cells = share.assign(cell=[f"{_pct(s)} ({p}/{n})" for s, p, n in
+                               zip(share["share"], share["passed"], share["n"])])
+    shown = cells.pivot(index="environment", columns=column, values="cell")
+    shown = shown.reindex(index=[e for e in environment_order(share["environment"])
+                                 if e != OVERALL] + [OVERALL],
+                          columns=list(dict.fromkeys(share[column]))).fillna("")
+    return shown.reset_index()
 
 
 def _accuracy(w: _Writer, parts: list[RunPredictions]) -> None:

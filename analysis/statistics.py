@@ -98,8 +98,13 @@ def at_least_95(runs: pd.DataFrame, reference: str, others: Sequence[str] = ("ra
                                         "share"])
     if table.empty:
         return table
-    pooled = table.groupby(["controller", "versus"], sort=False, as_index=False)[
-        ["n", "passed"]].sum()
+    return _with_overall(table, ["controller", "versus"])
+
+
+def _with_overall(table: pd.DataFrame, by: list[str]) -> pd.DataFrame:
+    """``table`` (environment, ``by``..., n, passed, share) with the "overall" rows added: per
+    ``by`` group, passes and instances summed over the environments."""
+    pooled = table.groupby(by, sort=False, as_index=False)[["n", "passed"]].sum()
     pooled["share"] = pooled["passed"] / pooled["n"]
     pooled.insert(0, "environment", OVERALL)
     return pd.concat([table, pooled[table.columns]], ignore_index=True)
@@ -141,15 +146,11 @@ def mb_ceiling(runs: pd.DataFrame) -> pd.DataFrame:
         medians = sub.groupby(scen).median()
         # idxmax takes the first maximum: the lower-numbered MB on a tie (columns in MB order).
         pick = medians.idxmax(axis=1)
-        chosen = np.array([sub.iloc[i][pick[s]] for i, s in enumerate(scen)], dtype=float)
+        chosen = sub.to_numpy(float)[np.arange(len(sub)),
+                                     sub.columns.get_indexer(pick.loc[scen].to_numpy())]
         passed = int(reaches_95(chosen, best).sum())
         rows.append({"environment": env, "controller": MEDIAN_BEST, "n": len(sub),
                      "passed": passed})
     table = pd.DataFrame(rows, columns=["environment", "controller", "n", "passed"])
-    if table.empty:
-        return table.assign(share=pd.Series(dtype=float))
-    pooled = table.groupby("controller", sort=False, as_index=False)[["n", "passed"]].sum()
-    pooled.insert(0, "environment", OVERALL)
-    table = pd.concat([table, pooled[table.columns]], ignore_index=True)
     table["share"] = table["passed"] / table["n"]
-    return table
+    return table if table.empty else _with_overall(table, ["controller"])
